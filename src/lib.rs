@@ -1,0 +1,15 @@
+//! overmend: mends overlapping (overset, "Chimera") CFD meshes into one conformal
+//! unstructured mesh, after G. Abbruzzese's thesis (UPM, 2018), chapter 2.
+//!
+//! Stages (see `ARCHITECTURE.md`): [`mesh`] model and invariant checker, [`io`] formats,
+//! [`quality`] report, [`kernels`] geometric kernels (CGAL, TetGen, native). The pipeline
+//! stages (auxiliary grid, wall distance, interface, hole cutting, gap filling) build on these.
+
+pub mod error;
+pub mod io;
+pub mod kernels;
+pub mod mesh;
+pub mod quality;
+
+pub use error::{Error, KernelError, Result};
+pub use mesh::{CellKind, Cells, Field, Marker, Mesh};

@@ -1,0 +1,1 @@
+//! Quality report of a mesh: counts, measures, angles, aspect ratios.
