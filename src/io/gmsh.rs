@@ -13,7 +13,10 @@ pub enum Version {
 }
 
 pub fn read(path: &Path) -> Result<Mesh> {
-    Err(Error::Unsupported(format!("{}: gmsh reader not written yet", path.display())))
+    Err(Error::Unsupported(format!(
+        "{}: gmsh reader not written yet",
+        path.display()
+    )))
 }
 
 pub fn write(_mesh: &Mesh, _w: &mut dyn Write, _version: Version) -> std::io::Result<()> {

@@ -7,7 +7,10 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 
 pub fn read(path: &Path) -> Result<Mesh> {
-    Err(Error::Unsupported(format!("{}: SU2 reader not written yet", path.display())))
+    Err(Error::Unsupported(format!(
+        "{}: SU2 reader not written yet",
+        path.display()
+    )))
 }
 
 pub fn write(_mesh: &Mesh, _w: &mut dyn Write) -> std::io::Result<()> {

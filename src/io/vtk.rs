@@ -7,11 +7,17 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 
 pub fn read_legacy(path: &Path) -> Result<Mesh> {
-    Err(Error::Unsupported(format!("{}: VTK reader not written yet", path.display())))
+    Err(Error::Unsupported(format!(
+        "{}: VTK reader not written yet",
+        path.display()
+    )))
 }
 
 pub fn read_vtu(path: &Path) -> Result<Mesh> {
-    Err(Error::Unsupported(format!("{}: VTU reader not written yet", path.display())))
+    Err(Error::Unsupported(format!(
+        "{}: VTU reader not written yet",
+        path.display()
+    )))
 }
 
 pub fn write_legacy(_mesh: &Mesh, _w: &mut dyn Write) -> std::io::Result<()> {

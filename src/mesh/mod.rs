@@ -68,7 +68,13 @@ impl CellKind {
     pub fn faces(self) -> &'static [&'static [usize]] {
         match self {
             CellKind::Tetra => &[&[0, 2, 1], &[0, 1, 3], &[1, 2, 3], &[0, 3, 2]],
-            CellKind::Pyramid => &[&[0, 3, 2, 1], &[0, 1, 4], &[1, 2, 4], &[2, 3, 4], &[3, 0, 4]],
+            CellKind::Pyramid => &[
+                &[0, 3, 2, 1],
+                &[0, 1, 4],
+                &[1, 2, 4],
+                &[2, 3, 4],
+                &[3, 0, 4],
+            ],
             CellKind::Prism => &[
                 &[0, 2, 1],
                 &[3, 4, 5],
@@ -285,8 +291,9 @@ impl Mesh {
     pub fn cell_measure(&self, i: usize) -> f64 {
         let nodes = self.cells.nodes(i);
         match self.cells.kind(i) {
-            CellKind::Line => (self.points[nodes[1] as usize] - self.points[nodes[0] as usize])
-                .length(),
+            CellKind::Line => {
+                (self.points[nodes[1] as usize] - self.points[nodes[0] as usize]).length()
+            }
             CellKind::Triangle | CellKind::Quad | CellKind::Polygon => {
                 polygon_signed_area(nodes.iter().map(|&n| self.points[n as usize].truncate()))
             }
@@ -326,12 +333,11 @@ impl Mesh {
                 return Err(format!("marker index {m} out of range"));
             }
         }
-        for (f, n, what) in self
-            .point_fields
-            .iter()
-            .map(|f| (f, np, "point"))
-            .chain(self.cell_fields.iter().map(|f| (f, self.cells.len(), "cell")))
-        {
+        for (f, n, what) in self.point_fields.iter().map(|f| (f, np, "point")).chain(
+            self.cell_fields
+                .iter()
+                .map(|f| (f, self.cells.len(), "cell")),
+        ) {
             if f.data.len() != n * f.components {
                 return Err(format!(
                     "{what} field '{}' has {} values, expected {} × {}",

@@ -1,0 +1,1 @@
+//! CGAL backend (being written).

@@ -1,0 +1,1 @@
+//! TetGen backend (being written).
