@@ -306,6 +306,34 @@ impl Mesh {
         (0..self.cells.len()).map(|i| self.cell_measure(i)).sum()
     }
 
+    /// Reverses every 2D cell with negative signed area so that all turn counter-clockwise
+    /// (gmsh writes clockwise cells for surfaces whose normal points to -z). Returns how many
+    /// cells were reversed. 3D cells are left alone: an inverted solid is an error, not a
+    /// convention.
+    pub fn orient_2d_cells_ccw(&mut self) -> usize {
+        if self.dim != 2 {
+            return 0;
+        }
+        let flip: Vec<bool> = (0..self.cells.len())
+            .map(|i| self.cell_measure(i) < 0.0)
+            .collect();
+        let reversed = flip.iter().filter(|&&f| f).count();
+        if reversed > 0 {
+            let mut cells = Cells::with_capacity(self.cells.len(), self.cells.flat_nodes().len());
+            let mut buf = Vec::new();
+            for (i, (kind, nodes)) in self.cells.iter().enumerate() {
+                buf.clear();
+                buf.extend_from_slice(nodes);
+                if flip[i] {
+                    buf.reverse();
+                }
+                cells.push(kind, &buf);
+            }
+            self.cells = cells;
+        }
+        reversed
+    }
+
     /// Checks array lengths and index ranges; readers call this before returning a mesh so
     /// that every later stage may index without bounds surprises.
     pub fn check_consistency(&self) -> Result<(), String> {

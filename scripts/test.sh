@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Sets up (scripts/setup.sh) and runs the whole test suite: default build (CGAL + TetGen),
+# then the pure-Rust comparison build, then clippy and rustfmt checks.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+if command -v ccache >/dev/null && [ -z "${CXX:-}" ]; then export CXX="ccache g++"; fi
+export CARGO_TERM_COLOR=never
+cargo test --all-targets
+cargo test --no-default-features --features native --all-targets
+cargo clippy --all-targets -- -D warnings
+cargo clippy --no-default-features --features native --all-targets -- -D warnings
+cargo fmt --all -- --check

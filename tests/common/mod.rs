@@ -1,0 +1,104 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use overmend::mesh::{validate, Mesh};
+
+pub fn fixture(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(rel)
+}
+
+/// Asserts the invariant checker finds nothing, printing its findings otherwise.
+pub fn assert_valid(mesh: &Mesh, what: &str) {
+    let report = validate(mesh);
+    assert!(
+        report.is_valid(),
+        "{what}: {} findings, first: {:#?}",
+        report.findings.len(),
+        &report.findings[..report.findings.len().min(5)]
+    );
+}
+
+/// True when python3 with meshio is available; prints why not otherwise. CI installs it
+/// (scripts/setup.sh), so there the meshio checks always run.
+pub fn have_meshio() -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import meshio"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !ok {
+        if std::env::var_os("CI").is_some() {
+            panic!("CI must have python3 + meshio (scripts/setup.sh installs it)");
+        }
+        eprintln!("skipping meshio comparison: python3 with meshio not found");
+    }
+    ok
+}
+
+/// What meshio sees in a file: cell counts by meshio type name and the total unsigned area
+/// of its 2D cells (shoelace per cell).
+#[derive(Debug)]
+pub struct MeshioSummary {
+    pub counts: std::collections::BTreeMap<String, usize>,
+    pub area: f64,
+    pub points: usize,
+}
+
+pub fn meshio_summary(path: &Path) -> MeshioSummary {
+    let script = r#"
+import sys, meshio, numpy as np
+m = meshio.read(sys.argv[1])
+area = 0.0
+counts = {}
+for b in m.cells:
+    counts[b.type] = counts.get(b.type, 0) + len(b.data)
+    if b.type in ("triangle", "quad", "polygon") or b.type.startswith("polygon"):
+        p = m.points[b.data][:, :, :2]
+        x, y = p[..., 0], p[..., 1]
+        a = 0.5 * (x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y).sum(axis=1)
+        area += float(np.abs(a).sum())
+print(len(m.points))
+print(repr(area))
+for k, v in sorted(counts.items()):
+    print(k, v)
+"#;
+    let out = Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(path)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "meshio could not read {}: {}",
+        path.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    let mut lines = text.lines();
+    let points = lines.next().unwrap().trim().parse().unwrap();
+    let area = lines.next().unwrap().trim().parse().unwrap();
+    let counts = lines
+        .map(|l| {
+            let (k, v) = l.split_once(' ').unwrap();
+            (k.to_string(), v.trim().parse().unwrap())
+        })
+        .collect();
+    MeshioSummary {
+        counts,
+        area,
+        points,
+    }
+}
+
+/// Sum of |signed area| over the cells: the covered area whatever the orientation.
+pub fn unsigned_area(mesh: &Mesh) -> f64 {
+    (0..mesh.cells.len())
+        .map(|i| mesh.cell_measure(i).abs())
+        .sum()
+}
