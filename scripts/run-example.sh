@@ -9,7 +9,7 @@ cargo build --release --quiet
 bin=target/release/overmend
 out=${OUT_DIR:-example-output}
 mkdir -p "$out"
-for m in tests/fixtures/naca0012/naca0012_nearbody.msh tests/fixtures/naca0012/background_disc.msh; do
+for m in tests/fixtures/naca0012/naca0012_nearbody.msh tests/fixtures/naca0012/naca0012_background.msh; do
   echo "== overmend check $m"
   "$bin" check "$m"
 done

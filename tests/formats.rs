@@ -11,7 +11,7 @@ use overmend::mesh::{CellKind, Mesh};
 
 const REAL_INPUTS: &[&str] = &[
     "naca0012/naca0012_nearbody.msh",
-    "naca0012/background_disc.msh",
+    "naca0012/naca0012_background.msh",
     "openfoam/cylinder/cylinder_nearbody.vtk",
 ];
 
