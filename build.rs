@@ -118,7 +118,7 @@ mod cpp {
     #[cfg(feature = "tetgen")]
     const TETGEN_BRIDGES: &[&str] = &["src/kernels/tetgen/mod.rs"];
     #[cfg(feature = "tetgen")]
-    const TETGEN_SHIMS: &[&str] = &["cpp/tetgen_shim.cpp"];
+    const TETGEN_SHIMS: &[&str] = &["cpp/tetgen_shim.cpp", "cpp/tetgen_terminate.cpp"];
 
     #[cfg(feature = "tetgen")]
     pub fn build_tetgen() {
@@ -135,5 +135,12 @@ mod cpp {
             println!("cargo:rerun-if-changed={f}");
         }
         println!("cargo:rustc-link-lib=tet");
+        // cpp/tetgen_terminate.cpp replaces libtet's terminatetetgen() (whose failure path
+        // double-frees); libtet only calls the replacement if the executable exports it.
+        // Linkers usually do so unasked (libtet defines the symbol too), this makes it sure
+        // for this package's binaries and tests. tetgen::failure_path_is_safe() checks.
+        println!(
+            "cargo:rustc-link-arg=-Wl,--export-dynamic-symbol=_Z15terminatetetgenP10tetgenmeshi"
+        );
     }
 }

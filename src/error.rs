@@ -131,4 +131,7 @@ pub enum KernelError {
     /// The input to a kernel is malformed (index out of range, NaN coordinate, ...).
     #[error("invalid kernel input: {0}")]
     InvalidInput(String),
+    /// The kernel is compiled in but cannot run safely in this process; the message says why.
+    #[error("{0}")]
+    UnsafeToRun(String),
 }
