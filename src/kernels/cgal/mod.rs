@@ -1,1 +1,99 @@
-//! CGAL backend (being written).
+//! CGAL 5.5 backend: constrained Delaunay and Delaunay/Voronoi in 2D, AABB closest-primitive
+//! search. Each area has one private `cxx` bridge (flat slices across, no CGAL type in Rust)
+//! and one C++ shim in `cpp/`. Indices and coordinates are validated here, before the call;
+//! what CGAL itself throws comes back as [`KernelError::Cgal`].
+
+mod aabb;
+mod cdt2;
+mod delaunay2;
+
+use glam::{DVec2, DVec3};
+
+pub use cdt2::MAX_MIN_ANGLE_DEG;
+
+use super::ffi_support::decode_exception;
+use super::{
+    Cdt2Input, Cdt2Output, ClosestPrimitiveBuilder, ClosestPrimitiveIndex,
+    ConstrainedTriangulator2, Delaunay2, Delaunay2Output, KernelResult,
+};
+use crate::error::KernelError;
+
+/// The CGAL kernels. Stateless; every call builds its own CGAL structures.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Cgal;
+
+impl ConstrainedTriangulator2 for Cgal {
+    /// `Constrained_Delaunay_triangulation_2` (Epick). Duplicate points share the vertex of
+    /// their first occurrence, zero-length segments are ignored. With
+    /// [`CrossingPolicy::Reject`](super::CrossingPolicy::Reject) only crossings that would need
+    /// a new point are errors: T-junctions and collinear overlaps are accepted. Refinement uses
+    /// `Delaunay_mesh_size_criteria_2` (B = sin²(min angle), S = max edge) over the kept region
+    /// (or the whole convex hull, whose edges then become constraints); `min_angle_deg` must be
+    /// in [0, [`MAX_MIN_ANGLE_DEG`]].
+    fn triangulate(&self, input: &Cdt2Input<'_>) -> KernelResult<Cdt2Output> {
+        cdt2::triangulate(input)
+    }
+}
+
+impl Delaunay2 for Cgal {
+    /// `Delaunay_triangulation_2` (Epick); Voronoi edges from `dual(Edge)`. Fewer than three
+    /// non-collinear points give no triangles (edges and Voronoi lines still, if collinear).
+    fn delaunay(&self, points: &[DVec2]) -> KernelResult<Delaunay2Output> {
+        delaunay2::delaunay(points)
+    }
+}
+
+impl ClosestPrimitiveBuilder for Cgal {
+    fn segments_2d(
+        &self,
+        points: &[DVec2],
+        segments: &[[u32; 2]],
+    ) -> KernelResult<Box<dyn ClosestPrimitiveIndex>> {
+        aabb::segments_2d(points, segments)
+    }
+
+    fn triangles_3d(
+        &self,
+        points: &[DVec3],
+        triangles: &[[u32; 3]],
+    ) -> KernelResult<Box<dyn ClosestPrimitiveIndex>> {
+        aabb::triangles_3d(points, triangles)
+    }
+}
+
+/// `map_err` adaptor naming the kernel call.
+fn decode(op: &'static str) -> impl Fn(cxx::Exception) -> KernelError {
+    move |e| decode_exception(op, &e)
+}
+
+fn check_finite_2d(points: &[DVec2]) -> KernelResult<()> {
+    match points.iter().position(|p| !p.is_finite()) {
+        Some(i) => Err(KernelError::InvalidInput(format!(
+            "point {i} = {} is not finite",
+            points[i]
+        ))),
+        None => Ok(()),
+    }
+}
+
+fn check_finite_3d(points: &[DVec3]) -> KernelResult<()> {
+    match points.iter().position(|p| !p.is_finite()) {
+        Some(i) => Err(KernelError::InvalidInput(format!(
+            "point {i} = {} is not finite",
+            points[i]
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// Every index of every item must be below `n`.
+fn check_indices<const N: usize>(items: &[[u32; N]], n: usize, what: &str) -> KernelResult<()> {
+    for (k, item) in items.iter().enumerate() {
+        if let Some(&i) = item.iter().find(|&&i| i as usize >= n) {
+            return Err(KernelError::InvalidInput(format!(
+                "{what} {k} refers to point {i}, but there are only {n} points"
+            )));
+        }
+    }
+    Ok(())
+}
