@@ -548,6 +548,8 @@ fn cdt_invalid_input_is_rejected_before_cgal() {
     };
     let nan = [DVec2::ZERO, DVec2::new(f64::NAN, 0.0), DVec2::Y];
     assert!(bad(input(&nan, &segs)).contains("point 1"));
+    let huge = [DVec2::ZERO, DVec2::X, DVec2::new(0.0, -1e200)];
+    assert!(bad(input(&huge, &segs)).contains("point 2"));
     assert!(bad(input(&pts, &[[0, 3]])).contains("segment 0"));
     let refine = |min_angle_deg, max_edge| Cdt2Input {
         refinement: Some(Refinement {

@@ -153,12 +153,12 @@ impl<T: Tree> ClosestPrimitiveIndex for AabbIndex<T> {
                 out.len()
             )));
         }
-        if let Some(i) = queries.iter().position(|q| !q.is_finite()) {
-            return Err(KernelError::InvalidInput(format!(
-                "closest: query {i} = {} is not finite",
-                queries[i]
-            )));
-        }
+        check_finite_3d(queries).map_err(|e| match e {
+            KernelError::InvalidInput(m) => {
+                KernelError::InvalidInput(format!("closest: query {m}"))
+            }
+            e => e,
+        })?;
         queries
             .par_chunks(CHUNK)
             .zip(out.par_chunks_mut(CHUNK))

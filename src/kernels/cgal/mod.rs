@@ -66,22 +66,34 @@ fn decode(op: &'static str) -> impl Fn(cxx::Exception) -> KernelError {
     move |e| decode_exception(op, &e)
 }
 
+/// Largest accepted coordinate magnitude: squared distances and the determinants CGAL builds
+/// from them stay finite below this.
+pub const MAX_COORDINATE: f64 = 1e150;
+
+fn coordinate_error(i: usize, p: impl std::fmt::Display) -> KernelError {
+    KernelError::InvalidInput(format!(
+        "point {i} = {p} is not finite or exceeds {MAX_COORDINATE:e} in magnitude"
+    ))
+}
+
 fn check_finite_2d(points: &[DVec2]) -> KernelResult<()> {
-    match points.iter().position(|p| !p.is_finite()) {
-        Some(i) => Err(KernelError::InvalidInput(format!(
-            "point {i} = {} is not finite",
-            points[i]
-        ))),
+    // `max_element` ignores NaN, hence `is_finite` first.
+    match points
+        .iter()
+        .position(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE)
+    {
+        Some(i) => Err(coordinate_error(i, points[i])),
         None => Ok(()),
     }
 }
 
 fn check_finite_3d(points: &[DVec3]) -> KernelResult<()> {
-    match points.iter().position(|p| !p.is_finite()) {
-        Some(i) => Err(KernelError::InvalidInput(format!(
-            "point {i} = {} is not finite",
-            points[i]
-        ))),
+    // `max_element` ignores NaN, hence `is_finite` first.
+    match points
+        .iter()
+        .position(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE)
+    {
+        Some(i) => Err(coordinate_error(i, points[i])),
         None => Ok(()),
     }
 }
