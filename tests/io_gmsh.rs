@@ -188,6 +188,23 @@ fn element_set(m: &Mesh) -> Vec<(usize, CellKind, Vec<u32>, Option<String>)> {
     v
 }
 
+/// Like [`element_set`], with vertices given by their coordinates' bits.
+type GeomElement = (usize, CellKind, Vec<[u64; 3]>, Option<String>);
+fn geometric_set(m: &Mesh) -> Vec<GeomElement> {
+    let mut v: Vec<_> = element_set(m)
+        .into_iter()
+        .map(|(set, k, n, mk)| {
+            let xyz = n
+                .iter()
+                .map(|&i| m.points[i as usize].to_array().map(f64::to_bits))
+                .collect();
+            (set, k, xyz, mk)
+        })
+        .collect();
+    v.sort();
+    v
+}
+
 #[test]
 fn hole_variants_read_to_the_same_mesh() {
     let meshes: Vec<Mesh> = HOLE.iter().map(|f| read_fixture(f)).collect();
@@ -262,7 +279,10 @@ fn box_reads_every_solid_kind_and_fills_the_box() {
     for f in BOX {
         let m = read_fixture(f);
         // gmsh's 2.2 binary writer groups elements by type, so compare element sets.
-        assert_eq!(element_set(&first), element_set(&m), "{f}");
+        assert!(
+            element_set(&first) == element_set(&m),
+            "{f}: elements differ"
+        );
         assert_points_close(&m.points, &first.points, f);
         assert_eq!(m.markers, first.markers, "{f}");
         assert_eq!(m.dim, 3);
@@ -635,7 +655,9 @@ fn unknown_sections_are_skipped() {
     let text = std::fs::read_to_string(fixture("hole_v41.msh")).unwrap();
     let extra = "$Comments\nnot $Nodes, and a line with $EndComment\n$EndComments\n\
                  $Periodic\n0\n$EndPeriodic\n";
-    let changed = text.replacen("$Nodes\n", &format!("{extra}$Nodes\n"), 1)
+    let changed = text
+        .clone()
+        .replacen("$Nodes\n", &format!("{extra}$Nodes\n"), 1)
         + "$NodeData\n1\n\"temperature\"\n1\n0.0\n3\n0\n1\n2\n1 10.5\n3 -2\n$EndNodeData\n";
     let (_d, _p, r) = read_bytes("extra.msh", changed.as_bytes());
     let m = r.unwrap();
@@ -643,6 +665,10 @@ fn unknown_sections_are_skipped() {
     let t = m.point_field("temperature").unwrap();
     assert_eq!((t.data[0], t.data[2]), (10.5, -2.0));
     assert!(t.data[1].is_nan());
+    // A data section may not claim an array far larger than the file.
+    let huge = text + "$NodeData\n1\n\"t\"\n0\n3\n0\n1000\n0\n$EndNodeData\n";
+    let (_, shown) = parse_error(huge.as_bytes());
+    assert!(shown.contains("larger than the file"), "{shown}");
 }
 
 // ---------------------------------------------------------------- malformed inputs
@@ -1028,6 +1054,47 @@ fn meshio_reads_our_files() {
                 String::new()
             };
             assert_eq!(lines[3], cell_data, "{v:?} {f}");
+        }
+    }
+}
+
+/// gmsh itself reads what we write: re-saved by gmsh, the file reads back to the same
+/// elements and groups (skipped with a message where gmsh is missing).
+#[test]
+fn gmsh_reads_our_files() {
+    let probe = std::process::Command::new("gmsh").arg("--version").output();
+    if !probe.map(|o| o.status.success()).unwrap_or(false) {
+        eprintln!("SKIPPED gmsh_reads_our_files: gmsh is not available");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    for f in ["hole_v41.msh", "box_v41.msh"] {
+        let m = read_fixture(f);
+        for v in [Version::V22, Version::V41] {
+            let ours = dir.path().join(format!("ours_{v:?}_{f}"));
+            let again = dir.path().join(format!("gmsh_{v:?}_{f}"));
+            let mut out = Vec::new();
+            gmsh::write(&m, &mut out, v).unwrap();
+            std::fs::write(&ours, out).unwrap();
+            let o = std::process::Command::new("gmsh")
+                .arg(&ours)
+                .args(["-0", "-format", "msh41", "-bin", "-o"])
+                .arg(&again)
+                .output()
+                .unwrap();
+            let log = String::from_utf8_lossy(&o.stdout);
+            assert!(
+                o.status.success() && !log.contains("Error"),
+                "gmsh on {v:?} {f}: {log}"
+            );
+            // gmsh renumbers the nodes: compare elements by their (exact, binary) coordinates.
+            let back = gmsh::read(&again).unwrap();
+            assert!(
+                geometric_set(&back) == geometric_set(&m),
+                "{v:?} {f}: elements differ"
+            );
+            assert_eq!(back.markers, m.markers, "{v:?} {f}");
+            assert_eq!(back.points.len(), m.points.len(), "{v:?} {f}");
         }
     }
 }

@@ -23,6 +23,12 @@
 //!   i.e. the last time step); entities without a value get NaN, values on elements that
 //!   are not cells are ignored.
 //! - Higher-order, polygon and polyhedron element types are refused with an error.
+//! - Partitioned 4.1 files are read, but elements on partition entities (which
+//!   `$PartitionedEntities`, skipped, would map to physical groups) come out unmarked.
+//!
+//! Errors are [`Error::Parse`] naming the file and the 1-based line (ASCII), or the byte
+//! offset in the message (binary files, where lines mean nothing). Counts claimed in headers
+//! are checked against the bytes left in the file before anything is allocated.
 //!
 //! Node order is gmsh's first-order convention, which is [`Mesh`]'s own (prism (0,1,2)
 //! counter-clockwise seen from (3,4,5); pyramid base (0,1,2,3) counter-clockwise seen from

@@ -323,6 +323,11 @@ impl<'p, R: BufRead> Reader<'p, R> {
     fn physical_names(&mut self) -> Result<()> {
         let n = self.sc.u64("the number of physical names")?;
         self.sc.check_room(n, 6, "physical names")?;
+        let mut seen: HashMap<(u64, i32), usize> = self
+            .names
+            .iter()
+            .map(|&(d, t, _, l)| ((d as u64, t), l))
+            .collect();
         for _ in 0..n {
             let dim = self.sc.u64("a physical group dimension")?;
             if dim > 3 {
@@ -340,17 +345,12 @@ impl<'p, R: BufRead> Reader<'p, R> {
                     format!("unterminated physical name {}", rest.trim()),
                 ));
             };
-            if let Some(prev) = self
-                .names
-                .iter()
-                .find(|(d, t, _, _)| *d == dim as usize && *t == tag)
-            {
+            if let Some(first) = seen.insert((dim, tag), line) {
                 return Err(self.sc.err_at(
                     line,
                     self.sc.pos(),
                     format!(
-                        "physical group (dimension {dim}, tag {tag}) is named twice (first on line {})",
-                        prev.3
+                        "physical group (dimension {dim}, tag {tag}) is named twice (first on line {first})"
                     ),
                 ));
             }
@@ -823,7 +823,7 @@ impl<'p, R: BufRead> Reader<'p, R> {
                     let idx = self.node_index(nt, tag, line, 0)?;
                     self.nodes.push(idx);
                 }
-                self.sc.expect_eol(&format!("element {tag}"))?;
+                self.sc.expect_eol("an element")?;
                 handle(self, kind, t, tag, phys, elementary);
             }
         }
@@ -927,7 +927,7 @@ impl<'p, R: BufRead> Reader<'p, R> {
                         let idx = self.node_index(nt, tag, line, 0)?;
                         self.nodes.push(idx);
                     }
-                    self.sc.expect_eol(&format!("element {tag}"))?;
+                    self.sc.expect_eol("an element")?;
                     if let Some(kind) = kind {
                         self.push_elem(kind, tag, phys);
                     }
@@ -993,6 +993,18 @@ impl<'p, R: BufRead> Reader<'p, R> {
         }
         let comps = comps as usize;
         let count = count as u64;
+        // The field array is entities × components whatever the entry count: bound it by
+        // the file size so that a tiny section cannot claim gigabytes.
+        let entities = if nodes {
+            self.points.len()
+        } else {
+            self.sets.iter().map(|s| s.cells.len()).max().unwrap_or(0)
+        };
+        if (entities as u64).saturating_mul(comps as u64) > self.sc.file_len() {
+            return Err(self.sc.err(format!(
+                "${section} with {comps} components per entity is larger than the file"
+            )));
+        }
         let be = self.sc.big_endian;
         let rec = 4 + 8 * comps;
         let min = if self.fmt.binary {

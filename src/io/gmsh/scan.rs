@@ -80,6 +80,10 @@ impl<'p, R: BufRead> Scanner<'p, R> {
         self.tok_line
     }
 
+    pub fn file_len(&self) -> u64 {
+        self.len
+    }
+
     pub fn remaining(&self) -> u64 {
         self.len.saturating_sub(self.pos)
     }
