@@ -92,7 +92,12 @@ pub fn atomic_write(
     })();
     result.map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
-        Error::io(path, e)
+        // Writers report a mesh the format cannot hold (polygons in gmsh, ...) as InvalidInput.
+        if e.kind() == std::io::ErrorKind::InvalidInput {
+            Error::Unsupported(format!("{}: {e}", path.display()))
+        } else {
+            Error::io(path, e)
+        }
     })
 }
 
