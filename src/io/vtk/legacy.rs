@@ -308,7 +308,8 @@ pub(super) fn parse(b: &[u8]) -> PResult<RawGrid> {
             "not a legacy VTK file (the first line must be '# vtk DataFile Version x.y')",
         ));
     };
-    let major: u32 = first[vpos..]
+    // The version is checked for form only: both CELLS layouts are told apart by content.
+    let _major: u32 = first[vpos..]
         .trim()
         .split('.')
         .next()
@@ -569,7 +570,6 @@ pub(super) fn parse(b: &[u8]) -> PResult<RawGrid> {
             ),
         ));
     }
-    let _ = major; // both CELLS layouts are recognised by their content
     Ok(g)
 }
 
