@@ -125,6 +125,9 @@ pub enum KernelError {
     /// CGAL threw (precondition, assertion or other exception); the message is CGAL's.
     #[error("CGAL failed in {op}: {msg}")]
     Cgal { op: &'static str, msg: String },
+    /// TetGen's shim threw something other than TetGen's own error code.
+    #[error("TetGen failed in {op}: {msg}")]
+    TetGenException { op: &'static str, msg: String },
     /// Constraint segments cross and the policy forbids splitting them.
     #[error("constraint segments {a} and {b} cross")]
     CrossingConstraints { a: usize, b: usize },

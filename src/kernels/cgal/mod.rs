@@ -11,7 +11,7 @@ use glam::{DVec2, DVec3};
 
 pub use cdt2::MAX_MIN_ANGLE_DEG;
 
-use super::ffi_support::decode_exception;
+use super::ffi_support::{decode_exception, Library};
 use super::{
     Cdt2Input, Cdt2Output, ClosestPrimitiveBuilder, ClosestPrimitiveIndex,
     ConstrainedTriangulator2, Delaunay2, Delaunay2Output, KernelResult,
@@ -63,7 +63,7 @@ impl ClosestPrimitiveBuilder for Cgal {
 
 /// `map_err` adaptor naming the kernel call.
 fn decode(op: &'static str) -> impl Fn(cxx::Exception) -> KernelError {
-    move |e| decode_exception(op, &e)
+    move |e| decode_exception(Library::Cgal, op, &e)
 }
 
 /// Largest accepted coordinate magnitude: squared distances and the determinants CGAL builds

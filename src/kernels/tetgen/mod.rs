@@ -44,7 +44,7 @@ use std::sync::{Mutex, OnceLock};
 
 use glam::DVec3;
 
-use super::ffi_support::decode_exception;
+use super::ffi_support::{decode_exception, Library};
 use super::{KernelResult, Plc, PlcTetrahedralizer, Tetrahedralization};
 use crate::error::{KernelError, TetGenFailure};
 
@@ -151,13 +151,7 @@ impl PlcTetrahedralizer for TetGen {
                 &full,
             )
         }
-        .map_err(|e| {
-            if e.what().starts_with("overmend-bad-alloc") {
-                KernelError::TetGen(TetGenFailure::OutOfMemory)
-            } else {
-                decode_exception("tetrahedralize", &e)
-            }
-        })?;
+        .map_err(|e| decode_exception(Library::TetGen, "tetrahedralize", &e))?;
         convert(plc, out)
     }
 }
