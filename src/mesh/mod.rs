@@ -378,10 +378,10 @@ pub fn solid_signed_volume(kind: CellKind, nodes: &[u32], points: &[DVec3]) -> f
     let c = nodes.iter().map(|&n| points[n as usize]).sum::<DVec3>() / nodes.len() as f64;
     let mut v = 0.0;
     for face in kind.faces() {
-        // Faces are listed outward; the tet (c, f0, fk+1, fk) has positive volume for an
-        // outward face seen from inside.
+        // Faces are listed outward (counter-clockwise seen from outside), so the tet
+        // (c, f0, fk, fk+1) from the centroid is positive.
         for k in 1..face.len() - 1 {
-            v += tet_signed_volume(c, p(face[0]), p(face[k + 1]), p(face[k]));
+            v += tet_signed_volume(c, p(face[0]), p(face[k]), p(face[k + 1]));
         }
     }
     v
