@@ -6,7 +6,7 @@
 //!   (Newell) normals of the two faces meeting there (above 180° at a concave edge).
 //! - Aspect ratio: the edge ratio, longest over shortest edge of the cell (Verdict's
 //!   "edge ratio"; 1 for a square, cube or equilateral triangle). Cells with a zero-length
-//!   edge have none ([`crate::mesh::validate`] reports them).
+//!   edge have none ([`validate()`](crate::mesh::validate()) reports them).
 //! - Measures are signed (area in 2D, volume in 3D): an inverted cell has a negative one.
 //!
 //! Cells whose kind, vertex count or points make them unmeasurable (wrong dimension, wrong
