@@ -407,7 +407,6 @@ pub fn solid_signed_volume(kind: CellKind, nodes: &[u32], points: &[DVec3]) -> f
     let mut v = 0.0;
     for face in kind.faces() {
         // Faces are listed outward (counter-clockwise seen from outside), so the tet
-        // Faces are listed outward (counter-clockwise seen from outside), so the tet
         // (c, f0, fk, fk+1) from the inner centroid is positive.
         for k in 1..face.len() - 1 {
             v += tet_signed_volume(c, p(face[0]), p(face[k]), p(face[k + 1]));
