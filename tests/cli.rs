@@ -32,7 +32,12 @@ fn check_accepts_a_real_gmsh_mesh_and_classifies_its_loops() {
         &fixture("naca0012/naca0012_nearbody.msh"),
     ]);
     let stdout = text(&out.stdout);
-    assert_eq!(out.status.code(), Some(0), "{stdout}\n{}", text(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{stdout}\n{}",
+        text(&out.stderr)
+    );
     assert!(stdout.contains("valid: yes"), "{stdout}");
     assert!(stdout.contains("boundary loops: 2"), "{stdout}");
     assert_eq!(stdout.matches("outer boundary").count(), 1, "{stdout}");
@@ -108,7 +113,10 @@ fn a_truncated_msh_gets_an_error_naming_file_and_line() {
         .and_then(|s| s.split(':').next())
         .and_then(|s| s.trim().parse().ok())
         .unwrap_or_else(|| panic!("no line number in: {stderr}"));
-    assert!(line > 1 && line <= src[..cut].lines().count() + 1, "{stderr}");
+    assert!(
+        line > 1 && line <= src[..cut].lines().count() + 1,
+        "{stderr}"
+    );
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
 

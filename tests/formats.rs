@@ -63,8 +63,13 @@ fn every_format_round_trips_real_meshes() {
             );
             assert_eq!(boundary_names(&back), boundary_names(&input), "{what}");
             if format != Format::Su2 {
-                // SU2 has no cell markers; every other format keeps all of them.
-                assert_eq!(marker_names(&back), marker_names(&input), "{what}");
+                // SU2 has no cell markers; every other format keeps all of them. gmsh adds an
+                // `unmarked` group for elements outside every physical group.
+                let mut names = marker_names(&back);
+                if matches!(format, Format::Gmsh41 | Format::Gmsh22) {
+                    names.retain(|(n, _)| n != "unmarked");
+                }
+                assert_eq!(names, marker_names(&input), "{what}");
             }
             if have_meshio() {
                 let s = meshio_summary(&out);

@@ -62,10 +62,8 @@ for b in m.cells:
         x, y = p[..., 0], p[..., 1]
         a = 0.5 * (x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y).sum(axis=1)
         area += float(np.abs(a).sum())
-print(len(m.points))
-print(repr(area))
-for k, v in sorted(counts.items()):
-    print(k, v)
+# meshio may print warnings on stdout: the summary is the last line.
+print("SUMMARY", len(m.points), repr(area), " ".join(f"{k}={v}" for k, v in sorted(counts.items())))
 "#;
     let out = Command::new("python3")
         .arg("-c")
@@ -80,13 +78,17 @@ for k, v in sorted(counts.items()):
         String::from_utf8_lossy(&out.stderr)
     );
     let text = String::from_utf8(out.stdout).unwrap();
-    let mut lines = text.lines();
-    let points = lines.next().unwrap().trim().parse().unwrap();
-    let area = lines.next().unwrap().trim().parse().unwrap();
-    let counts = lines
-        .map(|l| {
-            let (k, v) = l.split_once(' ').unwrap();
-            (k.to_string(), v.trim().parse().unwrap())
+    let last = text
+        .lines()
+        .rfind(|l| l.starts_with("SUMMARY "))
+        .unwrap_or_else(|| panic!("no summary from meshio: {text}"));
+    let mut words = last.split_whitespace().skip(1);
+    let points = words.next().unwrap().parse().unwrap();
+    let area = words.next().unwrap().parse().unwrap();
+    let counts = words
+        .map(|w| {
+            let (k, v) = w.split_once('=').unwrap();
+            (k.to_string(), v.parse().unwrap())
         })
         .collect();
     MeshioSummary {

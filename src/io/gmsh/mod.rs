@@ -73,8 +73,56 @@ pub fn read(path: &Path) -> Result<Mesh> {
 /// Writes `mesh` as ASCII gmsh `version`. Fails with `InvalidInput` for what gmsh cannot
 /// hold: polygon cells, marker tags ≤ 0, two markers with the same (dimension, tag), names
 /// with `"` or line breaks, a marker labelling elements of a dimension other than its own.
+///
+/// gmsh and meshio expect either every element or none to be in a physical group; when a mesh
+/// has markers and also unmarked elements, those are written under a physical group
+/// `unmarked` of their dimension (`unmarked_1`, ... if the name is taken).
 pub fn write(mesh: &Mesh, w: &mut dyn Write, version: Version) -> std::io::Result<()> {
-    write::write(mesh, w, version)
+    write::write(&name_unmarked(mesh), w, version)
+}
+
+fn name_unmarked(mesh: &Mesh) -> std::borrow::Cow<'_, Mesh> {
+    use crate::mesh::NO_MARKER;
+    let any_marked = mesh
+        .cell_marker
+        .iter()
+        .chain(&mesh.boundary_marker)
+        .any(|&m| m != NO_MARKER);
+    let any_unmarked = mesh
+        .cell_marker
+        .iter()
+        .chain(&mesh.boundary_marker)
+        .any(|&m| m == NO_MARKER);
+    if !(any_marked && any_unmarked) {
+        return std::borrow::Cow::Borrowed(mesh);
+    }
+    let mut m = mesh.clone();
+    let fresh = |m: &mut Mesh, dim: usize| {
+        let mut name = "unmarked".to_string();
+        let mut k = 0;
+        while m.markers.iter().any(|x| x.name == name && x.dim == dim) {
+            k += 1;
+            name = format!("unmarked_{k}");
+        }
+        m.marker_index(&name, dim)
+    };
+    if m.cell_marker.contains(&NO_MARKER) {
+        let dim = m.dim;
+        let idx = fresh(&mut m, dim);
+        m.cell_marker
+            .iter_mut()
+            .filter(|x| **x == NO_MARKER)
+            .for_each(|x| *x = idx);
+    }
+    if m.boundary_marker.contains(&NO_MARKER) {
+        let dim = m.dim - 1;
+        let idx = fresh(&mut m, dim);
+        m.boundary_marker
+            .iter_mut()
+            .filter(|x| **x == NO_MARKER)
+            .for_each(|x| *x = idx);
+    }
+    std::borrow::Cow::Owned(m)
 }
 
 /// What overmend makes of a gmsh element type number.
