@@ -509,7 +509,9 @@ fn round_trip_of_random_meshes_is_exact() {
         }
         m = with_fields(m, case as u64);
         for v in [Version::V22, Version::V41] {
-            assert_eq!(round_trip(&m, v), m, "case {case}, {v:?}");
+            // Unmarked elements beside marked ones come back in an `unmarked` group.
+            let expected = overmend::io::gmsh::with_unmarked_named(&m).into_owned();
+            assert_eq!(round_trip(&m, v), expected, "case {case}, {v:?}");
         }
     }
 }

@@ -78,10 +78,11 @@ pub fn read(path: &Path) -> Result<Mesh> {
 /// has markers and also unmarked elements, those are written under a physical group
 /// `unmarked` of their dimension (`unmarked_1`, ... if the name is taken).
 pub fn write(mesh: &Mesh, w: &mut dyn Write, version: Version) -> std::io::Result<()> {
-    write::write(&name_unmarked(mesh), w, version)
+    write::write(&with_unmarked_named(mesh), w, version)
 }
 
-fn name_unmarked(mesh: &Mesh) -> std::borrow::Cow<'_, Mesh> {
+/// The mesh as [`write`] stores it: unmarked elements named when others are marked.
+pub fn with_unmarked_named(mesh: &Mesh) -> std::borrow::Cow<'_, Mesh> {
     use crate::mesh::NO_MARKER;
     let any_marked = mesh
         .cell_marker
