@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Installs what overmend's build and tests need on Debian 12: CGAL 5.5 and TetGen 1.5 (C++
-# kernels), GMP/MPFR, ccache for fast C++ rebuilds, and meshio (the independent reader the
+# kernels), GMP/MPFR, ccache for fast C++ rebuilds, gmsh and meshio (the independent readers the
 # format tests compare against). Idempotent: skips what is already there.
 set -euo pipefail
-pkgs=(g++ libcgal-dev libtet1.5-dev libgmp-dev libmpfr-dev ccache python3 python3-pip)
+pkgs=(g++ libcgal-dev libtet1.5-dev libgmp-dev libmpfr-dev ccache gmsh python3 python3-pip)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "ok installed" || missing+=("$p")

@@ -1,6 +1,8 @@
 //! gmsh `.msh` reader and writer, on meshes made by gmsh 4.8.4 (tests/fixtures/gmsh/, see
 //! regenerate.sh there) and on seeded random meshes.
 
+mod common;
+
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -980,11 +982,7 @@ proptest! {
 /// meshio reads what we write (CI installs it; skipped with a message where it is missing).
 #[test]
 fn meshio_reads_our_files() {
-    let probe = std::process::Command::new("python3")
-        .args(["-c", "import meshio"])
-        .output();
-    if !probe.map(|o| o.status.success()).unwrap_or(false) {
-        eprintln!("SKIPPED meshio_reads_our_files: python3 with meshio is not available");
+    if !common::have_meshio() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -1064,9 +1062,7 @@ fn meshio_reads_our_files() {
 /// elements and groups (skipped with a message where gmsh is missing).
 #[test]
 fn gmsh_reads_our_files() {
-    let probe = std::process::Command::new("gmsh").arg("--version").output();
-    if !probe.map(|o| o.status.success()).unwrap_or(false) {
-        eprintln!("SKIPPED gmsh_reads_our_files: gmsh is not available");
+    if !common::have_gmsh() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();

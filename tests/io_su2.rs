@@ -1,6 +1,8 @@
 //! SU2 reading and writing: gmsh-written fixtures, round trips, prism order, meshio
 //! cross-check, malformed input with line numbers.
 
+mod common;
+
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -339,12 +341,7 @@ fn two_dimensional_round_trip_is_exact() {
 
 #[test]
 fn written_su2_is_read_by_meshio_with_the_same_cells() {
-    let ok = Command::new("python3")
-        .args(["-c", "import meshio"])
-        .output()
-        .map(|o| o.status.success());
-    if !ok.unwrap_or(false) {
-        eprintln!("python3 with meshio not found: skipping the meshio cross-check");
+    if !common::have_meshio() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();

@@ -1,6 +1,8 @@
 //! VTK legacy / XML reading and writing: foreign fixtures (gmsh, meshio, VTK), round trips,
 //! cross-checks with meshio (and VTK's Python readers when present), malformed input.
 
+mod common;
+
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -321,17 +323,7 @@ print(json.dumps(out))
 
 fn meshio_available() -> bool {
     static OK: OnceLock<bool> = OnceLock::new();
-    *OK.get_or_init(|| {
-        let ok = Command::new("python3")
-            .args(["-c", "import meshio, numpy"])
-            .output()
-            .map(|o| o.status.success())
-            .unwrap_or(false);
-        if !ok {
-            eprintln!("python3 with meshio not found: skipping the meshio cross-checks");
-        }
-        ok
-    })
+    *OK.get_or_init(common::have_meshio)
 }
 
 fn foreign_read(path: &Path) -> Option<Foreign> {

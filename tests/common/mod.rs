@@ -24,18 +24,27 @@ pub fn assert_valid(mesh: &Mesh, what: &str) {
 }
 
 /// True when python3 with meshio is available; prints why not otherwise. CI installs it
-/// (scripts/setup.sh), so there the meshio checks always run.
+/// (scripts/setup.sh), so there the meshio checks always run: a missing tool fails under CI.
 pub fn have_meshio() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import meshio"])
+    have_tool("python3 with meshio", "python3", &["-c", "import meshio, numpy"])
+}
+
+/// True when gmsh runs (same rules as [`have_meshio`]).
+pub fn have_gmsh() -> bool {
+    have_tool("gmsh", "gmsh", &["--version"])
+}
+
+fn have_tool(what: &str, program: &str, args: &[&str]) -> bool {
+    let ok = Command::new(program)
+        .args(args)
         .output()
         .map(|o| o.status.success())
         .unwrap_or(false);
     if !ok {
         if std::env::var_os("CI").is_some() {
-            panic!("CI must have python3 + meshio (scripts/setup.sh installs it)");
+            panic!("CI must have {what} (scripts/setup.sh installs it)");
         }
-        eprintln!("skipping meshio comparison: python3 with meshio not found");
+        eprintln!("skipping a cross-check: {what} not found");
     }
     ok
 }
