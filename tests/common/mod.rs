@@ -26,7 +26,11 @@ pub fn assert_valid(mesh: &Mesh, what: &str) {
 /// True when python3 with meshio is available; prints why not otherwise. CI installs it
 /// (scripts/setup.sh), so there the meshio checks always run: a missing tool fails under CI.
 pub fn have_meshio() -> bool {
-    have_tool("python3 with meshio", "python3", &["-c", "import meshio, numpy"])
+    have_tool(
+        "python3 with meshio",
+        "python3",
+        &["-c", "import meshio, numpy"],
+    )
 }
 
 /// True when gmsh runs (same rules as [`have_meshio`]).
