@@ -408,9 +408,9 @@ impl fmt::Display for QualityReport {
             )?;
         }
         let what = if self.dim == 3 { "volume" } else { "area" };
-        writeln!(f, "total {what}: {}", self.total_measure)?;
+        writeln!(f, "total {what}: {}", sig(self.total_measure, 10))?;
         let cell = |c: &Option<CellValue>| match c {
-            Some(c) => format!("{} (cell {})", c.value, c.cell),
+            Some(c) => format!("{} (cell {})", sig(c.value, 6), c.cell),
             None => "-".into(),
         };
         writeln!(
@@ -430,11 +430,25 @@ impl fmt::Display for QualityReport {
             Some(s) => writeln!(
                 f,
                 "edge ratio: min {}, mean {}, max {}",
-                s.min,
-                s.mean,
+                sig(s.min, 4),
+                sig(s.mean, 4),
                 cell(&self.max_aspect_ratio)
             ),
             None => writeln!(f, "edge ratio: -"),
         }
+    }
+}
+
+/// `x` with `digits` significant digits, in plain notation for moderate magnitudes.
+fn sig(x: f64, digits: usize) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let e = x.abs().log10().floor() as i32;
+    if (-4..6).contains(&e) {
+        let decimals = (digits as i32 - 1 - e).max(0) as usize;
+        format!("{x:.decimals$}")
+    } else {
+        format!("{x:.prec$e}", prec = digits.saturating_sub(1))
     }
 }
