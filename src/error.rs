@@ -42,6 +42,20 @@ pub enum Error {
     InvalidMesh(String),
     #[error(transparent)]
     Kernel(#[from] KernelError),
+    /// A component mesh cannot take part in an overset merge; `component` names it.
+    #[error("component '{component}': {msg}")]
+    Component { component: String, msg: String },
+    /// Two components cannot be merged with each other (they do not overlap, their walls
+    /// cross, ...).
+    #[error("components '{first}' and '{second}': {msg}")]
+    Components {
+        first: String,
+        second: String,
+        msg: String,
+    },
+    /// An option value is wrong (e.g. a criterion expression that does not parse).
+    #[error("{0}")]
+    BadOption(String),
 }
 
 impl Error {
@@ -63,9 +77,12 @@ impl Error {
     /// The exit code the CLI uses for this error.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Io { .. } | Error::Parse { .. } | Error::UnknownFormat { .. } => {
-                exit_code::BAD_INPUT
-            }
+            Error::Io { .. }
+            | Error::Parse { .. }
+            | Error::UnknownFormat { .. }
+            | Error::Component { .. }
+            | Error::Components { .. }
+            | Error::BadOption(_) => exit_code::BAD_INPUT,
             Error::InvalidMesh(_) => exit_code::INVALID_MESH,
             Error::Unsupported(_) | Error::Kernel(_) => exit_code::FAILED,
         }

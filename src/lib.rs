@@ -5,6 +5,9 @@
 //! [`quality`] report, [`kernels`] geometric kernels (CGAL, TetGen, native). The pipeline
 //! stages (auxiliary grid, wall distance, interface, hole cutting, gap filling) build on these.
 
+pub mod auxgrid;
+pub mod component;
+pub mod distance;
 pub mod error;
 pub mod interface;
 pub mod io;

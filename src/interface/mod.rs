@@ -1,6 +1,363 @@
 //! Between components: the criterion field, its zero level (marching squares) and the
 //! hole-cutting region D (thesis §2.1.3).
+//!
+//! [`hole_region`] is the between-component stage: transfer of the wall distances between
+//! the two auxiliary grids, the criterion at the overset's auxiliary nodes, and region D as
+//! the marching-squares region of the level function
+//!
+//! φ = min(c, d_outer − fringe)
+//!
+//! on the overset's quadtree, where c is the overset's claim ([`criterion`]) and d_outer the
+//! signed distance to the overset's outer boundary (positive inside). The second term keeps D
+//! inside the overset's domain with a margin `fringe` from its outer boundary: overset cells
+//! with a vertex outside D are blanked, so the overset's outermost cells go, and background
+//! cells with a vertex in D are blanked, so the gap left between the two meshes is about one
+//! cell of each wide and never empty. Nodes inside the overset's walls have d_ov < 0, hence a
+//! positive claim (unless the background's walls are even closer), so D covers the overset's
+//! bodies and the background cells across them are blanked. Overset nodes whose background
+//! leaf is entirely inside a background body are blanked outright (φ < 0).
 
+pub mod criterion;
+pub mod marching;
 pub mod region;
 
+use std::collections::{HashMap, HashSet};
+
+use glam::{DVec2, DVec3};
+
+pub use criterion::Criterion;
 pub use region::HoleRegion;
+
+use crate::component::Component;
+use crate::distance::{transfer, Transferred};
+use crate::mesh::{CellKind, Field, Mesh};
+use crate::{Error, Result};
+
+/// Options of [`hole_region`].
+#[derive(Debug, Clone, Default)]
+pub struct CutOptions {
+    pub criterion: Criterion,
+    /// Margin of D inside the overset's outer boundary (model units). None: the median edge
+    /// length of the overset's outer boundary, one fringe cell.
+    pub fringe: Option<f64>,
+}
+
+/// Per-node data of one component's auxiliary grid after the cut (for the debug dump).
+#[derive(Debug, Clone)]
+pub struct CutFields {
+    /// The other component's wall distance at this grid's nodes.
+    pub distance_other: Vec<Transferred>,
+    /// The overset's claim c at each node (> 0: the overset wins), clamped to ±(root size).
+    pub criterion: Vec<f64>,
+}
+
+/// The result of the hole cutting between a background and an overset.
+#[derive(Debug, Clone)]
+pub struct HoleCut {
+    /// Region D.
+    pub region: HoleRegion,
+    /// The zero level of φ (the boundary of D), chained into polylines, D on their left.
+    pub interface: Vec<Vec<DVec2>>,
+    /// The fringe margin used.
+    pub fringe: f64,
+    pub background: CutFields,
+    pub overset: CutFields,
+    /// φ at the overset's auxiliary nodes.
+    pub phi: Vec<f64>,
+}
+
+/// Hole cutting between `background` and `overset` (items 5–8 of thesis §2.1): region D
+/// where the overset wins. Errors: the components do not overlap; a wall of one crosses a
+/// wall of the other; D is empty (the overset wins nowhere).
+pub fn hole_region(
+    background: &Component,
+    overset: &Component,
+    opts: &CutOptions,
+) -> Result<HoleCut> {
+    let pair_err = |msg: String| Error::Components {
+        first: background.name.clone(),
+        second: overset.name.clone(),
+        msg,
+    };
+    if let Some((a, b)) = walls_cross(background, overset) {
+        return Err(pair_err(format!(
+            "a wall of '{}' crosses a wall of '{}' (edge {:?}–{:?} crosses {:?}–{:?}); \
+             bodies must not intersect",
+            background.name, overset.name, a[0], a[1], b[0], b[1]
+        )));
+    }
+    let ov_nodes = overset.grid.tree.nodes();
+    let bg_nodes = background.grid.tree.nodes();
+    let ov_other = transfer(
+        ov_nodes,
+        &background.grid.tree,
+        &background.distance,
+        background.outer_set(),
+    );
+    let bg_other = transfer(
+        bg_nodes,
+        &overset.grid.tree,
+        &overset.distance,
+        overset.outer_set(),
+    );
+    let overlap = ov_other
+        .iter()
+        .zip(&overset.grid.inside)
+        .any(|(t, &inside)| inside && *t != Transferred::Outside);
+    if !overlap {
+        return Err(pair_err("do not overlap".into()));
+    }
+    let fringe = opts.fringe.unwrap_or_else(|| overset.outer_edge_length());
+    if !(fringe.is_finite() && fringe >= 0.0) {
+        return Err(Error::BadOption(format!(
+            "fringe {fringe} must be a non-negative length"
+        )));
+    }
+    let big = overset
+        .grid
+        .tree
+        .root()
+        .size
+        .max(background.grid.tree.root().size);
+    let clamp = |v: f64| if v.is_nan() { -big } else { v.clamp(-big, big) };
+    let ov_claim: Vec<f64> = ov_other
+        .iter()
+        .zip(&overset.distance)
+        .map(|(t, &d_ov)| match *t {
+            Transferred::Blanked => -big,
+            Transferred::Outside => clamp(opts.criterion.claim(None, d_ov)),
+            Transferred::Value(d_bg) => clamp(opts.criterion.claim(Some(d_bg), d_ov)),
+        })
+        .collect();
+    let bg_claim: Vec<f64> = bg_other
+        .iter()
+        .zip(&background.distance)
+        .map(|(t, &d_bg)| match *t {
+            Transferred::Blanked => big,
+            Transferred::Outside => -big,
+            Transferred::Value(d_ov) => clamp(opts.criterion.claim(Some(d_bg), d_ov)),
+        })
+        .collect();
+    let phi: Vec<f64> = ov_claim
+        .iter()
+        .zip(&overset.outer_distance)
+        .map(|(&c, &d)| c.min(clamp(d - fringe)))
+        .collect();
+    let contour = marching::positive_region(&overset.grid.tree, &phi);
+    let region = HoleRegion::from_triangles(contour.triangles);
+    if region.triangles().is_empty() {
+        return Err(pair_err(format!(
+            "the hole-cutting region is empty: '{}' wins nowhere over '{}'",
+            overset.name, background.name
+        )));
+    }
+    Ok(HoleCut {
+        region,
+        interface: marching::chain(&contour.segments),
+        fringe,
+        background: CutFields {
+            distance_other: bg_other,
+            criterion: bg_claim,
+        },
+        overset: CutFields {
+            distance_other: ov_other,
+            criterion: ov_claim,
+        },
+        phi,
+    })
+}
+
+/// The first pair of crossing wall edges (background edge, overset edge), if any. Walls that
+/// only touch at a point also count: a wall may not run into another body.
+fn walls_cross(a: &Component, b: &Component) -> Option<([DVec2; 2], [DVec2; 2])> {
+    let edges = |c: &Component| -> Vec<[DVec2; 2]> {
+        c.walls
+            .iter()
+            .flat_map(|w| {
+                let n = w.points.len();
+                (0..n).map(move |k| [w.points[k], w.points[(k + 1) % n]])
+            })
+            .collect()
+    };
+    let (ea, eb) = (edges(a), edges(b));
+    if ea.is_empty() || eb.is_empty() {
+        return None;
+    }
+    // Bucket b's edges on a grid sized by a's edge count.
+    let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+    for e in &eb {
+        lo = lo.min(e[0].min(e[1]));
+        hi = hi.max(e[0].max(e[1]));
+    }
+    let n = (eb.len() as f64).sqrt().ceil().max(1.0) as usize;
+    let cell = ((hi - lo) / n as f64).max(DVec2::splat(1e-300));
+    let idx = |p: DVec2| -> (usize, usize) {
+        let q = ((p - lo) / cell).max(DVec2::ZERO);
+        ((q.x as usize).min(n - 1), (q.y as usize).min(n - 1))
+    };
+    let mut grid: HashMap<(usize, usize), Vec<usize>> = HashMap::new();
+    for (i, e) in eb.iter().enumerate() {
+        let (x0, y0) = idx(e[0].min(e[1]));
+        let (x1, y1) = idx(e[0].max(e[1]));
+        for x in x0..=x1 {
+            for y in y0..=y1 {
+                grid.entry((x, y)).or_default().push(i);
+            }
+        }
+    }
+    for e in &ea {
+        let (l, h) = (e[0].min(e[1]), e[0].max(e[1]));
+        if h.x < lo.x || h.y < lo.y || l.x > hi.x || l.y > hi.y {
+            continue;
+        }
+        let (x0, y0) = idx(l);
+        let (x1, y1) = idx(h);
+        let mut seen = HashSet::new();
+        for x in x0..=x1 {
+            for y in y0..=y1 {
+                for &j in grid.get(&(x, y)).map(|v| v.as_slice()).unwrap_or(&[]) {
+                    if seen.insert(j) && segments_intersect(e[0], e[1], eb[j][0], eb[j][1]) {
+                        return Some((*e, eb[j]));
+                    }
+                }
+            }
+        }
+    }
+    None
+}
+
+/// Closed segments a–b and c–d share a point.
+pub fn segments_intersect(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> bool {
+    let o = |p: DVec2, q: DVec2, r: DVec2| (q - p).perp_dot(r - p);
+    let on = |p: DVec2, q: DVec2, r: DVec2| {
+        r.x >= p.x.min(q.x) && r.x <= p.x.max(q.x) && r.y >= p.y.min(q.y) && r.y <= p.y.max(q.y)
+    };
+    let (d1, d2, d3, d4) = (o(c, d, a), o(c, d, b), o(a, b, c), o(a, b, d));
+    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
+        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+    {
+        return true;
+    }
+    (d1 == 0.0 && on(c, d, a))
+        || (d2 == 0.0 && on(c, d, b))
+        || (d3 == 0.0 && on(a, b, c))
+        || (d4 == 0.0 && on(a, b, d))
+}
+
+/// A component's auxiliary quadtree as a quad mesh for ParaView (hanging nodes are points of
+/// the mesh but not vertices of the coarse quads, so `validate` reports them: this is a
+/// picture, not a CFD mesh). Point fields: `distance` (own walls; +∞ written as NaN),
+/// `distance_other` (transferred; NaN outside the other's domain), `blanked` (1 where the
+/// node is inside the other's body outright), `criterion` (the overset's claim), `inside`
+/// (1 inside the component's outer boundary), `outer_distance`. Cell field `level`.
+pub fn aux_debug_mesh(component: &Component, fields: Option<&CutFields>) -> Mesh {
+    let tree = &component.grid.tree;
+    let mut mesh = Mesh::new(2);
+    mesh.points = tree.nodes().iter().map(|p| p.extend(0.0)).collect();
+    let m = mesh.marker_index("auxiliary", 2);
+    for l in 0..tree.leaf_count() {
+        mesh.push_cell(CellKind::Quad, &tree.leaf_corners(l), m);
+    }
+    let fin = |v: f64| if v.is_finite() { v } else { f64::NAN };
+    let mut push = |name: &str, data: Vec<f64>| {
+        mesh.point_fields.push(Field {
+            name: name.into(),
+            components: 1,
+            data,
+        })
+    };
+    push(
+        "distance",
+        component.distance.iter().map(|&d| fin(d)).collect(),
+    );
+    push(
+        "outer_distance",
+        component.outer_distance.iter().map(|&d| fin(d)).collect(),
+    );
+    push(
+        "inside",
+        component
+            .grid
+            .inside
+            .iter()
+            .map(|&b| b as u8 as f64)
+            .collect(),
+    );
+    if let Some(f) = fields {
+        push(
+            "distance_other",
+            f.distance_other
+                .iter()
+                .map(|t| t.value().map(fin).unwrap_or(f64::NAN))
+                .collect(),
+        );
+        push(
+            "blanked",
+            f.distance_other
+                .iter()
+                .map(|t| (*t == Transferred::Blanked) as u8 as f64)
+                .collect(),
+        );
+        push("criterion", f.criterion.clone());
+    }
+    mesh.cell_fields.push(Field {
+        name: "level".into(),
+        components: 1,
+        data: (0..tree.leaf_count())
+            .map(|l| tree.leaf_level(l) as f64)
+            .collect(),
+    });
+    mesh
+}
+
+/// Region D as a triangle mesh (points merged where bit-identical) with its boundary edges
+/// as line elements, marker `interface` on the zero level of φ, `region_boundary`
+/// elsewhere (where D reaches an edge of the quadtree without a crossing).
+pub fn region_mesh(cut: &HoleCut) -> Mesh {
+    let mut mesh = Mesh::new(2);
+    let mut ids: HashMap<(u64, u64), u32> = HashMap::new();
+    let mut id = |mesh: &mut Mesh, p: DVec2| -> u32 {
+        *ids.entry((p.x.to_bits(), p.y.to_bits()))
+            .or_insert_with(|| {
+                mesh.points.push(DVec3::new(p.x, p.y, 0.0));
+                (mesh.points.len() - 1) as u32
+            })
+    };
+    let m = mesh.marker_index("region_D", 2);
+    let mut edge_count: HashMap<(u32, u32), (u32, u32, usize)> = HashMap::new();
+    for t in cut.region.triangles() {
+        let v = [
+            id(&mut mesh, t[0]),
+            id(&mut mesh, t[1]),
+            id(&mut mesh, t[2]),
+        ];
+        mesh.push_cell(CellKind::Triangle, &v, m);
+        for k in 0..3 {
+            let (a, b) = (v[k], v[(k + 1) % 3]);
+            edge_count
+                .entry((a.min(b), a.max(b)))
+                .and_modify(|e| e.2 += 1)
+                .or_insert((a, b, 1));
+        }
+    }
+    let mut chord = HashSet::new();
+    for line in &cut.interface {
+        for w in line.windows(2) {
+            if let (Some(&a), Some(&b)) = (
+                ids.get(&(w[0].x.to_bits(), w[0].y.to_bits())),
+                ids.get(&(w[1].x.to_bits(), w[1].y.to_bits())),
+            ) {
+                chord.insert((a.min(b), a.max(b)));
+            }
+        }
+    }
+    let mi = mesh.marker_index("interface", 1);
+    let mr = mesh.marker_index("region_boundary", 1);
+    let mut bnd: Vec<_> = edge_count.into_iter().filter(|(_, e)| e.2 == 1).collect();
+    bnd.sort_unstable_by_key(|(k, _)| *k);
+    for (k, (a, b, _)) in bnd {
+        let mk = if chord.contains(&k) { mi } else { mr };
+        mesh.push_boundary(CellKind::Line, &[a, b], mk);
+    }
+    mesh
+}
