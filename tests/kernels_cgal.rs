@@ -915,3 +915,37 @@ fn aabb_invalid_input_and_cgal_precondition() {
         other => panic!("expected a CGAL error, got {other:?}"),
     }
 }
+
+/// Regression: pierce points along the 30P30N slat's straight wall edges are collinear up to
+/// round-off; Epick's circumcentre asserted (`! CGAL_NTS is_zero(den)`) on the slivers they
+/// form. Every Voronoi segment must now come back, its ends equidistant from both sites.
+#[test]
+fn delaunay_of_raw_slat_pierce_points_has_finite_circumcentres() {
+    use overmend::component::{Component, PrepareOptions};
+    use overmend::kernels::Backend;
+    let mesh = overmend::io::read_mesh(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/fixtures/30p30n/elements/30p30n_slat.msh"),
+    )
+    .unwrap();
+    let comp = Component::prepare(mesh, "slat", &PrepareOptions::default(), Backend::Cgal).unwrap();
+    let pts: Vec<DVec2> = comp.pierce.iter().map(|p| p.point).collect();
+    assert!(pts.len() > 500, "{} pierce points", pts.len());
+    let dt = Cgal.delaunay(&pts).expect("no CGAL assertion");
+    for (e, v) in dt.edges.iter().zip(&dt.voronoi) {
+        let (a, b) = (pts[e[0] as usize], pts[e[1] as usize]);
+        let ends: Vec<DVec2> = match *v {
+            VoronoiEdge::Segment(p, q) => vec![p, q],
+            VoronoiEdge::Ray { origin, .. } => vec![origin],
+            VoronoiEdge::Line { point, .. } => vec![point],
+        };
+        for p in ends {
+            assert!(p.is_finite(), "edge {e:?}: {v:?}");
+            let (da, db) = (p.distance(a), p.distance(b));
+            assert!(
+                (da - db).abs() <= 1e-6 * da.max(db).max(1e-3),
+                "edge {e:?}: {da} vs {db}"
+            );
+        }
+    }
+}

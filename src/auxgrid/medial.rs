@@ -38,27 +38,20 @@ pub fn separates_wall_parts(a: &PiercePoint, b: &PiercePoint, threshold: f64) ->
 
 /// The kept Voronoi edges of the pierce points, as segments clipped to `clip` (rays and
 /// lines are cut at the box, as the quadtree ends there). `threshold` is the α filter of
-/// [`separates_wall_parts`] (the thesis uses 0.05). `h` is the finest pierce spacing.
+/// [`separates_wall_parts`] (the thesis uses 0.05).
 ///
-/// The points given to the Delaunay kernel are snapped to a power-of-two grid of about
-/// h/1000: pierce points of one straight wall edge are collinear up to round-off, and with
-/// an exact-predicates, inexact-constructions kernel such a sliver triangle can have a
-/// circumcentre denominator that rounds to zero. On the snapped grid, coordinate
-/// differences and their products are exact in `f64`, so a triangle is either exactly flat
-/// (and not formed) or has a representable circumcentre. The medial axis moves by at most
-/// h/1000, far below the cell sizes it refines.
+/// Pierce points of one straight wall edge are collinear up to round-off; the Delaunay
+/// kernel must (and the CGAL backend does) give finite circumcentres for the slivers they form.
 pub fn medial_segments(
     pierce: &[PiercePoint],
     delaunay: &dyn Delaunay2,
     threshold: f64,
     clip: &Square,
-    h: f64,
 ) -> Result<Vec<[DVec2; 2]>> {
     if pierce.len() < 2 {
         return Ok(Vec::new());
     }
-    let q = 2f64.powi((h / 1024.0).log2().floor() as i32);
-    let pts: Vec<DVec2> = pierce.iter().map(|p| (p.point / q).round() * q).collect();
+    let pts: Vec<DVec2> = pierce.iter().map(|p| p.point).collect();
     let dt = delaunay.delaunay(&pts)?;
     let mut out = Vec::new();
     for (e, v) in dt.edges.iter().zip(&dt.voronoi) {

@@ -147,7 +147,7 @@ pub fn build(
     if opts.medial && pierce.len() >= 3 {
         if let Some(dt) = delaunay {
             let h = wall_spacing.iter().copied().fold(f64::INFINITY, f64::min);
-            medial_segs = medial::medial_segments(&pierce, dt, opts.alpha_threshold, &root, h)?;
+            medial_segs = medial::medial_segments(&pierce, dt, opts.alpha_threshold, &root)?;
             let level = wall_levels.iter().copied().max().unwrap_or(0);
             for s in &medial_segs {
                 tree.refine_segment(s[0], s[1], level);
