@@ -6,6 +6,8 @@
 //! stages (auxiliary grid, wall distance, interface, hole cutting, gap filling) build on these.
 
 pub mod error;
+pub mod gapfill;
+pub mod holecut;
 pub mod interface;
 pub mod io;
 pub mod kernels;

@@ -8,6 +8,7 @@
 
 use glam::{DVec2, DVec3};
 
+pub mod polysplit;
 pub mod validate;
 
 pub use validate::{validate, Finding, FindingKind, ValidationReport};

@@ -1,0 +1,743 @@
+//! Gap filling (thesis §2.1.4): the hull between the two blanked meshes is triangulated by a
+//! constrained Delaunay triangulation, refined with sizes graded from the cells around it,
+//! and assembled with the kept cells into one conformal mesh.
+//!
+//! **Hull.** The fill region F is the domain minus the kept cells minus the bodies. Its
+//! boundary, directed with F on the right, is: every edge of a kept cell that no other kept
+//! cell of its mesh shares and that is not a wall or the background's far field (directed as
+//! the cell runs it), plus every wall / far-field edge whose own cell was removed (reversed).
+//!
+//! **Selection.** The CDT of the hull points is taken whole (`inside_only = false`) and F is
+//! selected by flood fill from the triangle on the right of every hull segment, never
+//! crossing a segment. This needs no nesting parity and so holds for several components,
+//! holes, and loops touching at a vertex; a triangle on the left of a segment reached by the
+//! flood, or a segment missing from the triangulation, is an error.
+//!
+//! **Refinement** (no Steiner point on a hull segment, ever, so the fill stays conformal with
+//! the kept cells): CGAL's mesher splits encroached constrained edges, so it is not used;
+//! instead Delaunay refinement is run here with interior points only. The size target is
+//! h(p) = min over hull segments e of (|e| + g · dist(p, e)) — equal to the local cell size on
+//! the hull and growing with slope g (`grading`) away from it. A fill triangle is bad when its
+//! smallest angle is below `min_angle_deg` or its longest edge exceeds `size_factor · h` at its
+//! centroid; its circumcentre is inserted if it lies in F, does not encroach a hull segment
+//! (lies in no segment's diametral circle) and is at least h/2 from the points inserted in the
+//! same round; else, for a too-large triangle, its centroid under the same tests. Rounds of
+//! re-triangulation repeat until no point is accepted or `max_rounds` is reached. The angle
+//! bound therefore holds away from the hull; next to it a triangle's angles are limited by
+//! the hull itself (the angles between hull segments and the gap width), which is why the
+//! clean-up widens narrow gaps.
+
+use std::collections::{HashMap, HashSet, VecDeque};
+
+use glam::{DVec2, DVec3};
+
+use crate::error::{Error, Result};
+use crate::holecut::{
+    bbox, blank_topo, key, point_segment_distance, Blanked, CleanupOptions, EdgeKey, Topo,
+};
+use crate::interface::HoleRegion;
+use crate::kernels::{Backend, Cdt2Input, CrossingPolicy};
+use crate::mesh::polysplit::{min_angle, split_polygons};
+use crate::mesh::{validate, CellKind, Field, Marker, Mesh, NO_MARKER};
+
+/// Value of the `origin` cell field for fill triangles (background cells have 0, overset 1).
+pub const ORIGIN_FILL: f64 = 2.0;
+
+/// Gap-fill parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FillOptions {
+    pub cleanup: CleanupOptions,
+    /// Target smallest angle of fill triangles (degrees).
+    pub min_angle_deg: f64,
+    /// Slope g of the size target away from the hull.
+    pub grading: f64,
+    /// A fill triangle is too large when its longest edge exceeds `size_factor · h`.
+    pub size_factor: f64,
+    /// Upper bound on refinement rounds (one constrained triangulation each).
+    pub max_rounds: usize,
+}
+
+impl Default for FillOptions {
+    fn default() -> Self {
+        FillOptions {
+            cleanup: CleanupOptions::default(),
+            min_angle_deg: 25.0,
+            grading: 0.3,
+            size_factor: 1.3,
+            max_rounds: 40,
+        }
+    }
+}
+
+/// The constraint set of the fill.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hull {
+    pub points: Vec<DVec2>,
+    /// Per hull point: its index in the combined numbering (background points, then overset
+    /// points offset by the background's point count).
+    pub global: Vec<u32>,
+    /// Segments into `points`, F on the right of a → b.
+    pub segments: Vec<[u32; 2]>,
+    /// Segments that are walls or far field of a removed cell (the rest are kept-cell edges).
+    pub boundary_segments: usize,
+}
+
+/// Triangles of the fill over the hull points followed by the Steiner points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fill {
+    pub points: Vec<DVec2>,
+    pub triangles: Vec<[u32; 3]>,
+    pub stats: FillStats,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct FillStats {
+    pub hull_points: usize,
+    pub hull_segments: usize,
+    pub steiner_points: usize,
+    pub triangles: usize,
+    pub rounds: usize,
+    /// Candidate points refused because they encroached a hull segment.
+    pub refused_encroaching: usize,
+    /// Smallest angle over the fill triangles (degrees).
+    pub min_angle_deg: f64,
+    /// Smallest angle over fill triangles with no vertex on the hull (degrees; 90 if none).
+    pub min_interior_angle_deg: f64,
+}
+
+/// Everything a merge produced.
+#[derive(Debug, Clone)]
+pub struct MergeOutcome {
+    pub mesh: Mesh,
+    pub blanked: Blanked,
+    pub fill: FillStats,
+    /// Polygons split into triangles and quads, per component (background, overset).
+    pub polygons_split: [usize; 2],
+}
+
+/// The fill boundary of two blanked meshes.
+pub fn hull(background: &Mesh, overset: &Mesh, blanked: &Blanked) -> Hull {
+    let tb = Topo::new(background, true);
+    let to = Topo::new(overset, false);
+    hull_topo(background, overset, &tb, &to, blanked)
+}
+
+fn hull_topo(bg: &Mesh, ov: &Mesh, tb: &Topo, to: &Topo, blanked: &Blanked) -> Hull {
+    let nb = bg.points.len() as u32;
+    let mut segs: Vec<[u32; 2]> = Vec::new();
+    let mut boundary_segs: Vec<[u32; 2]> = Vec::new();
+    for (m, t, keep, off) in [
+        (bg, tb, &blanked.background.keep, 0u32),
+        (ov, to, &blanked.overset.keep, nb),
+    ] {
+        for (i, (_, nodes)) in m.cells.iter().enumerate() {
+            let n = nodes.len();
+            for k in 0..n {
+                let (a, b) = (nodes[k], nodes[(k + 1) % n]);
+                let stays = t.roles.get(&key(a, b)).is_some_and(|r| r.stays());
+                let nb_kept = t.across(i, a, b).is_some_and(|o| keep[o]);
+                if keep[i] {
+                    if !nb_kept && !stays {
+                        segs.push([a + off, b + off]);
+                    }
+                } else if stays {
+                    boundary_segs.push([b + off, a + off]);
+                }
+            }
+        }
+    }
+    let boundary_segments = boundary_segs.len();
+    segs.extend(boundary_segs);
+    let mut local: HashMap<u32, u32> = HashMap::new();
+    let mut global = Vec::new();
+    let mut points = Vec::new();
+    let pt = |g: u32| {
+        if g < nb {
+            tb.pts[g as usize]
+        } else {
+            to.pts[(g - nb) as usize]
+        }
+    };
+    let segments = segs
+        .iter()
+        .map(|s| {
+            s.map(|g| {
+                *local.entry(g).or_insert_with(|| {
+                    global.push(g);
+                    points.push(pt(g));
+                    (global.len() - 1) as u32
+                })
+            })
+        })
+        .collect();
+    Hull {
+        points,
+        global,
+        segments,
+        boundary_segments,
+    }
+}
+
+/// Triangulates and refines the fill region bounded by `hull`.
+pub fn fill(hull: &Hull, opts: &FillOptions, backend: Backend) -> Result<Fill> {
+    let mut stats = FillStats {
+        hull_points: hull.points.len(),
+        hull_segments: hull.segments.len(),
+        min_angle_deg: 90.0,
+        min_interior_angle_deg: 90.0,
+        ..Default::default()
+    };
+    if hull.segments.is_empty() {
+        return Ok(Fill {
+            points: hull.points.clone(),
+            triangles: Vec::new(),
+            stats,
+        });
+    }
+    check_distinct(&hull.points)?;
+    let cdt = backend.constrained_triangulator()?;
+    let constrained: HashSet<EdgeKey> = hull.segments.iter().map(|s| key(s[0], s[1])).collect();
+    let triangulate = |points: &[DVec2]| -> Result<Vec<[u32; 3]>> {
+        let out = cdt.triangulate(&Cdt2Input {
+            points,
+            segments: &hull.segments,
+            crossing: CrossingPolicy::Reject,
+            inside_only: false,
+            refinement: None,
+        })?;
+        if out.points.len() != points.len() {
+            return Err(Error::Unsupported(format!(
+                "the gap-fill triangulation created {} Steiner points on its own",
+                out.points.len() - points.len()
+            )));
+        }
+        select(&out.triangles, &hull.segments, &constrained)
+    };
+
+    let mut points = hull.points.clone();
+    let mut tris = triangulate(&points)?;
+    let region =
+        HoleRegion::from_triangles(tris.iter().map(|t| t.map(|v| points[v as usize])).collect());
+    let sizing = Sizing::new(&hull.points, &hull.segments, opts.grading.max(0.0));
+    let encroach = EdgeGrid::diametral(&hull.points, &hull.segments);
+    let min_sin = opts.min_angle_deg.clamp(0.0, 60.0).to_radians();
+    for _ in 0..opts.max_rounds {
+        stats.rounds += 1;
+        let mut bad: Vec<(f64, usize, bool)> = Vec::new();
+        for (k, t) in tris.iter().enumerate() {
+            let [a, b, c] = t.map(|v| points[v as usize]);
+            let ang = min_angle(a, b, c);
+            let longest = (a - b).length().max((b - c).length()).max((c - a).length());
+            let h = sizing.at((a + b + c) / 3.0);
+            let too_big = longest > opts.size_factor * h;
+            if ang < min_sin || too_big {
+                let badness = (min_sin - ang).max(0.0) + (longest / h - opts.size_factor).max(0.0);
+                bad.push((badness, k, too_big));
+            }
+        }
+        bad.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
+        let mut batch: HashMap<(i64, i64), Vec<DVec2>> = HashMap::new();
+        let mut accepted = 0;
+        for &(_, k, too_big) in &bad {
+            let [a, b, c] = tris[k].map(|v| points[v as usize]);
+            let mut cands = Vec::with_capacity(2);
+            if let Some(cc) = circumcentre(a, b, c) {
+                cands.push(cc);
+            }
+            if too_big {
+                cands.push((a + b + c) / 3.0);
+            }
+            for p in cands {
+                let h = sizing.at(p);
+                if !region.contains(p) {
+                    continue;
+                }
+                if encroach.encroached(p) {
+                    stats.refused_encroaching += 1;
+                    continue;
+                }
+                if [a, b, c].iter().any(|v| (*v - p).length() < 0.25 * h) {
+                    continue;
+                }
+                let cell = ((p.x / h).floor() as i64, (p.y / h).floor() as i64);
+                let near = (-1..=1).any(|dx| {
+                    (-1..=1).any(|dy| {
+                        batch
+                            .get(&(cell.0 + dx, cell.1 + dy))
+                            .is_some_and(|v| v.iter().any(|q| (*q - p).length() < 0.5 * h))
+                    })
+                });
+                if near {
+                    continue;
+                }
+                batch.entry(cell).or_default().push(p);
+                points.push(p);
+                accepted += 1;
+                break;
+            }
+        }
+        if accepted == 0 {
+            break;
+        }
+        tris = triangulate(&points)?;
+    }
+    // Steiner points the last triangulation did not use (none expected) stay in `points`;
+    // assembly drops unused points.
+    let nh = hull.points.len() as u32;
+    for t in &tris {
+        let [a, b, c] = t.map(|v| points[v as usize]);
+        let ang = min_angle(a, b, c).to_degrees();
+        stats.min_angle_deg = stats.min_angle_deg.min(ang);
+        if t.iter().all(|&v| v >= nh) {
+            stats.min_interior_angle_deg = stats.min_interior_angle_deg.min(ang);
+        }
+    }
+    stats.steiner_points = points.len() - hull.points.len();
+    stats.triangles = tris.len();
+    Ok(Fill {
+        points,
+        triangles: tris,
+        stats,
+    })
+}
+
+/// Refuses hull points at the same coordinates (CGAL would merge them and the segments of
+/// the second could not be found).
+fn check_distinct(points: &[DVec2]) -> Result<()> {
+    let mut order: Vec<usize> = (0..points.len()).collect();
+    order.sort_by(|&i, &j| {
+        points[i]
+            .x
+            .total_cmp(&points[j].x)
+            .then(points[i].y.total_cmp(&points[j].y))
+    });
+    for w in order.windows(2) {
+        if points[w[0]] == points[w[1]] {
+            return Err(Error::InvalidMesh(format!(
+                "the gap between the two meshes closes at ({}, {}): a point of each mesh lies \
+                 there (raise the clean-up gap factor)",
+                points[w[0]].x, points[w[0]].y
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The triangles of F: flood fill from the right side of every segment.
+fn select(
+    tris: &[[u32; 3]],
+    segments: &[[u32; 2]],
+    constrained: &HashSet<EdgeKey>,
+) -> Result<Vec<[u32; 3]>> {
+    let mut dir: HashMap<(u32, u32), usize> = HashMap::with_capacity(3 * tris.len());
+    for (k, t) in tris.iter().enumerate() {
+        for i in 0..3 {
+            dir.insert((t[i], t[(i + 1) % 3]), k);
+        }
+    }
+    let mut inside = vec![false; tris.len()];
+    let mut queue = VecDeque::new();
+    for s in segments {
+        let Some(&k) = dir.get(&(s[1], s[0])) else {
+            return Err(Error::Unsupported(format!(
+                "gap fill: hull segment {}–{} is missing from the constrained triangulation \
+                 (a hull point lies on another hull segment)",
+                s[0], s[1]
+            )));
+        };
+        if !inside[k] {
+            inside[k] = true;
+            queue.push_back(k);
+        }
+    }
+    while let Some(k) = queue.pop_front() {
+        let t = tris[k];
+        for i in 0..3 {
+            let (a, b) = (t[i], t[(i + 1) % 3]);
+            if constrained.contains(&key(a, b)) {
+                continue;
+            }
+            if let Some(&o) = dir.get(&(b, a)) {
+                if !inside[o] {
+                    inside[o] = true;
+                    queue.push_back(o);
+                }
+            }
+        }
+    }
+    for s in segments {
+        if let Some(&k) = dir.get(&(s[0], s[1])) {
+            if inside[k] {
+                return Err(Error::Unsupported(format!(
+                    "gap fill: the fill region leaks across hull segment {}–{} (the hull is \
+                     not closed)",
+                    s[0], s[1]
+                )));
+            }
+        }
+    }
+    Ok(tris
+        .iter()
+        .zip(&inside)
+        .filter(|(_, &i)| i)
+        .map(|(t, _)| *t)
+        .collect())
+}
+
+fn circumcentre(a: DVec2, b: DVec2, c: DVec2) -> Option<DVec2> {
+    let (u, v) = (b - a, c - a);
+    let d = 2.0 * u.perp_dot(v);
+    if d == 0.0 {
+        return None;
+    }
+    let (uu, vv) = (u.length_squared(), v.length_squared());
+    let p = a + DVec2::new(v.y * uu - u.y * vv, u.x * vv - v.x * uu) / d;
+    p.is_finite().then_some(p)
+}
+
+/// h(p) = min over segments (|e| + g · dist(p, e)), with a bucket grid and ring search.
+struct Sizing {
+    segs: Vec<(DVec2, DVec2, f64)>,
+    grid: EdgeGrid,
+    g: f64,
+    min_len: f64,
+}
+
+impl Sizing {
+    fn new(points: &[DVec2], segments: &[[u32; 2]], g: f64) -> Self {
+        let segs: Vec<(DVec2, DVec2, f64)> = segments
+            .iter()
+            .map(|s| {
+                let (a, b) = (points[s[0] as usize], points[s[1] as usize]);
+                (a, b, (a - b).length())
+            })
+            .collect();
+        let min_len = segs.iter().map(|s| s.2).fold(f64::INFINITY, f64::min);
+        let grid = EdgeGrid::new(segs.iter().map(|s| (s.0.min(s.1), s.0.max(s.1))));
+        Sizing {
+            segs,
+            grid,
+            g,
+            min_len,
+        }
+    }
+
+    fn at(&self, p: DVec2) -> f64 {
+        let mut best = f64::INFINITY;
+        let (ci, cj) = self.grid.ij(p);
+        let mut seen = HashSet::new();
+        for r in 0i64.. {
+            // Anything first met in ring r is at least (r - 1) buckets away.
+            let lower = self.min_len + self.g * ((r - 1).max(0) as f64) * self.grid.cell;
+            if lower >= best || r > self.grid.span() {
+                break;
+            }
+            for i in ci - r..=ci + r {
+                for j in cj - r..=cj + r {
+                    if (i - ci).abs() != r && (j - cj).abs() != r {
+                        continue;
+                    }
+                    let Some(items) = self.grid.buckets.get(&(i, j)) else {
+                        continue;
+                    };
+                    for &k in items {
+                        if !seen.insert(k) {
+                            continue;
+                        }
+                        let (a, b, l) = self.segs[k as usize];
+                        best = best.min(l + self.g * point_segment_distance(p, a, b));
+                    }
+                }
+            }
+        }
+        best
+    }
+}
+
+/// Buckets of axis-aligned boxes.
+struct EdgeGrid {
+    lo: DVec2,
+    cell: f64,
+    nx: i64,
+    ny: i64,
+    buckets: HashMap<(i64, i64), Vec<u32>>,
+    /// For encroachment: (centre, radius²) of each segment's diametral circle.
+    circles: Vec<(DVec2, f64)>,
+}
+
+impl EdgeGrid {
+    fn new(boxes: impl Iterator<Item = (DVec2, DVec2)>) -> Self {
+        let boxes: Vec<(DVec2, DVec2)> = boxes.collect();
+        let corners: Vec<DVec2> = boxes.iter().flat_map(|b| [b.0, b.1]).collect();
+        let (lo, hi) = bbox(&corners);
+        let mean = boxes.iter().map(|b| (b.1 - b.0).max_element()).sum::<f64>()
+            / boxes.len().max(1) as f64;
+        let ext = (hi - lo).max_element();
+        let cell = mean.max(ext / 2048.0).max(f64::MIN_POSITIVE);
+        let mut g = EdgeGrid {
+            lo,
+            cell,
+            nx: ((hi.x - lo.x) / cell).floor() as i64,
+            ny: ((hi.y - lo.y) / cell).floor() as i64,
+            buckets: HashMap::new(),
+            circles: Vec::new(),
+        };
+        for (k, b) in boxes.iter().enumerate() {
+            let (i0, j0) = g.ij(b.0);
+            let (i1, j1) = g.ij(b.1);
+            for i in i0..=i1 {
+                for j in j0..=j1 {
+                    g.buckets.entry((i, j)).or_default().push(k as u32);
+                }
+            }
+        }
+        g
+    }
+
+    fn diametral(points: &[DVec2], segments: &[[u32; 2]]) -> Self {
+        let circles: Vec<(DVec2, f64)> = segments
+            .iter()
+            .map(|s| {
+                let (a, b) = (points[s[0] as usize], points[s[1] as usize]);
+                (0.5 * (a + b), 0.25 * (a - b).length_squared())
+            })
+            .collect();
+        let mut g = EdgeGrid::new(circles.iter().map(|&(c, r2)| {
+            let r = DVec2::splat(r2.sqrt());
+            (c - r, c + r)
+        }));
+        g.circles = circles;
+        g
+    }
+
+    fn ij(&self, p: DVec2) -> (i64, i64) {
+        let q = (p - self.lo) / self.cell;
+        (
+            (q.x.floor() as i64).clamp(-1, self.nx + 1),
+            (q.y.floor() as i64).clamp(-1, self.ny + 1),
+        )
+    }
+
+    fn span(&self) -> i64 {
+        self.nx.max(self.ny) + 2
+    }
+
+    /// True when `p` lies strictly inside some segment's diametral circle.
+    fn encroached(&self, p: DVec2) -> bool {
+        self.buckets.get(&self.ij(p)).is_some_and(|items| {
+            items.iter().any(|&k| {
+                let (c, r2) = self.circles[k as usize];
+                (p - c).length_squared() < r2
+            })
+        })
+    }
+}
+
+/// Kept cells of both meshes plus the fill, with merged markers and the `origin` field.
+pub fn assemble(
+    background: &Mesh,
+    overset: &Mesh,
+    blanked: &Blanked,
+    hull: &Hull,
+    fill: &Fill,
+) -> Mesh {
+    let tb = Topo::new(background, true);
+    let to = Topo::new(overset, false);
+    assemble_topo(background, overset, &tb, &to, blanked, hull, fill)
+}
+
+fn assemble_topo(
+    bg: &Mesh,
+    ov: &Mesh,
+    tb: &Topo,
+    to: &Topo,
+    blanked: &Blanked,
+    hull: &Hull,
+    fill: &Fill,
+) -> Mesh {
+    let nb = bg.points.len();
+    let no = ov.points.len();
+    let nh = hull.points.len();
+    // Combined numbering: background, overset, Steiner points.
+    let fill_global = |v: u32| -> usize {
+        if (v as usize) < nh {
+            hull.global[v as usize] as usize
+        } else {
+            nb + no + (v as usize - nh)
+        }
+    };
+    let total = nb + no + fill.points.len().saturating_sub(nh);
+    let mut new_index = vec![u32::MAX; total];
+    let mut points: Vec<DVec3> = Vec::new();
+    let coord = |g: usize| -> DVec3 {
+        if g < nb {
+            bg.points[g]
+        } else if g < nb + no {
+            ov.points[g - nb]
+        } else {
+            fill.points[nh + g - nb - no].extend(0.0)
+        }
+    };
+    let mut map = |g: usize, points: &mut Vec<DVec3>| -> u32 {
+        if new_index[g] == u32::MAX {
+            new_index[g] = points.len() as u32;
+            points.push(coord(g));
+        }
+        new_index[g]
+    };
+
+    let mut out = Mesh::new(2);
+    out.markers = bg.markers.clone();
+    let ov_marker: Vec<u32> = ov
+        .markers
+        .iter()
+        .map(|m| {
+            if let Some(i) = out
+                .markers
+                .iter()
+                .position(|o| o.name == m.name && o.dim == m.dim)
+            {
+                return i as u32;
+            }
+            let tag = if out.markers.iter().any(|o| o.tag == m.tag) {
+                out.markers.iter().map(|o| o.tag).max().unwrap_or(0) + 1
+            } else {
+                m.tag
+            };
+            out.markers.push(Marker {
+                name: m.name.clone(),
+                tag,
+                dim: m.dim,
+            });
+            (out.markers.len() - 1) as u32
+        })
+        .collect();
+    let remap_marker = |m: u32, is_ov: bool| -> u32 {
+        if m == NO_MARKER || !is_ov {
+            m
+        } else {
+            ov_marker.get(m as usize).copied().unwrap_or(NO_MARKER)
+        }
+    };
+
+    let mut origin = Vec::new();
+    let mut buf = Vec::new();
+    for (m, keep, off, is_ov) in [
+        (bg, &blanked.background.keep, 0usize, false),
+        (ov, &blanked.overset.keep, nb, true),
+    ] {
+        for (i, (kind, nodes)) in m.cells.iter().enumerate() {
+            if !keep[i] {
+                continue;
+            }
+            buf.clear();
+            buf.extend(nodes.iter().map(|&n| map(n as usize + off, &mut points)));
+            out.push_cell(kind, &buf, remap_marker(m.cell_marker[i], is_ov));
+            origin.push(if is_ov { 1.0 } else { 0.0 });
+        }
+    }
+    for t in &fill.triangles {
+        let tri = t.map(|v| map(fill_global(v), &mut points));
+        out.push_cell(CellKind::Triangle, &tri, NO_MARKER);
+        origin.push(ORIGIN_FILL);
+    }
+    for (m, t, off, is_ov) in [(bg, tb, 0usize, false), (ov, to, nb, true)] {
+        for (i, (kind, nodes)) in m.boundary.iter().enumerate() {
+            if kind != CellKind::Line || nodes.len() != 2 {
+                continue;
+            }
+            let stays = t
+                .roles
+                .get(&key(nodes[0], nodes[1]))
+                .is_some_and(|r| r.stays());
+            if !stays {
+                continue;
+            }
+            let (a, b) = (nodes[0] as usize + off, nodes[1] as usize + off);
+            if new_index[a] == u32::MAX || new_index[b] == u32::MAX {
+                continue; // not reached by any output cell (cannot happen for a closed fill)
+            }
+            out.push_boundary(
+                CellKind::Line,
+                &[new_index[a], new_index[b]],
+                remap_marker(m.boundary_marker[i], is_ov),
+            );
+        }
+    }
+    out.points = points;
+    out.cell_fields.push(Field {
+        name: "origin".into(),
+        components: 1,
+        data: origin,
+    });
+    out
+}
+
+/// Blanking, clean-up, hull, fill and assembly for one background and one overset mesh.
+/// Polygonal cells are split first ([`split_polygons`]); cell indices in the returned
+/// [`Blanked`] refer to the split meshes. Each input must pass [`validate`] (the error names
+/// the component and its first finding).
+pub fn merge_pair(
+    background: &Mesh,
+    overset: &Mesh,
+    d: &HoleRegion,
+    opts: &FillOptions,
+    backend: Backend,
+) -> Result<MergeOutcome> {
+    let mut split = [0usize; 2];
+    let mut meshes = Vec::with_capacity(2);
+    for (k, (m, name)) in [(background, "background"), (overset, "overset")]
+        .into_iter()
+        .enumerate()
+    {
+        if m.dim != 2 {
+            return Err(Error::InvalidMesh(format!(
+                "{name}: a {}D mesh; the 2D merge needs 2D meshes",
+                m.dim
+            )));
+        }
+        let report = validate(m);
+        if let Some(f) = report.findings.first() {
+            return Err(Error::InvalidMesh(format!(
+                "{name}: {} problem(s), first: {:?}: {}",
+                report.findings.len(),
+                f.kind,
+                f.message
+            )));
+        }
+        if let Some(i) = m
+            .cells
+            .kinds()
+            .iter()
+            .position(|k| !matches!(k, CellKind::Triangle | CellKind::Quad | CellKind::Polygon))
+        {
+            return Err(Error::InvalidMesh(format!(
+                "{name}: cell {i} is a {}, not a triangle, quad or polygon",
+                m.cells.kind(i).name()
+            )));
+        }
+        let (s, n) = split_polygons(m).map_err(|e| Error::InvalidMesh(format!("{name}: {e}")))?;
+        split[k] = n;
+        meshes.push(s);
+    }
+    let (bg, ov) = (&meshes[0], &meshes[1]);
+    let tb = Topo::new(bg, true);
+    let to = Topo::new(ov, false);
+    let blanked = blank_topo(bg, ov, &tb, &to, d, &opts.cleanup);
+    if blanked.overset.kept() == 0 {
+        return Err(Error::InvalidMesh(
+            "overset: no cell lies inside the hole-cutting region D (do the components \
+             overlap?)"
+                .into(),
+        ));
+    }
+    let h = hull_topo(bg, ov, &tb, &to, &blanked);
+    let f = fill(&h, opts, backend)?;
+    let mesh = assemble_topo(bg, ov, &tb, &to, &blanked, &h, &f);
+    Ok(MergeOutcome {
+        mesh,
+        blanked,
+        fill: f.stats,
+        polygons_split: split,
+    })
+}

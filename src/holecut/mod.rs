@@ -1,0 +1,820 @@
+//! Blanking by the hole-cutting region D (thesis §2.1.3, end) and the clean-up that makes
+//! the two blanked meshes fit for gap filling.
+//!
+//! Blanking (thesis): a background cell with any vertex in D is removed; an overset cell
+//! with any vertex outside D is removed (D is closed: a vertex on its boundary is in D).
+//!
+//! Clean-up, repeated until nothing changes (each removal is recorded with its reason):
+//! 1. **Forbidden regions** (once): a background cell meeting an overset body (inside or
+//!    touching one of the overset's wall loops), and an overset cell meeting a background
+//!    body or reaching outside the background's far field, are removed ([`Reason::InsideBody`],
+//!    [`Reason::OutsideDomain`]).
+//! 2. **Overlap and narrow gap**: for every pair of kept cells (a background, b overset) whose
+//!    gap g (0 when they overlap or touch) is below `gap_factor · max(h_a, h_b)` (h: mean
+//!    edge length), one of the two is removed, closest pairs first. The rule: a cell on a wall
+//!    or the far field of its own mesh is protected against an unprotected one; otherwise the
+//!    COARSER cell (larger h) goes, background on a tie. Removing the coarser cell widens the
+//!    gap by about the coarse size, so the fill can grade from the fine side to the coarse
+//!    side; removing the fine side (e.g. boundary-layer cells) would widen the gap by a
+//!    fine-cell size only and destroy the near-wall resolution. Closeness is judged with
+//!    filtered orientation predicates; an undecidable sign counts as touching (conservative:
+//!    it can only remove a cell more, never leave an overlap).
+//! 3. **Topology** per mesh, on unprotected cells: a cell with no kept neighbour of its own
+//!    mesh ([`Reason::Isolated`]); at a vertex where the kept cells form several fans (a cell
+//!    hanging by a vertex), the cells of every fan but the largest (or the protected one)
+//!    ([`Reason::Pinch`]); sliver channels and teeth: a cell with three or more front edges, a
+//!    quad with two opposite front edges (one cell wide strip), a triangle with two front
+//!    edges meeting at less than `tip_angle_deg` ([`Reason::Strip`]). A front edge is a
+//!    boundary edge of the kept cells that is not on a wall or the far field.
+
+use std::collections::HashMap;
+
+use glam::DVec2;
+
+use crate::interface::HoleRegion;
+use crate::mesh::{validate, Mesh};
+
+/// Clean-up parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CleanupOptions {
+    /// Two cells of different meshes closer than `gap_factor · max(h_a, h_b)` conflict.
+    pub gap_factor: f64,
+    /// Teeth sharper than this (degrees) are removed.
+    pub tip_angle_deg: f64,
+    /// Upper bound on clean-up passes (each pass removes at least one cell or stops).
+    pub max_passes: usize,
+}
+
+impl Default for CleanupOptions {
+    fn default() -> Self {
+        CleanupOptions {
+            gap_factor: 0.5,
+            tip_angle_deg: 40.0,
+            max_passes: 100,
+        }
+    }
+}
+
+/// Why the clean-up removed a cell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+pub enum Reason {
+    /// Meets a body (wall loop interior) of the other mesh.
+    InsideBody,
+    /// Overset cell reaching outside the background's far field.
+    OutsideDomain,
+    /// Overlaps or touches a kept cell of the other mesh.
+    Overlap,
+    /// Closer to a kept cell of the other mesh than the gap factor allows.
+    NarrowGap,
+    /// No kept neighbour in its own mesh.
+    Isolated,
+    /// Attached to the rest of its mesh only through a vertex.
+    Pinch,
+    /// Part of a one-cell-wide channel or a sharp tooth of the front.
+    Strip,
+}
+
+/// One clean-up removal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct Removal {
+    pub cell: usize,
+    pub reason: Reason,
+}
+
+/// What blanking and clean-up did to one component.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ComponentCut {
+    /// Cells in the input.
+    pub cells_in: usize,
+    /// Cells removed by the D rule.
+    pub blanked: usize,
+    /// Cells removed by the clean-up, in order.
+    pub removed: Vec<Removal>,
+    /// Per input cell: kept in the output.
+    pub keep: Vec<bool>,
+}
+
+impl ComponentCut {
+    pub fn kept(&self) -> usize {
+        self.keep.iter().filter(|&&k| k).count()
+    }
+
+    /// Clean-up removals by reason.
+    pub fn removed_by(&self, reason: Reason) -> usize {
+        self.removed.iter().filter(|r| r.reason == reason).count()
+    }
+}
+
+/// Result of [`blank`]: component 0 is the background, 1 the overset.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Blanked {
+    pub background: ComponentCut,
+    pub overset: ComponentCut,
+    /// Clean-up passes run.
+    pub passes: usize,
+}
+
+/// Role of an input boundary edge. Walls (inner loops of either mesh) and the background's
+/// far field (its outer loops) stay boundary in the merged mesh; the overset's fringe (its
+/// outer loops) does not.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EdgeRole {
+    FarField,
+    Wall,
+    Fringe,
+}
+
+impl EdgeRole {
+    pub fn stays(self) -> bool {
+        self != EdgeRole::Fringe
+    }
+}
+
+pub(crate) type EdgeKey = (u32, u32);
+
+pub(crate) fn key(a: u32, b: u32) -> EdgeKey {
+    if a < b {
+        (a, b)
+    } else {
+        (b, a)
+    }
+}
+
+/// Connectivity and boundary roles of one component.
+#[derive(Debug)]
+pub(crate) struct Topo {
+    pub pts: Vec<DVec2>,
+    /// Edge → the (up to two) cells using it; `u32::MAX` for none.
+    pub edge_cells: HashMap<EdgeKey, [u32; 2]>,
+    /// Role of every input boundary edge.
+    pub roles: HashMap<EdgeKey, EdgeRole>,
+    /// Boundary loops: (points in order, role).
+    pub loops: Vec<(Vec<u32>, EdgeRole)>,
+    /// Mean edge length per cell.
+    pub h: Vec<f64>,
+    /// Cell has an edge on a wall or far field of its own mesh.
+    pub protected: Vec<bool>,
+}
+
+impl Topo {
+    pub fn new(mesh: &Mesh, background: bool) -> Self {
+        let pts = mesh.points_2d();
+        let mut edge_cells: HashMap<EdgeKey, [u32; 2]> = HashMap::new();
+        let mut h = Vec::with_capacity(mesh.cells.len());
+        for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
+            let n = nodes.len();
+            let mut len = 0.0;
+            for k in 0..n {
+                let (a, b) = (nodes[k], nodes[(k + 1) % n]);
+                len += (pts[a as usize] - pts[b as usize]).length();
+                let e = edge_cells.entry(key(a, b)).or_insert([u32::MAX; 2]);
+                if e[0] == u32::MAX {
+                    e[0] = i as u32;
+                } else {
+                    e[1] = i as u32;
+                }
+            }
+            h.push(len / n.max(1) as f64);
+        }
+        let report = validate(mesh);
+        let mut roles = HashMap::new();
+        let mut loops = Vec::new();
+        for l in &report.loops {
+            let role = match (l.outer, background) {
+                (false, _) => EdgeRole::Wall,
+                (true, true) => EdgeRole::FarField,
+                (true, false) => EdgeRole::Fringe,
+            };
+            let p: Vec<u32> = l.points.iter().map(|&p| p as u32).collect();
+            for k in 0..p.len() {
+                roles.insert(key(p[k], p[(k + 1) % p.len()]), role);
+            }
+            loops.push((p, role));
+        }
+        // Boundary edges the loops missed (an invalid input) stay boundary: the safe side.
+        for (e, c) in &edge_cells {
+            if c[1] == u32::MAX {
+                roles.entry(*e).or_insert(EdgeRole::Wall);
+            }
+        }
+        let mut protected = vec![false; mesh.cells.len()];
+        for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
+            let n = nodes.len();
+            protected[i] = (0..n).any(|k| {
+                roles
+                    .get(&key(nodes[k], nodes[(k + 1) % n]))
+                    .is_some_and(|r| r.stays())
+            });
+        }
+        Topo {
+            pts,
+            edge_cells,
+            roles,
+            loops,
+            h,
+            protected,
+        }
+    }
+
+    /// The other cell across edge (a, b) from `cell`, if any.
+    pub fn across(&self, cell: usize, a: u32, b: u32) -> Option<usize> {
+        let c = self.edge_cells.get(&key(a, b))?;
+        let o = if c[0] as usize == cell { c[1] } else { c[0] };
+        (o != u32::MAX && o as usize != cell).then_some(o as usize)
+    }
+}
+
+/// Blanks and cleans with the default [`CleanupOptions`].
+pub fn blank(background: &Mesh, overset: &Mesh, d: &HoleRegion) -> Blanked {
+    blank_with(background, overset, d, &CleanupOptions::default())
+}
+
+/// Blanking by D, then the clean-up of the module doc.
+pub fn blank_with(
+    background: &Mesh,
+    overset: &Mesh,
+    d: &HoleRegion,
+    opts: &CleanupOptions,
+) -> Blanked {
+    let tb = Topo::new(background, true);
+    let to = Topo::new(overset, false);
+    blank_topo(background, overset, &tb, &to, d, opts)
+}
+
+pub(crate) fn blank_topo(
+    bg: &Mesh,
+    ov: &Mesh,
+    tb: &Topo,
+    to: &Topo,
+    d: &HoleRegion,
+    opts: &CleanupOptions,
+) -> Blanked {
+    let in_d = |m: &Mesh, t: &Topo, i: usize| -> Vec<bool> {
+        m.cells
+            .nodes(i)
+            .iter()
+            .map(|&n| d.contains(t.pts[n as usize]))
+            .collect()
+    };
+    let keep_b: Vec<bool> = (0..bg.cells.len())
+        .map(|i| !in_d(bg, tb, i).into_iter().any(|x| x))
+        .collect();
+    let keep_o: Vec<bool> = (0..ov.cells.len())
+        .map(|i| in_d(ov, to, i).into_iter().all(|x| x))
+        .collect();
+    let mut cb = ComponentCut {
+        cells_in: bg.cells.len(),
+        blanked: keep_b.iter().filter(|&&k| !k).count(),
+        removed: Vec::new(),
+        keep: keep_b,
+    };
+    let mut co = ComponentCut {
+        cells_in: ov.cells.len(),
+        blanked: keep_o.iter().filter(|&&k| !k).count(),
+        removed: Vec::new(),
+        keep: keep_o,
+    };
+
+    forbidden(bg, tb, &mut cb, to, true);
+    forbidden(ov, to, &mut co, tb, false);
+
+    let mut passes = 0;
+    loop {
+        passes += 1;
+        let mut changed = conflicts(bg, ov, tb, to, &mut cb, &mut co, opts);
+        changed |= topology(bg, tb, &mut cb, opts);
+        changed |= topology(ov, to, &mut co, opts);
+        if !changed || passes >= opts.max_passes {
+            break;
+        }
+    }
+    Blanked {
+        background: cb,
+        overset: co,
+        passes,
+    }
+}
+
+fn cell_pts(m: &Mesh, t: &Topo, i: usize) -> Vec<DVec2> {
+    m.cells
+        .nodes(i)
+        .iter()
+        .map(|&n| t.pts[n as usize])
+        .collect()
+}
+
+fn remove(c: &mut ComponentCut, cell: usize, reason: Reason) {
+    if c.keep[cell] {
+        c.keep[cell] = false;
+        c.removed.push(Removal { cell, reason });
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Forbidden regions
+
+/// Removes kept cells of `m` that meet the other mesh's bodies (its wall loops) or, for the
+/// overset (`m_is_bg == false`), that leave the background's far-field loops.
+fn forbidden(m: &Mesh, t: &Topo, c: &mut ComponentCut, other: &Topo, m_is_bg: bool) {
+    let mut polys: Vec<(Vec<DVec2>, Reason)> = Vec::new();
+    for (loop_pts, role) in &other.loops {
+        let poly: Vec<DVec2> = loop_pts.iter().map(|&p| other.pts[p as usize]).collect();
+        match role {
+            EdgeRole::Wall => polys.push((poly, Reason::InsideBody)),
+            EdgeRole::FarField if !m_is_bg => polys.push((poly, Reason::OutsideDomain)),
+            _ => {}
+        }
+    }
+    let far: Vec<&Vec<DVec2>> = polys
+        .iter()
+        .filter(|(_, r)| *r == Reason::OutsideDomain)
+        .map(|(p, _)| p)
+        .collect();
+    for (poly, reason) in &polys {
+        if poly.len() < 3 {
+            continue;
+        }
+        let (lo, hi) = bbox(poly);
+        let grid = EdgeGrid::new(poly);
+        for i in 0..m.cells.len() {
+            if !c.keep[i] {
+                continue;
+            }
+            let p = cell_pts(m, t, i);
+            let (clo, chi) = bbox(&p);
+            let hit = match reason {
+                Reason::InsideBody => {
+                    boxes_overlap(lo, hi, clo, chi)
+                        && (grid.touches_polygon(&p)
+                            || p.iter().any(|&q| point_in_polygon(q, poly))
+                            || point_in_closed_polygon(poly[0], &p))
+                }
+                _ => {
+                    // Outside the far field: a vertex outside every far-field loop, or an
+                    // edge touching one.
+                    p.iter()
+                        .any(|&q| !far.iter().any(|f| point_in_polygon(q, f)))
+                        || (boxes_overlap(lo, hi, clo, chi) && grid.touches_polygon(&p))
+                }
+            };
+            if hit {
+                remove(c, i, *reason);
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Overlap and narrow gap
+
+fn conflicts(
+    bg: &Mesh,
+    ov: &Mesh,
+    tb: &Topo,
+    to: &Topo,
+    cb: &mut ComponentCut,
+    co: &mut ComponentCut,
+    opts: &CleanupOptions,
+) -> bool {
+    let kappa = opts.gap_factor.max(0.0);
+    // Bucket the kept overset cells by their boxes inflated by κ·h.
+    let ov_cells: Vec<usize> = (0..ov.cells.len()).filter(|&i| co.keep[i]).collect();
+    if ov_cells.is_empty() {
+        return false;
+    }
+    let boxes: Vec<(DVec2, DVec2)> = ov_cells
+        .iter()
+        .map(|&i| {
+            let (lo, hi) = bbox(&cell_pts(ov, to, i));
+            let r = DVec2::splat(kappa * to.h[i]);
+            (lo - r, hi + r)
+        })
+        .collect();
+    let mut hs: Vec<f64> = ov_cells.iter().map(|&i| to.h[i]).collect();
+    hs.sort_by(f64::total_cmp);
+    let bucket = (2.0 * hs[hs.len() / 2]).max(f64::MIN_POSITIVE);
+    let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
+    let cell_of = |p: DVec2| ((p.x / bucket).floor() as i64, (p.y / bucket).floor() as i64);
+    let (mut glo, mut ghi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+    for (k, (lo, hi)) in boxes.iter().enumerate() {
+        glo = glo.min(*lo);
+        ghi = ghi.max(*hi);
+        let (a, b) = (cell_of(*lo), cell_of(*hi));
+        for x in a.0..=b.0 {
+            for y in a.1..=b.1 {
+                grid.entry((x, y)).or_default().push(k as u32);
+            }
+        }
+    }
+    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+    let mut seen: Vec<u32> = vec![u32::MAX; ov_cells.len()];
+    for i in 0..bg.cells.len() {
+        if !cb.keep[i] {
+            continue;
+        }
+        let p = cell_pts(bg, tb, i);
+        let (lo, hi) = bbox(&p);
+        let r = DVec2::splat(kappa * tb.h[i]);
+        let (lo, hi) = (lo - r, hi + r);
+        if !boxes_overlap(lo, hi, glo, ghi) {
+            continue;
+        }
+        let (a, b) = (cell_of(lo.max(glo)), cell_of(hi.min(ghi)));
+        for x in a.0..=b.0 {
+            for y in a.1..=b.1 {
+                let Some(items) = grid.get(&(x, y)) else {
+                    continue;
+                };
+                for &k in items {
+                    let k = k as usize;
+                    if seen[k] == i as u32 {
+                        continue;
+                    }
+                    seen[k] = i as u32;
+                    let (olo, ohi) = boxes[k];
+                    if !boxes_overlap(lo, hi, olo, ohi) {
+                        continue;
+                    }
+                    let j = ov_cells[k];
+                    let limit = kappa * tb.h[i].max(to.h[j]);
+                    let q = cell_pts(ov, to, j);
+                    let g = polygon_gap(&p, &q, limit);
+                    if g < limit || g == 0.0 {
+                        pairs.push((g, i, j));
+                    }
+                }
+            }
+        }
+    }
+    pairs.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
+    let mut changed = false;
+    for (g, i, j) in pairs {
+        if !cb.keep[i] || !co.keep[j] {
+            continue;
+        }
+        let reason = if g == 0.0 {
+            Reason::Overlap
+        } else {
+            Reason::NarrowGap
+        };
+        let (pb, po) = (tb.protected[i], to.protected[j]);
+        let remove_bg = if pb != po { po } else { tb.h[i] >= to.h[j] };
+        if remove_bg {
+            remove(cb, i, reason);
+        } else {
+            remove(co, j, reason);
+        }
+        changed = true;
+    }
+    changed
+}
+
+// ---------------------------------------------------------------------------------------------
+// Topology
+
+fn topology(m: &Mesh, t: &Topo, c: &mut ComponentCut, opts: &CleanupOptions) -> bool {
+    let mut changed = false;
+    let tip = opts.tip_angle_deg.to_radians();
+    loop {
+        let mut round = false;
+        // Isolated cells and channels/teeth.
+        for i in 0..m.cells.len() {
+            if !c.keep[i] || t.protected[i] {
+                continue;
+            }
+            let nodes = m.cells.nodes(i);
+            let n = nodes.len();
+            let front: Vec<bool> = (0..n)
+                .map(|k| {
+                    let (a, b) = (nodes[k], nodes[(k + 1) % n]);
+                    let kept_nb = t.across(i, a, b).is_some_and(|o| c.keep[o]);
+                    let stays = t.roles.get(&key(a, b)).is_some_and(|r| r.stays());
+                    !kept_nb && !stays
+                })
+                .collect();
+            let nb = (0..n)
+                .filter(|&k| {
+                    t.across(i, nodes[k], nodes[(k + 1) % n])
+                        .is_some_and(|o| c.keep[o])
+                })
+                .count();
+            let nf = front.iter().filter(|&&f| f).count();
+            let reason = if nb == 0 {
+                Some(Reason::Isolated)
+            } else if nf >= 3 || (n == 4 && ((front[0] && front[2]) || (front[1] && front[3]))) {
+                Some(Reason::Strip)
+            } else if n == 3 && nf == 2 {
+                // The tip is the vertex shared by the two front edges.
+                let k = (0..3)
+                    .find(|&k| front[k] && front[(k + 2) % 3])
+                    .unwrap_or(0);
+                let p = |j: usize| t.pts[nodes[j % 3] as usize];
+                let (a, b, cc) = (p(k + 2), p(k), p(k + 1));
+                let (u, v) = (a - b, cc - b);
+                let ang = u.perp_dot(v).abs().atan2(u.dot(v));
+                (ang < tip).then_some(Reason::Strip)
+            } else {
+                None
+            };
+            if let Some(r) = reason {
+                remove(c, i, r);
+                round = true;
+            }
+        }
+        round |= pinches(m, t, c);
+        changed |= round;
+        if !round {
+            break;
+        }
+    }
+    changed
+}
+
+/// Removes the cells of every fan but one at each vertex where the kept cells form several
+/// fans (edge-connected groups around the vertex).
+fn pinches(m: &Mesh, t: &Topo, c: &mut ComponentCut) -> bool {
+    let mut around: HashMap<u32, Vec<u32>> = HashMap::new();
+    for i in 0..m.cells.len() {
+        if c.keep[i] {
+            for &v in m.cells.nodes(i) {
+                around.entry(v).or_default().push(i as u32);
+            }
+        }
+    }
+    let mut verts: Vec<u32> = around.keys().copied().collect();
+    verts.sort_unstable();
+    let mut changed = false;
+    for v in verts {
+        let cells: Vec<usize> = around[&v]
+            .iter()
+            .map(|&i| i as usize)
+            .filter(|&i| c.keep[i])
+            .collect();
+        if cells.len() < 2 {
+            continue;
+        }
+        // Union-find over the cells at v through edges containing v.
+        let mut parent: Vec<usize> = (0..cells.len()).collect();
+        fn find(p: &mut [usize], x: usize) -> usize {
+            let mut r = x;
+            while p[r] != r {
+                r = p[r];
+            }
+            let mut y = x;
+            while p[y] != r {
+                let n = p[y];
+                p[y] = r;
+                y = n;
+            }
+            r
+        }
+        for (a, &ca) in cells.iter().enumerate() {
+            let nodes = m.cells.nodes(ca);
+            let n = nodes.len();
+            let k = nodes.iter().position(|&x| x == v).unwrap_or(0);
+            for w in [nodes[(k + 1) % n], nodes[(k + n - 1) % n]] {
+                if let Some(o) = t.across(ca, v, w) {
+                    if let Some(b) = cells.iter().position(|&x| x == o) {
+                        let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+                        parent[ra] = rb;
+                    }
+                }
+            }
+        }
+        let roots: Vec<usize> = (0..cells.len()).map(|a| find(&mut parent, a)).collect();
+        let mut fans: Vec<usize> = roots.clone();
+        fans.sort_unstable();
+        fans.dedup();
+        if fans.len() < 2 {
+            continue;
+        }
+        // Keep the fan with protected cells, else the largest (lowest root on a tie).
+        let score = |r: usize| {
+            let members = (0..cells.len()).filter(|&a| roots[a] == r);
+            let prot = members.clone().any(|a| t.protected[cells[a]]);
+            (prot, members.count())
+        };
+        let best = fans
+            .iter()
+            .copied()
+            .max_by(|&x, &y| score(x).cmp(&score(y)).then(y.cmp(&x)))
+            .unwrap_or(fans[0]);
+        for a in 0..cells.len() {
+            if roots[a] != best && !t.protected[cells[a]] {
+                remove(c, cells[a], Reason::Pinch);
+                changed = true;
+            }
+        }
+    }
+    changed
+}
+
+// ---------------------------------------------------------------------------------------------
+// Geometry
+
+/// Orientation of (a, b, c) with Shewchuk's static error bound: `Some(sign)` when the sign
+/// is certain (0 only for an exact zero with exact differences), `None` when the f64
+/// determinant cannot decide.
+pub(crate) fn orient(a: DVec2, b: DVec2, c: DVec2) -> Option<f64> {
+    let l = (a.x - c.x) * (b.y - c.y);
+    let r = (a.y - c.y) * (b.x - c.x);
+    let det = l - r;
+    let bound = (3.0 + 16.0 * f64::EPSILON) * f64::EPSILON * (l.abs() + r.abs());
+    if det > bound {
+        Some(1.0)
+    } else if det < -bound {
+        Some(-1.0)
+    } else if l == 0.0 && r == 0.0 {
+        Some(0.0)
+    } else {
+        None
+    }
+}
+
+/// True when closed segments ab and cd share a point, or the predicates cannot tell.
+pub(crate) fn segments_touch(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> bool {
+    let (o1, o2, o3, o4) = (
+        orient(a, b, c),
+        orient(a, b, d),
+        orient(c, d, a),
+        orient(c, d, b),
+    );
+    let (Some(o1), Some(o2), Some(o3), Some(o4)) = (o1, o2, o3, o4) else {
+        // Nearly collinear: touching if the boxes meet.
+        return boxes_overlap(a.min(b), a.max(b), c.min(d), c.max(d));
+    };
+    if o1 * o2 > 0.0 || o3 * o4 > 0.0 {
+        return false;
+    }
+    if o1 == 0.0 && o2 == 0.0 {
+        return boxes_overlap(a.min(b), a.max(b), c.min(d), c.max(d));
+    }
+    true
+}
+
+/// True when `p` lies on the closed segment ab, or the predicate cannot tell.
+pub(crate) fn point_on_segment(p: DVec2, a: DVec2, b: DVec2) -> bool {
+    match orient(a, b, p) {
+        Some(o) if o != 0.0 => false,
+        _ => boxes_overlap(a.min(b), a.max(b), p, p),
+    }
+}
+
+/// Crossing-number test (open: boundary points may go either way).
+pub(crate) fn point_in_polygon(p: DVec2, poly: &[DVec2]) -> bool {
+    let n = poly.len();
+    let mut inside = false;
+    for k in 0..n {
+        let (a, b) = (poly[k], poly[(k + 1) % n]);
+        if (a.y > p.y) != (b.y > p.y) {
+            let x = a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x);
+            if p.x < x {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
+/// Point in a counter-clockwise cell polygon or on its boundary (undecidable counts as in).
+fn point_in_closed_polygon(p: DVec2, poly: &[DVec2]) -> bool {
+    let n = poly.len();
+    // Cells may be non-convex (split polygons are not, but raw inputs may be): use the
+    // crossing test plus an on-edge check.
+    for k in 0..n {
+        if point_on_segment(p, poly[k], poly[(k + 1) % n]) {
+            return true;
+        }
+    }
+    point_in_polygon(p, poly)
+}
+
+/// Gap between two polygons: 0 when they overlap or touch, else the smallest vertex-edge
+/// distance. Stops early (returns a value ≥ `limit`) when the boxes are farther apart.
+pub(crate) fn polygon_gap(p: &[DVec2], q: &[DVec2], limit: f64) -> f64 {
+    let (plo, phi) = bbox(p);
+    let (qlo, qhi) = bbox(q);
+    let sep = (qlo - phi).max(plo - qhi).max(DVec2::ZERO).length();
+    if sep > limit {
+        return sep;
+    }
+    let (np, nq) = (p.len(), q.len());
+    for i in 0..np {
+        for j in 0..nq {
+            if segments_touch(p[i], p[(i + 1) % np], q[j], q[(j + 1) % nq]) {
+                return 0.0;
+            }
+        }
+    }
+    if point_in_polygon(p[0], q) || point_in_polygon(q[0], p) {
+        return 0.0;
+    }
+    let mut g = f64::INFINITY;
+    for i in 0..np {
+        for j in 0..nq {
+            g = g
+                .min(point_segment_distance(p[i], q[j], q[(j + 1) % nq]))
+                .min(point_segment_distance(q[j], p[i], p[(i + 1) % np]));
+        }
+    }
+    g
+}
+
+pub(crate) fn point_segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
+    let ab = b - a;
+    let l2 = ab.length_squared();
+    let t = if l2 > 0.0 {
+        ((p - a).dot(ab) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p - (a + t * ab)).length()
+}
+
+pub(crate) fn bbox(p: &[DVec2]) -> (DVec2, DVec2) {
+    p.iter().fold(
+        (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+        |(lo, hi), q| (lo.min(*q), hi.max(*q)),
+    )
+}
+
+pub(crate) fn boxes_overlap(alo: DVec2, ahi: DVec2, blo: DVec2, bhi: DVec2) -> bool {
+    alo.x <= bhi.x && blo.x <= ahi.x && alo.y <= bhi.y && blo.y <= ahi.y
+}
+
+/// Uniform grid over the edges of one closed polygon, for touch tests against small cells.
+struct EdgeGrid<'a> {
+    poly: &'a [DVec2],
+    lo: DVec2,
+    cell: f64,
+    nx: i64,
+    ny: i64,
+    buckets: HashMap<(i64, i64), Vec<u32>>,
+}
+
+impl<'a> EdgeGrid<'a> {
+    fn new(poly: &'a [DVec2]) -> Self {
+        let (lo, hi) = bbox(poly);
+        let n = poly.len().max(1);
+        let mean = (0..n)
+            .map(|k| (poly[(k + 1) % n] - poly[k]).length())
+            .sum::<f64>()
+            / n as f64;
+        let ext = (hi - lo).max_element();
+        let cell = mean.max(ext / 1024.0).max(f64::MIN_POSITIVE);
+        let nx = ((hi.x - lo.x) / cell).floor() as i64;
+        let ny = ((hi.y - lo.y) / cell).floor() as i64;
+        let mut g = EdgeGrid {
+            poly,
+            lo,
+            cell,
+            nx,
+            ny,
+            buckets: HashMap::new(),
+        };
+        for k in 0..n {
+            let (a, b) = (poly[k], poly[(k + 1) % n]);
+            let (i0, j0) = g.ij(a.min(b));
+            let (i1, j1) = g.ij(a.max(b));
+            for i in i0..=i1 {
+                for j in j0..=j1 {
+                    g.buckets.entry((i, j)).or_default().push(k as u32);
+                }
+            }
+        }
+        g
+    }
+
+    fn ij(&self, p: DVec2) -> (i64, i64) {
+        let q = (p - self.lo) / self.cell;
+        (
+            (q.x.floor() as i64).clamp(0, self.nx),
+            (q.y.floor() as i64).clamp(0, self.ny),
+        )
+    }
+
+    /// True when an edge of the closed polygon `p` touches an edge of the grid's polygon.
+    fn touches_polygon(&self, p: &[DVec2]) -> bool {
+        let (lo, hi) = bbox(p);
+        let (i0, j0) = self.ij(lo);
+        let (i1, j1) = self.ij(hi);
+        let n = self.poly.len();
+        let m = p.len();
+        for i in i0..=i1 {
+            for j in j0..=j1 {
+                let Some(items) = self.buckets.get(&(i, j)) else {
+                    continue;
+                };
+                for &k in items {
+                    let (a, b) = (self.poly[k as usize], self.poly[(k as usize + 1) % n]);
+                    for s in 0..m {
+                        if segments_touch(a, b, p[s], p[(s + 1) % m]) {
+                            return true;
+                        }
+                    }
+                }
+            }
+        }
+        false
+    }
+}
