@@ -7,7 +7,7 @@ use std::collections::{HashMap, HashSet};
 
 use glam::DVec2;
 use overmend::gapfill::{merge_pair, FillOptions, MergeOutcome, ORIGIN_FILL};
-use overmend::holecut::{blank, Reason};
+use overmend::holecut::blank;
 use overmend::interface::HoleRegion;
 use overmend::io::read_mesh;
 use overmend::kernels::Backend;
@@ -115,17 +115,30 @@ fn check_merge(bg: &Mesh, ov: &Mesh, d: &HoleRegion, out: &MergeOutcome, what: &
         .chain(&ov_walls)
         .copied()
         .collect();
-    assert!(out_all.is_subset(&allowed), "{what}: a boundary edge is neither wall nor far field");
-    assert!(allowed.is_subset(&out_all), "{what}: a wall or far-field edge is missing");
+    assert!(
+        out_all.is_subset(&allowed),
+        "{what}: a boundary edge is neither wall nor far field"
+    );
+    assert!(
+        allowed.is_subset(&out_all),
+        "{what}: a wall or far-field edge is missing"
+    );
     assert_eq!(out_outer, bg_outer, "{what}: far field");
     // Boundary elements (markers) cover exactly what the inputs' elements covered there.
-    assert_eq!(report.unmarked_boundary_facets, 0, "{what}: unmarked boundary edges");
+    assert_eq!(
+        report.unmarked_boundary_facets, 0,
+        "{what}: unmarked boundary edges"
+    );
 
     // Kept cells = the D rule minus the recorded clean-up removals, for both components.
     let b = &out.blanked;
     for (mesh, cut, is_ov) in [(bg, &b.background, false), (ov, &b.overset, true)] {
         let removed: HashSet<usize> = cut.removed.iter().map(|r| r.cell).collect();
-        assert_eq!(removed.len(), cut.removed.len(), "{what}: a cell removed twice");
+        assert_eq!(
+            removed.len(),
+            cut.removed.len(),
+            "{what}: a cell removed twice"
+        );
         let mut by_rule = 0;
         for i in 0..mesh.cells.len() {
             let inside = mesh
@@ -139,9 +152,16 @@ fn check_merge(bg: &Mesh, ov: &Mesh, d: &HoleRegion, out: &MergeOutcome, what: &
                 !inside.clone().any(|x| x)
             };
             by_rule += rule as usize;
-            assert_eq!(cut.keep[i], rule && !removed.contains(&i), "{what}: cell {i}");
+            assert_eq!(
+                cut.keep[i],
+                rule && !removed.contains(&i),
+                "{what}: cell {i}"
+            );
             if removed.contains(&i) {
-                assert!(rule, "{what}: cell {i} removed by the clean-up was already blanked");
+                assert!(
+                    rule,
+                    "{what}: cell {i} removed by the clean-up was already blanked"
+                );
             }
         }
         assert_eq!(cut.cells_in - cut.blanked, by_rule);
@@ -185,7 +205,11 @@ fn check_merge(bg: &Mesh, ov: &Mesh, d: &HoleRegion, out: &MergeOutcome, what: &
     let mut max_grading = 1.0f64;
     for cells in edges.values() {
         if let [x, y] = cells[..] {
-            let (f, k) = if origin[x] == ORIGIN_FILL { (x, y) } else { (y, x) };
+            let (f, k) = if origin[x] == ORIGIN_FILL {
+                (x, y)
+            } else {
+                (y, x)
+            };
             if origin[f] == ORIGIN_FILL && origin[k] != ORIGIN_FILL {
                 let r = longest(f) / longest(k);
                 max_grading = max_grading.max(r.max(1.0 / r));
@@ -212,6 +236,48 @@ fn check_merge(bg: &Mesh, ov: &Mesh, d: &HoleRegion, out: &MergeOutcome, what: &
     }
 }
 
+/// Measured bounds (see the module doc of `overmend::gapfill`: not a guarantee next to the
+/// hull): smallest fill angle ≥ 15° (measured 19.9° NACA0012, 21.1° cylinder, 15.5° aeroFoil)
+/// and longest-edge ratio across the hull ≤ 2 (measured 1.60, 1.67, 1.44).
+fn assert_fill_quality(q: &Measured, what: &str) {
+    assert!(q.fill_triangles > 0, "{what}: no fill");
+    assert!(
+        q.min_fill_angle >= 15.0,
+        "{what}: min angle {}",
+        q.min_fill_angle
+    );
+    assert!(q.max_grading <= 2.0, "{what}: grading {}", q.max_grading);
+}
+
+#[test]
+fn components_that_do_not_overlap_are_refused() {
+    let bg = load("naca0012/naca0012_background.msh");
+    let ov = load("naca0012/naca0012_nearbody.msh");
+    // D far from the overset mesh: no overset cell is in it.
+    let d = ellipse(DVec2::new(5.0, 5.0), 0.5, 0.5, 32);
+    let err = merge_pair(&bg, &ov, &d, &FillOptions::default(), Backend::Cgal).unwrap_err();
+    assert!(err.to_string().contains("overset"), "{err}");
+}
+
+#[test]
+fn an_inverted_cell_is_refused_naming_the_component() {
+    let bg = load("openfoam/cylinder/cylinder_background.msh");
+    let mut ov = load("openfoam/cylinder/cylinder_nearbody.msh");
+    let mut cells = overmend::mesh::Cells::new();
+    for (i, (k, n)) in ov.cells.iter().enumerate() {
+        let mut n = n.to_vec();
+        if i == 7 {
+            n.reverse();
+        }
+        cells.push(k, &n);
+    }
+    ov.cells = cells;
+    let d = ellipse(DVec2::ZERO, 1.0, 1.0, 96);
+    let err = merge_pair(&bg, &ov, &d, &FillOptions::default(), Backend::Cgal).unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("overset") && msg.contains("Inverted"), "{msg}");
+}
+
 #[test]
 fn naca0012_over_background_disc() {
     let bg = load("naca0012/naca0012_background.msh");
@@ -224,7 +290,12 @@ fn naca0012_over_background_disc() {
     // Near-wall boundary-layer quads: those with a vertex on the wall.
     let (_, walls) = loop_edges(&ov);
     let wall_pts: HashSet<(u64, u64)> = walls.iter().flatten().copied().collect();
-    let xy = |i: u32| (ov.points[i as usize].x.to_bits(), ov.points[i as usize].y.to_bits());
+    let xy = |i: u32| {
+        (
+            ov.points[i as usize].x.to_bits(),
+            ov.points[i as usize].y.to_bits(),
+        )
+    };
     let (mut bl, mut bl_kept, mut quads, mut quads_kept) = (0, 0, 0, 0);
     for (i, (kind, nodes)) in ov.cells.iter().enumerate() {
         if kind != CellKind::Quad {
@@ -241,7 +312,9 @@ fn naca0012_over_background_disc() {
     assert!(bl > 100);
     assert!(bl_kept as f64 >= 0.9 * bl as f64);
     assert!(quads_kept as f64 >= 0.9 * quads as f64);
-    assert!(q.min_fill_angle >= 0.0);
+    assert_fill_quality(&q, "naca0012");
+    // `blank` alone decides as the merge did (no polygons here, so the cells are the same).
+    assert_eq!(blank(&bg, &ov, &d), out.blanked);
 }
 
 #[test]
@@ -251,7 +324,7 @@ fn cylinder_overset_over_cartesian_background() {
     let d = ellipse(DVec2::ZERO, 1.0, 1.0, 96);
     let out = merge_pair(&bg, &ov, &d, &FillOptions::default(), Backend::Cgal).unwrap();
     let q = check_merge(&bg, &ov, &d, &out, "cylinder");
-    assert!(q.fill_triangles > 0);
+    assert_fill_quality(&q, "cylinder");
 }
 
 #[test]
@@ -270,6 +343,5 @@ fn aerofoil_polygons_split_then_merged() {
     let out = merge_pair(&bg, &ov, &d, &FillOptions::default(), Backend::Cgal).unwrap();
     assert_eq!(out.polygons_split, [72, 346]);
     let q = check_merge(&bgs, &ovs, &d, &out, "aeroFoil");
-    assert!(q.fill_triangles > 0);
-    let _ = (blank, Reason::Overlap);
+    assert_fill_quality(&q, "aeroFoil");
 }

@@ -220,7 +220,8 @@ pub fn fill(hull: &Hull, opts: &FillOptions, backend: Backend) -> Result<Fill> {
         HoleRegion::from_triangles(tris.iter().map(|t| t.map(|v| points[v as usize])).collect());
     let sizing = Sizing::new(&hull.points, &hull.segments, opts.grading.max(0.0));
     let encroach = EdgeGrid::diametral(&hull.points, &hull.segments);
-    let min_sin = opts.min_angle_deg.clamp(0.0, 60.0).to_radians();
+    let min_ang = opts.min_angle_deg.clamp(0.0, 60.0).to_radians();
+    let mut near = PointGrid::new(&points, &hull.segments);
     for _ in 0..opts.max_rounds {
         stats.rounds += 1;
         let mut bad: Vec<(f64, usize, bool)> = Vec::new();
@@ -230,25 +231,34 @@ pub fn fill(hull: &Hull, opts: &FillOptions, backend: Backend) -> Result<Fill> {
             let longest = (a - b).length().max((b - c).length()).max((c - a).length());
             let h = sizing.at((a + b + c) / 3.0);
             let too_big = longest > opts.size_factor * h;
-            if ang < min_sin || too_big {
-                let badness = (min_sin - ang).max(0.0) + (longest / h - opts.size_factor).max(0.0);
+            if ang < min_ang || too_big {
+                let badness = (min_ang - ang).max(0.0) + (longest / h - opts.size_factor).max(0.0);
                 bad.push((badness, k, too_big));
             }
         }
         bad.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
-        let mut batch: HashMap<(i64, i64), Vec<DVec2>> = HashMap::new();
         let mut accepted = 0;
         for &(_, k, too_big) in &bad {
-            let [a, b, c] = tris[k].map(|v| points[v as usize]);
-            let mut cands = Vec::with_capacity(2);
+            let t = tris[k];
+            let [a, b, c] = t.map(|v| points[v as usize]);
+            let mut cands = Vec::with_capacity(5);
             if let Some(cc) = circumcentre(a, b, c) {
                 cands.push(cc);
+            }
+            // Apex of the equilateral triangle on each hull edge of the triangle: where Ruppert
+            // would split an encroached segment, this point fixes the triangle instead.
+            for i in 0..3 {
+                let (u, v) = (t[i], t[(i + 1) % 3]);
+                if constrained.contains(&key(u, v)) {
+                    let (pu, pv) = (points[u as usize], points[v as usize]);
+                    let e = pv - pu;
+                    cands.push(0.5 * (pu + pv) + 0.5 * 3f64.sqrt() * e.perp());
+                }
             }
             if too_big {
                 cands.push((a + b + c) / 3.0);
             }
             for p in cands {
-                let h = sizing.at(p);
                 if !region.contains(p) {
                     continue;
                 }
@@ -256,21 +266,11 @@ pub fn fill(hull: &Hull, opts: &FillOptions, backend: Backend) -> Result<Fill> {
                     stats.refused_encroaching += 1;
                     continue;
                 }
-                if [a, b, c].iter().any(|v| (*v - p).length() < 0.25 * h) {
+                let h = sizing.at(p);
+                if near.any_within(&points, p, 0.4 * h) {
                     continue;
                 }
-                let cell = ((p.x / h).floor() as i64, (p.y / h).floor() as i64);
-                let near = (-1..=1).any(|dx| {
-                    (-1..=1).any(|dy| {
-                        batch
-                            .get(&(cell.0 + dx, cell.1 + dy))
-                            .is_some_and(|v| v.iter().any(|q| (*q - p).length() < 0.5 * h))
-                    })
-                });
-                if near {
-                    continue;
-                }
-                batch.entry(cell).or_default().push(p);
+                near.insert(p, points.len() as u32);
                 points.push(p);
                 accepted += 1;
                 break;
@@ -393,6 +393,59 @@ fn circumcentre(a: DVec2, b: DVec2, c: DVec2) -> Option<DVec2> {
     let (uu, vv) = (u.length_squared(), v.length_squared());
     let p = a + DVec2::new(v.y * uu - u.y * vv, u.x * vv - v.x * uu) / d;
     p.is_finite().then_some(p)
+}
+
+/// Points bucketed on a uniform grid (cell: the median hull segment length).
+struct PointGrid {
+    cell: f64,
+    buckets: HashMap<(i64, i64), Vec<u32>>,
+}
+
+impl PointGrid {
+    fn new(points: &[DVec2], segments: &[[u32; 2]]) -> Self {
+        let mut lens: Vec<f64> = segments
+            .iter()
+            .map(|s| (points[s[0] as usize] - points[s[1] as usize]).length())
+            .collect();
+        lens.sort_by(f64::total_cmp);
+        let cell = lens.get(lens.len() / 2).copied().unwrap_or(1.0).max(1e-300);
+        let mut g = PointGrid {
+            cell,
+            buckets: HashMap::new(),
+        };
+        for (i, p) in points.iter().enumerate() {
+            g.insert(*p, i as u32);
+        }
+        g
+    }
+
+    fn ij(&self, p: DVec2) -> (i64, i64) {
+        (
+            (p.x / self.cell).floor() as i64,
+            (p.y / self.cell).floor() as i64,
+        )
+    }
+
+    fn insert(&mut self, p: DVec2, i: u32) {
+        let k = self.ij(p);
+        self.buckets.entry(k).or_default().push(i);
+    }
+
+    fn any_within(&self, points: &[DVec2], p: DVec2, r: f64) -> bool {
+        let (i0, j0) = self.ij(p - DVec2::splat(r));
+        let (i1, j1) = self.ij(p + DVec2::splat(r));
+        if (i1 - i0 + 1).saturating_mul(j1 - j0 + 1) > 4096 {
+            // A radius far above the grid cell: scan everything.
+            return points.iter().any(|q| (*q - p).length() < r);
+        }
+        (i0..=i1).any(|i| {
+            (j0..=j1).any(|j| {
+                self.buckets
+                    .get(&(i, j))
+                    .is_some_and(|v| v.iter().any(|&k| (points[k as usize] - p).length() < r))
+            })
+        })
+    }
 }
 
 /// h(p) = min over segments (|e| + g · dist(p, e)), with a bucket grid and ring search.

@@ -48,7 +48,7 @@ pub struct CleanupOptions {
 impl Default for CleanupOptions {
     fn default() -> Self {
         CleanupOptions {
-            gap_factor: 0.5,
+            gap_factor: 0.75,
             tip_angle_deg: 40.0,
             max_passes: 100,
         }

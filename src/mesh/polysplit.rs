@@ -43,7 +43,7 @@ pub fn split_polygon(pts: &[DVec2]) -> Option<Vec<Vec<usize>>> {
                 continue;
             }
             let q = min_angle(pts[a], pts[b], pts[c]);
-            if best.is_none_or(|(bq, _)| q > bq) {
+            if best.map_or(true, |(bq, _)| q > bq) {
                 best = Some((q, k));
             }
         }
