@@ -9,6 +9,8 @@ pub mod auxgrid;
 pub mod component;
 pub mod distance;
 pub mod error;
+pub mod gapfill;
+pub mod holecut;
 pub mod interface;
 pub mod io;
 pub mod kernels;
