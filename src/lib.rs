@@ -14,6 +14,7 @@ pub mod holecut;
 pub mod interface;
 pub mod io;
 pub mod kernels;
+pub mod merge;
 pub mod mesh;
 pub mod quality;
 

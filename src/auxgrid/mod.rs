@@ -146,7 +146,6 @@ pub fn build(
     let mut medial_segs = Vec::new();
     if opts.medial && pierce.len() >= 3 {
         if let Some(dt) = delaunay {
-            let h = wall_spacing.iter().copied().fold(f64::INFINITY, f64::min);
             medial_segs = medial::medial_segments(&pierce, dt, opts.alpha_threshold, &root)?;
             let level = wall_levels.iter().copied().max().unwrap_or(0);
             for s in &medial_segs {
