@@ -42,6 +42,9 @@ pub enum Error {
     InvalidMesh(String),
     #[error(transparent)]
     Kernel(#[from] KernelError),
+    /// An external program overmend calls (OpenFOAM's checkMesh, ...) is not installed.
+    #[error("{tool} is not available: {msg}")]
+    ToolUnavailable { tool: String, msg: String },
 }
 
 impl Error {
@@ -67,7 +70,9 @@ impl Error {
                 exit_code::BAD_INPUT
             }
             Error::InvalidMesh(_) => exit_code::INVALID_MESH,
-            Error::Unsupported(_) | Error::Kernel(_) => exit_code::FAILED,
+            Error::Unsupported(_) | Error::Kernel(_) | Error::ToolUnavailable { .. } => {
+                exit_code::FAILED
+            }
         }
     }
 }

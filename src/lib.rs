@@ -6,6 +6,7 @@
 //! stages (auxiliary grid, wall distance, interface, hole cutting, gap filling) build on these.
 
 pub mod error;
+pub mod foam;
 pub mod interface;
 pub mod io;
 pub mod kernels;

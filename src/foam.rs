@@ -1,0 +1,352 @@
+//! OpenFOAM `checkMesh` as an independent validity check of a 2D mesh.
+//!
+//! A 2D mesh is extruded to a one-cell slab ([`extrude_to_slab`]: triangle → prism, quad →
+//! hexahedron, boundary line → side quad under the same marker, the two caps under
+//! `frontAndBack`), written as gmsh 2.2, converted by `gmshToFoam -keepOrientation` (without
+//! the flag it silently repairs inverted cells, which would hide exactly what we look for),
+//! `frontAndBack` set to `empty`, and `checkMesh` run on the result ([`check_mesh`]).
+//! `checkMesh` accepts disconnected pieces as long as each is valid, so [`FoamCheck::regions`]
+//! must be looked at too.
+
+use std::path::Path;
+use std::process::Command;
+
+use glam::DVec3;
+
+use crate::error::{Error, Result};
+use crate::io::{write_mesh_as, Format};
+use crate::mesh::{CellKind, Cells, Marker, Mesh};
+
+/// Marker of the slab's two caps (set to `empty` in OpenFOAM).
+pub const FRONT_AND_BACK: &str = "frontAndBack";
+
+/// What `checkMesh` said about a slab.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FoamCheck {
+    /// `checkMesh` printed `Mesh OK.`.
+    pub mesh_ok: bool,
+    /// `Number of regions: N` (connected pieces of the mesh).
+    pub regions: usize,
+    /// Lines of the failed checks (`***...`), trimmed.
+    pub failed_checks: Vec<String>,
+    pub cells: usize,
+    pub faces: usize,
+    pub points: usize,
+    /// `checkMesh`'s whole output.
+    pub log: String,
+}
+
+impl FoamCheck {
+    /// `Mesh OK` and one region: what a merged mesh must get.
+    pub fn is_ok_single_region(&self) -> bool {
+        self.mesh_ok && self.regions == 1 && self.failed_checks.is_empty()
+    }
+}
+
+/// Extrudes a 2D mesh by `thickness` in +z into a one-cell slab: the points at z = 0 keep
+/// their indices and their copies at z = `thickness` follow (index + n). Counter-clockwise
+/// triangles and quads give positively oriented prisms and hexahedra (the cap at z = 0 is
+/// (0,1,2[,3]), the one above (3,4,5) or (4..8), as gmsh numbers them); a clockwise cell gives
+/// an inverted solid, which is what `checkMesh` should then report. Markers keep name and tag
+/// and go up one dimension; cell fields are kept.
+///
+/// Fails for a mesh that is not 2D, for polygon cells (gmsh and `gmshToFoam` have no prism
+/// over a polygon: split them first) and for a non-positive or non-finite thickness.
+pub fn extrude_to_slab(mesh: &Mesh, thickness: f64) -> Result<Mesh> {
+    if mesh.dim != 2 {
+        return Err(Error::Unsupported(format!(
+            "only a 2D mesh can be extruded to a slab (this one is {}D)",
+            mesh.dim
+        )));
+    }
+    if !(thickness.is_finite() && thickness > 0.0) {
+        return Err(Error::Unsupported(format!(
+            "slab thickness must be positive and finite, not {thickness}"
+        )));
+    }
+    mesh.check_consistency().map_err(Error::InvalidMesh)?;
+    let n = mesh.points.len() as u32;
+    let mut out = Mesh::new(3);
+    out.points.reserve(2 * n as usize);
+    out.points
+        .extend(mesh.points.iter().map(|p| DVec3::new(p.x, p.y, 0.0)));
+    out.points.extend(
+        mesh.points
+            .iter()
+            .map(|p| DVec3::new(p.x, p.y, thickness)),
+    );
+    out.markers = mesh
+        .markers
+        .iter()
+        .map(|m| Marker {
+            name: m.name.clone(),
+            tag: m.tag,
+            dim: m.dim + 1,
+        })
+        .collect();
+    let caps = out.marker_index(FRONT_AND_BACK, 2);
+
+    let ncells = mesh.cells.len();
+    out.cells = Cells::with_capacity(ncells, 8 * ncells);
+    let mut caps_list = Cells::with_capacity(2 * ncells, 8 * ncells);
+    let mut buf = Vec::with_capacity(8);
+    for (i, (kind, nodes)) in mesh.cells.iter().enumerate() {
+        let solid = match kind {
+            CellKind::Triangle if nodes.len() == 3 => CellKind::Prism,
+            CellKind::Quad if nodes.len() == 4 => CellKind::Hexahedron,
+            _ => {
+                return Err(Error::Unsupported(format!(
+                    "cell {i} is a {} with {} vertices; only triangles and quads can be \
+                     extruded to a slab",
+                    kind.name(),
+                    nodes.len()
+                )))
+            }
+        };
+        buf.clear();
+        buf.extend_from_slice(nodes);
+        buf.extend(nodes.iter().map(|&v| v + n));
+        out.push_cell(solid, &buf, mesh.cell_marker[i]);
+        // The bottom cap faces -z (outward), so it runs clockwise seen from above.
+        buf.clear();
+        buf.extend(nodes.iter().rev());
+        caps_list.push(kind, &buf);
+        buf.clear();
+        buf.extend(nodes.iter().map(|&v| v + n));
+        caps_list.push(kind, &buf);
+    }
+    for (j, (kind, nodes)) in mesh.boundary.iter().enumerate() {
+        if kind != CellKind::Line || nodes.len() != 2 {
+            return Err(Error::Unsupported(format!(
+                "boundary element {j} is a {} with {} vertices, not a line",
+                kind.name(),
+                nodes.len()
+            )));
+        }
+        let (a, b) = (nodes[0], nodes[1]);
+        out.push_boundary(CellKind::Quad, &[a, b, b + n, a + n], mesh.boundary_marker[j]);
+    }
+    for (kind, nodes) in caps_list.iter() {
+        out.push_boundary(kind, nodes, caps);
+    }
+    out.cell_fields = mesh.cell_fields.clone();
+    debug_assert!(out.check_consistency().is_ok());
+    Ok(out)
+}
+
+/// A slab thickness of the order of a typical cell size (√(area / cells)), so that
+/// `checkMesh`'s aspect-ratio and skewness measures see cells of sensible proportions.
+pub fn typical_thickness(mesh: &Mesh) -> f64 {
+    let n = mesh.cells.len();
+    let area: f64 = (0..n).map(|i| mesh.cell_measure(i).abs()).sum();
+    let t = (area / n.max(1) as f64).sqrt();
+    if t.is_finite() && t > 0.0 {
+        t
+    } else {
+        1.0
+    }
+}
+
+const CONTROL_DICT: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
+dictionary;\n    object controlDict;\n}\napplication none;\nstartFrom startTime;\nstartTime \
+0;\nstopAt endTime;\nendTime 1;\ndeltaT 1;\nwriteControl timeStep;\nwriteInterval 1;\n";
+// checkMesh builds fvMesh geometry, which reads (but does not use) the schemes.
+const FV_SCHEMES: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
+dictionary;\n    object fvSchemes;\n}\nddtSchemes {}\ngradSchemes {}\ndivSchemes \
+{}\nlaplacianSchemes {}\ninterpolationSchemes {}\nsnGradSchemes {}\n";
+const FV_SOLUTION: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
+dictionary;\n    object fvSolution;\n}\n";
+
+/// The Debian package's installation, used when the environment names none.
+const DEFAULT_PROJECT_DIR: &str = "/usr/share/openfoam";
+
+/// Extrudes `mesh2d` to a slab in the case directory `workdir` (created; an old
+/// `constant/polyMesh` there is replaced) and runs OpenFOAM on it: `gmshToFoam
+/// -keepOrientation`, `foamDictionary` to make `frontAndBack` `empty`, `checkMesh`.
+///
+/// Errors: [`Error::ToolUnavailable`] when OpenFOAM's programs are not installed (callers
+/// may skip), [`Error::Unsupported`] when the mesh cannot be extruded or an OpenFOAM step
+/// fails (the message holds the end of its output), [`Error::Io`] for the case files.
+pub fn check_mesh(mesh2d: &Mesh, workdir: &Path) -> Result<FoamCheck> {
+    let slab = extrude_to_slab(mesh2d, typical_thickness(mesh2d))?;
+    let system = workdir.join("system");
+    std::fs::create_dir_all(&system).map_err(|e| Error::io(&system, e))?;
+    for (name, text) in [
+        ("controlDict", CONTROL_DICT),
+        ("fvSchemes", FV_SCHEMES),
+        ("fvSolution", FV_SOLUTION),
+    ] {
+        let p = system.join(name);
+        std::fs::write(&p, text).map_err(|e| Error::io(&p, e))?;
+    }
+    let poly = workdir.join("constant/polyMesh");
+    if poly.exists() {
+        std::fs::remove_dir_all(&poly).map_err(|e| Error::io(&poly, e))?;
+    }
+    let msh = workdir.join("slab.msh");
+    write_mesh_as(&slab, &msh, Format::Gmsh22)?;
+
+    run_foam(workdir, "gmshToFoam", &["-keepOrientation", "slab.msh"])?;
+    let entry = format!("entry0/{FRONT_AND_BACK}/type");
+    run_foam(
+        workdir,
+        "foamDictionary",
+        &[
+            "-entry",
+            &entry,
+            "-set",
+            "empty",
+            "constant/polyMesh/boundary",
+        ],
+    )?;
+    let log = run_foam(workdir, "checkMesh", &[])?;
+    parse_check_mesh(&log).ok_or_else(|| {
+        Error::Unsupported(format!(
+            "checkMesh in {} gave no verdict:\n{}",
+            workdir.display(),
+            tail(&log, 30)
+        ))
+    })
+}
+
+/// True when OpenFOAM's `checkMesh` can be started.
+pub fn openfoam_available() -> bool {
+    foam_command(Path::new("."), "checkMesh")
+        .arg("-help")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
+}
+
+fn foam_command(dir: &Path, tool: &str) -> Command {
+    let mut cmd = Command::new(tool);
+    cmd.current_dir(dir);
+    let project = std::env::var_os("WM_PROJECT_DIR")
+        .filter(|v| !v.is_empty())
+        .unwrap_or_else(|| DEFAULT_PROJECT_DIR.into());
+    if std::env::var_os("FOAM_ETC").is_none() {
+        cmd.env("FOAM_ETC", Path::new(&project).join("etc"));
+    }
+    cmd.env("WM_PROJECT_DIR", project);
+    cmd
+}
+
+/// Runs an OpenFOAM program in `dir`; returns stdout and stderr together.
+fn run_foam(dir: &Path, tool: &str, args: &[&str]) -> Result<String> {
+    let out = foam_command(dir, tool).args(args).output().map_err(|e| {
+        if e.kind() == std::io::ErrorKind::NotFound {
+            Error::ToolUnavailable {
+                tool: format!("OpenFOAM ({tool})"),
+                msg: "not on PATH; install the Debian package `openfoam`".into(),
+            }
+        } else {
+            Error::io(dir.join(tool), e)
+        }
+    })?;
+    let mut log = String::from_utf8_lossy(&out.stdout).into_owned();
+    log.push_str(&String::from_utf8_lossy(&out.stderr));
+    if !out.status.success() {
+        return Err(Error::Unsupported(format!(
+            "{tool} failed ({}) in {}:\n{}",
+            out.status,
+            dir.display(),
+            tail(&log, 30)
+        )));
+    }
+    Ok(log)
+}
+
+fn tail(log: &str, lines: usize) -> String {
+    let all: Vec<&str> = log.lines().collect();
+    all[all.len().saturating_sub(lines)..].join("\n")
+}
+
+/// Reads `checkMesh`'s verdict from its output; `None` when it has none (it stopped early).
+pub fn parse_check_mesh(log: &str) -> Option<FoamCheck> {
+    let mut mesh_ok = false;
+    let mut verdict = false;
+    let mut regions = None;
+    let mut failed_checks = Vec::new();
+    let (mut cells, mut faces, mut points) = (None, None, None);
+    let number = |rest: &str| -> Option<usize> {
+        rest.split_whitespace()
+            .next()
+            .and_then(|w| w.trim_end_matches(['.', ',']).parse().ok())
+    };
+    let mut in_stats = false;
+    for line in log.lines() {
+        let t = line.trim();
+        if t == "Mesh stats" {
+            in_stats = true;
+            continue;
+        }
+        if in_stats {
+            if t.is_empty() {
+                in_stats = false;
+            } else if let Some(r) = t.strip_prefix("points:") {
+                points = number(r);
+            } else if let Some(r) = t.strip_prefix("faces:") {
+                faces = number(r);
+            } else if let Some(r) = t.strip_prefix("cells:") {
+                cells = number(r);
+            }
+        }
+        if let Some(i) = t.find("Number of regions:") {
+            regions = number(&t[i + "Number of regions:".len()..]);
+        }
+        if t.starts_with("***") {
+            failed_checks.push(t.to_string());
+        }
+        if t == "Mesh OK." {
+            mesh_ok = true;
+            verdict = true;
+        } else if t.starts_with("Failed ") && t.contains("mesh check") {
+            verdict = true;
+        }
+    }
+    if !verdict {
+        return None;
+    }
+    Some(FoamCheck {
+        mesh_ok,
+        regions: regions?,
+        failed_checks,
+        cells: cells?,
+        faces: faces?,
+        points: points?,
+        log: log.to_string(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::NO_MARKER;
+
+    #[test]
+    fn parses_a_failed_check() {
+        let log = "Mesh stats\n    points:           8\n    faces:            6\n    \
+                   cells:            1\n\n   *Number of regions: 2\n \
+                   ***Error in face pyramids: 6 faces are incorrectly oriented.\n\nFailed 1 \
+                   mesh checks.\n\nEnd\n";
+        let c = parse_check_mesh(log).unwrap();
+        assert!(!c.mesh_ok);
+        assert_eq!((c.regions, c.cells, c.faces, c.points), (2, 1, 6, 8));
+        assert_eq!(c.failed_checks.len(), 1);
+        assert!(c.failed_checks[0].contains("face pyramids"));
+        assert!(parse_check_mesh("Create time\n--> FOAM FATAL ERROR\n").is_none());
+    }
+
+    #[test]
+    fn no_marker_cells_stay_unmarked() {
+        let mut m = Mesh::new(2);
+        for p in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0)] {
+            m.points.push(DVec3::new(p.0, p.1, 0.0));
+        }
+        m.push_cell(CellKind::Triangle, &[0, 1, 2], NO_MARKER);
+        let s = extrude_to_slab(&m, 0.5).unwrap();
+        assert_eq!(s.cell_marker, vec![NO_MARKER]);
+        assert!((s.cell_measure(0) - 0.25).abs() < 1e-15);
+        assert_eq!(s.boundary.len(), 2);
+    }
+}
