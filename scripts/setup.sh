@@ -3,7 +3,7 @@
 # kernels), GMP/MPFR, ccache for fast C++ rebuilds, gmsh and meshio (the independent readers the
 # format tests compare against). Idempotent: skips what is already there.
 set -euo pipefail
-pkgs=(g++ libcgal-dev libtet1.5-dev libgmp-dev libmpfr-dev ccache gmsh python3 python3-pip)
+pkgs=(g++ libcgal-dev libtet1.5-dev libgmp-dev libmpfr-dev ccache gmsh python3 python3-pip openfoam)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "ok installed" || missing+=("$p")

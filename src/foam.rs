@@ -70,11 +70,8 @@ pub fn extrude_to_slab(mesh: &Mesh, thickness: f64) -> Result<Mesh> {
     out.points.reserve(2 * n as usize);
     out.points
         .extend(mesh.points.iter().map(|p| DVec3::new(p.x, p.y, 0.0)));
-    out.points.extend(
-        mesh.points
-            .iter()
-            .map(|p| DVec3::new(p.x, p.y, thickness)),
-    );
+    out.points
+        .extend(mesh.points.iter().map(|p| DVec3::new(p.x, p.y, thickness)));
     out.markers = mesh
         .markers
         .iter()
@@ -124,7 +121,11 @@ pub fn extrude_to_slab(mesh: &Mesh, thickness: f64) -> Result<Mesh> {
             )));
         }
         let (a, b) = (nodes[0], nodes[1]);
-        out.push_boundary(CellKind::Quad, &[a, b, b + n, a + n], mesh.boundary_marker[j]);
+        out.push_boundary(
+            CellKind::Quad,
+            &[a, b, b + n, a + n],
+            mesh.boundary_marker[j],
+        );
     }
     for (kind, nodes) in caps_list.iter() {
         out.push_boundary(kind, nodes, caps);
