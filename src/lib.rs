@@ -11,6 +11,7 @@ pub mod interface;
 pub mod io;
 pub mod kernels;
 pub mod mesh;
+pub mod picture;
 pub mod quality;
 
 pub use error::{Error, KernelError, Result};
