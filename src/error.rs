@@ -56,6 +56,9 @@ pub enum Error {
     /// An option value is wrong (e.g. a criterion expression that does not parse).
     #[error("{0}")]
     BadOption(String),
+    /// An external program overmend calls (OpenFOAM's checkMesh, ...) is not installed.
+    #[error("{tool} is not available: {msg}")]
+    ToolUnavailable { tool: String, msg: String },
 }
 
 impl Error {
@@ -84,7 +87,9 @@ impl Error {
             | Error::Components { .. }
             | Error::BadOption(_) => exit_code::BAD_INPUT,
             Error::InvalidMesh(_) => exit_code::INVALID_MESH,
-            Error::Unsupported(_) | Error::Kernel(_) => exit_code::FAILED,
+            Error::Unsupported(_) | Error::Kernel(_) | Error::ToolUnavailable { .. } => {
+                exit_code::FAILED
+            }
         }
     }
 }

@@ -9,6 +9,7 @@ pub mod auxgrid;
 pub mod component;
 pub mod distance;
 pub mod error;
+pub mod foam;
 pub mod gapfill;
 pub mod holecut;
 pub mod interface;
@@ -16,6 +17,7 @@ pub mod io;
 pub mod kernels;
 pub mod merge;
 pub mod mesh;
+pub mod picture;
 pub mod quality;
 
 pub use error::{Error, KernelError, Result};
