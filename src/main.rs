@@ -5,10 +5,15 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+use overmend::auxgrid::piercing::Spacing;
 use overmend::error::exit_code;
+use overmend::gapfill::ORIGIN_FILL;
+use overmend::interface::Criterion;
 use overmend::io::{self, Format};
+use overmend::kernels::Backend;
+use overmend::merge::{merge_two, write_debug, MergeOptions};
 use overmend::mesh::validate;
-use overmend::{quality, Error};
+use overmend::{picture, quality, Error};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -45,6 +50,71 @@ enum Command {
         #[arg(long, default_value_t = 20)]
         max_findings: usize,
     },
+    /// Merge an overset mesh into a background mesh: one conformal mesh out.
+    ///
+    /// The thesis's 2D method: each component's walls are pierced by x/y-constant lines, an
+    /// auxiliary quadtree is refined to that spacing and along the body's medial axis, and the
+    /// signed wall distance (negative inside bodies) is computed at its nodes. The distances are
+    /// transferred between the two quadtrees; the overset wins where the criterion says it is
+    /// closer to its own walls (region D). Background cells with a vertex in D and overset cells
+    /// with a vertex outside D are blanked, and the gap between the two is filled by a
+    /// constrained Delaunay triangulation graded to the neighbouring cells. Walls and the far
+    /// field keep their markers; a cell field `origin` says where each cell came from
+    /// (0 background, 1 overset, 2 fill).
+    ///
+    /// Boundaries come from the meshes themselves: a component's outermost loop is its far
+    /// field (background) or fringe (overset), inner loops are walls. The overset must lie
+    /// inside the background's far field.
+    Merge {
+        /// The background mesh (far field; may have walls, or be meshed across the bodies).
+        background: PathBuf,
+        /// The overset (near-body, patch) mesh laid over it.
+        overset: PathBuf,
+        /// The merged mesh (.msh, .vtk, .vtu, .su2); written only if the merge succeeds.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Offset added to the distance difference: the overset wins where
+        /// d_overset - d_background + OFFSET < 0. A positive offset shrinks the overset's
+        /// region D and widens the gap on its side (thesis §2.1.3); negative enlarges it.
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        offset: f64,
+        /// A criterion expression of d_bg and d_ov instead of the distance difference: the
+        /// overset wins where it is positive, e.g. '(d_bg - d_ov) - 2.5*d_bg*d_ov' (the
+        /// thesis's NACA0012 case). Distances are signed: negative inside a body.
+        #[arg(long, conflicts_with = "offset")]
+        criterion: Option<String>,
+        /// Margin kept between region D and the overset's outer boundary (fringe), in mesh
+        /// units. Default: one median edge of the overset's outer boundary.
+        #[arg(long)]
+        fringe: Option<f64>,
+        /// Wall piercing spacing in mesh units (default: each wall's median edge length).
+        #[arg(long)]
+        wall_spacing: Option<f64>,
+        /// Medial-axis filter: a Voronoi edge refines the auxiliary grid when the angles between
+        /// its Delaunay edge and the walls at both ends lie in [A·π, (1-A)·π].
+        #[arg(long, default_value_t = 0.05)]
+        alpha: f64,
+        /// Skip the medial-axis refinement of the auxiliary grids.
+        #[arg(long)]
+        no_medial: bool,
+        /// Target smallest angle of fill triangles, degrees.
+        #[arg(long, default_value_t = 25.0)]
+        min_angle: f64,
+        /// Growth of fill triangle size with distance from the kept cells (0.3: 30 % of the
+        /// distance is added to the neighbouring cell size).
+        #[arg(long, default_value_t = 0.3)]
+        grading: f64,
+        /// Geometric kernels: cgal (CGAL) or native (pure Rust, where available).
+        #[arg(long, value_enum, default_value_t = KernelChoice::default_choice())]
+        kernel: KernelChoice,
+        /// Write auxiliary quadtrees (distance, criterion), region D and the blanked inputs
+        /// as .vtu files into this folder, for ParaView.
+        #[arg(long)]
+        debug_dir: Option<PathBuf>,
+        /// Draw the merged mesh, and a zoom on the gap fill, into this PNG file.
+        #[arg(long)]
+        picture: Option<PathBuf>,
+    },
     /// Convert a mesh between formats (by extension), keeping markers and fields.
     Convert {
         /// Input mesh.
@@ -55,6 +125,21 @@ enum Command {
         #[arg(long, value_enum)]
         format: Option<OutFormat>,
     },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum KernelChoice {
+    Cgal,
+    Native,
+}
+
+impl KernelChoice {
+    fn default_choice() -> Self {
+        match Backend::default_available() {
+            Backend::Cgal => KernelChoice::Cgal,
+            Backend::Native => KernelChoice::Native,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -96,6 +181,77 @@ fn run(cli: Cli) -> Result<i32, Error> {
             json,
             max_findings,
         } => check(&mesh, json, max_findings),
+        Command::Merge {
+            background,
+            overset,
+            output,
+            offset,
+            criterion,
+            fringe,
+            wall_spacing,
+            alpha,
+            no_medial,
+            min_angle,
+            grading,
+            kernel,
+            debug_dir,
+            picture,
+        } => {
+            let mut opts = MergeOptions {
+                backend: match kernel {
+                    KernelChoice::Cgal => Backend::Cgal,
+                    KernelChoice::Native => Backend::Native,
+                },
+                ..MergeOptions::default()
+            };
+            opts.cut.criterion = match criterion {
+                Some(text) => Criterion::expression(&text)?,
+                None => Criterion::Difference { offset },
+            };
+            opts.cut.fringe = fringe;
+            if let Some(h) = wall_spacing {
+                opts.prepare.grid.wall_spacing = Spacing::Fixed(h);
+            }
+            opts.prepare.grid.alpha_threshold = alpha;
+            opts.prepare.grid.medial = !no_medial;
+            opts.fill.min_angle_deg = min_angle;
+            opts.fill.grading = grading;
+            // Check the output's format before the work, so a typo costs nothing.
+            let format = Format::from_path(&output)?;
+            let bg = io::read_mesh(&background)?;
+            let ov = io::read_mesh(&overset)?;
+            let merged = merge_two(bg, ov, [&stem(&background), &stem(&overset)], &opts)?;
+            if let Some(dir) = &debug_dir {
+                write_debug(dir, &merged)?;
+            }
+            let mesh = merged.mesh();
+            io::write_mesh_as(mesh, &output, format)?;
+            if let Some(png) = &picture {
+                let zoom = picture::cells_window(mesh, "origin", ORIGIN_FILL, 0.25);
+                let popts = picture::PictureOptions::default();
+                match zoom {
+                    Some(w) => picture::render_overview_and_zoom_png(mesh, png, w, &popts)?,
+                    None => picture::render_png(mesh, png, &popts)?,
+                }
+            }
+            let b = &merged.outcome.blanked;
+            eprintln!(
+                "overmend: merged {} ({} cells) and {} ({} cells): kept {} + {}, fill {} \
+                 triangles (min angle {:.1}°) → {} ({} cells, area {:.6e})",
+                background.display(),
+                b.background.cells_in,
+                overset.display(),
+                b.overset.cells_in,
+                b.background.kept(),
+                b.overset.kept(),
+                merged.outcome.fill.triangles,
+                merged.outcome.fill.min_angle_deg,
+                output.display(),
+                mesh.cells.len(),
+                mesh.total_measure()
+            );
+            Ok(0)
+        }
         Command::Convert {
             input,
             output,
@@ -117,6 +273,13 @@ fn run(cli: Cli) -> Result<i32, Error> {
             Ok(0)
         }
     }
+}
+
+/// A component's name in messages: its file name without extension.
+fn stem(path: &std::path::Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| path.display().to_string())
 }
 
 fn check(path: &std::path::Path, json: bool, max_findings: usize) -> Result<i32, Error> {

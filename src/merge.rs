@@ -77,6 +77,7 @@ pub fn merge_two(
     lap("prepare background");
     let ov = Component::prepare(overset, names[1], &opts.prepare, opts.backend)?;
     lap("prepare overset");
+    check_inside(&bg, &ov)?;
     let cut = hole_region(&bg, &ov, &opts.cut)?;
     lap("hole cutting");
     let outcome = merge_pair(&bg.mesh, &ov.mesh, &cut.region, &opts.fill, opts.backend)?;
@@ -88,6 +89,30 @@ pub fn merge_two(
         outcome,
         times,
     })
+}
+
+/// An overset whose outer boundary leaves the background's far field is refused: the merged
+/// domain would be the union, which the gap fill does not build (its far field would be
+/// part background, part overset fringe).
+fn check_inside(bg: &Component, ov: &Component) -> Result<()> {
+    let outside = ov
+        .outer
+        .iter()
+        .flat_map(|l| l.points.iter().copied())
+        .find(|&p| !bg.in_outer(p));
+    match outside {
+        Some(p) => Err(crate::Error::Components {
+            first: bg.name.clone(),
+            second: ov.name.clone(),
+            msg: format!(
+                "the overset sticks out of the background: its outer boundary leaves the \
+                 background's far field at ({:.6}, {:.6}); enlarge the background or shrink \
+                 the overset",
+                p.x, p.y
+            ),
+        }),
+        None => Ok(()),
+    }
 }
 
 /// Writes what ParaView users want to look at into `dir` (created if missing): each
