@@ -77,8 +77,9 @@ pub fn merge_two(
     lap("prepare background");
     let ov = Component::prepare(overset, names[1], &opts.prepare, opts.backend)?;
     lap("prepare overset");
-    check_inside(&bg, &ov)?;
+    // The hole cutting reports components that do not overlap and walls that cross.
     let cut = hole_region(&bg, &ov, &opts.cut)?;
+    check_inside(&bg, &ov)?;
     lap("hole cutting");
     let outcome = merge_pair(&bg.mesh, &ov.mesh, &cut.region, &opts.fill, opts.backend)?;
     lap("blank and fill");

@@ -1,0 +1,366 @@
+//! The 2D merge end to end on real meshes (ISSUE 3's "must show"): background + one overset
+//! from gmsh and OpenFOAM, each output checked by the invariant checker, the area identity
+//! (globally and inside the overset's domain), one region, walls and far field complete and
+//! nothing else on the boundary, and OpenFOAM's checkMesh on its one-cell slab.
+#![cfg(feature = "cgal")]
+
+mod common;
+
+use std::collections::BTreeSet;
+use std::path::Path;
+use std::process::Command;
+
+use glam::DVec2;
+use overmend::gapfill::ORIGIN_FILL;
+use overmend::io::{read_mesh, write_mesh};
+use overmend::merge::{merge_two, MergeOptions};
+use overmend::mesh::{polygon_signed_area, validate, CellKind, Mesh};
+
+use common::{assert_valid, fixture};
+
+/// Boundary loops of a mesh as coordinate polygons: (outer loops, inner loops).
+fn loops(mesh: &Mesh) -> (Vec<Vec<DVec2>>, Vec<Vec<DVec2>>) {
+    let r = validate(mesh);
+    let poly = |l: &overmend::mesh::validate::BoundaryLoop| {
+        l.points
+            .iter()
+            .map(|&i| mesh.points[i].truncate())
+            .collect::<Vec<_>>()
+    };
+    (
+        r.loops.iter().filter(|l| l.outer).map(poly).collect(),
+        r.loops.iter().filter(|l| !l.outer).map(poly).collect(),
+    )
+}
+
+fn area(p: &[DVec2]) -> f64 {
+    polygon_signed_area(p.iter().copied()).abs()
+}
+
+/// Edges of closed polylines, keyed by exact coordinates (points are copied, never moved).
+fn edge_set(polys: &[Vec<DVec2>]) -> BTreeSet<[(u64, u64); 2]> {
+    let key = |p: DVec2| (p.x.to_bits(), p.y.to_bits());
+    let mut s = BTreeSet::new();
+    for p in polys {
+        for k in 0..p.len() {
+            let (a, b) = (key(p[k]), key(p[(k + 1) % p.len()]));
+            s.insert(if a < b { [a, b] } else { [b, a] });
+        }
+    }
+    s
+}
+
+/// Sutherland–Hodgman: the part of `subject` inside the convex counter-clockwise `clip`.
+fn clip_convex(subject: &[DVec2], clip: &[DVec2]) -> Vec<DVec2> {
+    let mut out = subject.to_vec();
+    for k in 0..clip.len() {
+        let (a, b) = (clip[k], clip[(k + 1) % clip.len()]);
+        let inside = |p: DVec2| (b - a).perp_dot(p - a) >= 0.0;
+        let input = std::mem::take(&mut out);
+        for i in 0..input.len() {
+            let (p, q) = (input[i], input[(i + 1) % input.len()]);
+            let (ip, iq) = (inside(p), inside(q));
+            if ip {
+                out.push(p);
+            }
+            if ip != iq {
+                let (dp, dq) = ((b - a).perp_dot(p - a), (b - a).perp_dot(q - a));
+                out.push(p + (q - p) * (dp / (dp - dq)));
+            }
+        }
+        if out.is_empty() {
+            break;
+        }
+    }
+    out
+}
+
+fn ccw(mut p: Vec<DVec2>) -> Vec<DVec2> {
+    if polygon_signed_area(p.iter().copied()) < 0.0 {
+        p.reverse();
+    }
+    p
+}
+
+fn is_convex(p: &[DVec2]) -> bool {
+    (0..p.len()).all(|k| {
+        let (a, b, c) = (p[k], p[(k + 1) % p.len()], p[(k + 2) % p.len()]);
+        (b - a).perp_dot(c - b) >= -1e-12 * (b - a).length() * (c - b).length()
+    })
+}
+
+struct Case {
+    name: &'static str,
+    background: &'static str,
+    overset: &'static str,
+}
+
+fn check_case(case: &Case) -> Mesh {
+    let bg = read_mesh(&fixture(case.background)).unwrap();
+    let ov = read_mesh(&fixture(case.overset)).unwrap();
+    let (bg_outer, bg_walls) = loops(&bg);
+    let (ov_outer, ov_walls) = loops(&ov);
+    let merged = merge_two(
+        bg.clone(),
+        ov.clone(),
+        ["background", "overset"],
+        &MergeOptions::default(),
+    )
+    .unwrap_or_else(|e| panic!("{}: {e}", case.name));
+    let out = merged.mesh();
+    let what = case.name;
+
+    assert_valid(out, what);
+    let report = validate(out);
+    assert_eq!(report.regions, 1, "{what}: regions");
+    assert!(
+        out.cells
+            .kinds()
+            .iter()
+            .all(|k| matches!(k, CellKind::Triangle | CellKind::Quad)),
+        "{what}: only triangles and quads"
+    );
+
+    // Area identity: the background domain minus every body.
+    let bodies: f64 = bg_walls.iter().chain(&ov_walls).map(|w| area(w)).sum();
+    let want = bg_outer.iter().map(|l| area(l)).sum::<f64>() - bodies;
+    let got = out.total_measure();
+    assert!(
+        (got - want).abs() <= 5e-3 * want,
+        "{what}: area {got} vs {want}"
+    );
+
+    // Inside the overset's own domain: its area minus the bodies in it.
+    assert_eq!(ov_outer.len(), 1, "{what}: one fringe loop");
+    let fringe = ccw(ov_outer[0].clone());
+    assert!(
+        is_convex(&fringe),
+        "{what}: the test clips by a convex fringe"
+    );
+    let in_fringe = |p: &[DVec2]| area(&clip_convex(p, &fringe));
+    let want_ov = area(&fringe)
+        - ov_walls.iter().map(|w| in_fringe(w)).sum::<f64>()
+        - bg_walls.iter().map(|w| in_fringe(w)).sum::<f64>();
+    let got_ov: f64 = (0..out.cells.len())
+        .map(|i| {
+            let cell: Vec<DVec2> = out
+                .cells
+                .nodes(i)
+                .iter()
+                .map(|&n| out.points[n as usize].truncate())
+                .collect();
+            in_fringe(&cell)
+        })
+        .sum();
+    assert!(
+        (got_ov - want_ov).abs() <= 5e-3 * want_ov,
+        "{what}: area inside the overset domain {got_ov} vs {want_ov}"
+    );
+
+    // The boundary is exactly the far field and every wall.
+    let (out_outer, out_walls) = loops(out);
+    let mut want_edges = edge_set(&bg_outer);
+    want_edges.extend(edge_set(&bg_walls));
+    want_edges.extend(edge_set(&ov_walls));
+    let mut got_edges = edge_set(&out_outer);
+    got_edges.extend(edge_set(&out_walls));
+    assert_eq!(
+        got_edges.len(),
+        want_edges.len(),
+        "{what}: boundary edge count"
+    );
+    assert!(got_edges == want_edges, "{what}: boundary edges differ");
+    assert_eq!(out_walls.len(), bg_walls.len() + ov_walls.len(), "{what}");
+    // Every boundary element is marked (markers carried from the inputs).
+    assert_eq!(
+        report.unmarked_boundary_facets, 0,
+        "{what}: unmarked boundary edges"
+    );
+
+    // Cells keep their origin; fill cells exist.
+    let origin = out.cell_field("origin").expect("origin field");
+    let fill = origin.data.iter().filter(|&&o| o == ORIGIN_FILL).count();
+    assert_eq!(fill, merged.outcome.fill.triangles, "{what}");
+    assert!(fill > 0, "{what}: a gap was filled");
+
+    check_mesh(out, what);
+    out.clone()
+}
+
+fn check_mesh(mesh: &Mesh, what: &str) {
+    if !overmend::foam::openfoam_available() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must have OpenFOAM (scripts/setup.sh installs it)"
+        );
+        eprintln!("skipping checkMesh for {what}: OpenFOAM not installed");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let r = overmend::foam::check_mesh(mesh, dir.path()).unwrap();
+    assert!(
+        r.mesh_ok && r.regions == 1,
+        "{what}: checkMesh: ok={} regions={} failed={:?}",
+        r.mesh_ok,
+        r.regions,
+        r.failed_checks
+    );
+}
+
+#[test]
+fn naca0012_near_body_over_gmsh_background_disc() {
+    let out = check_case(&Case {
+        name: "naca0012",
+        background: "naca0012/naca0012_background.msh",
+        overset: "naca0012/naca0012_nearbody.msh",
+    });
+    // The boundary layer survives: ≥ 90 % of the near-body's quads are kept.
+    let ov = read_mesh(&fixture("naca0012/naca0012_nearbody.msh")).unwrap();
+    let quads_in = ov
+        .cells
+        .kinds()
+        .iter()
+        .filter(|&&k| k == CellKind::Quad)
+        .count();
+    let origin = &out.cell_field("origin").unwrap().data;
+    let quads_kept = (0..out.cells.len())
+        .filter(|&i| out.cells.kind(i) == CellKind::Quad && origin[i] == 1.0)
+        .count();
+    assert!(
+        quads_kept as f64 >= 0.9 * quads_in as f64,
+        "boundary-layer quads kept: {quads_kept} of {quads_in}"
+    );
+}
+
+#[test]
+fn openfoam_cylinder_over_its_background() {
+    check_case(&Case {
+        name: "cylinder",
+        background: "openfoam/cylinder/cylinder_background.vtk",
+        overset: "openfoam/cylinder/cylinder_nearbody.vtk",
+    });
+}
+
+#[test]
+fn thirty_p30n_main_element_over_background_disc() {
+    check_case(&Case {
+        name: "30p30n main",
+        background: "30p30n/elements/30p30n_background.msh",
+        overset: "30p30n/elements/30p30n_main.msh",
+    });
+}
+
+#[test]
+fn openfoam_aerofoil_with_polygons_over_its_background() {
+    check_case(&Case {
+        name: "aeroFoil",
+        background: "openfoam/aeroFoil/aeroFoil_background.vtk",
+        overset: "openfoam/aeroFoil/aeroFoil_nearbody.vtk",
+    });
+}
+
+// ------------------------------------------------------------------ bad input, via the CLI
+
+fn merge_cli(bg: &Path, ov: &Path, out: &Path) -> (Option<i32>, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_overmend"))
+        .arg("merge")
+        .arg(bg)
+        .arg(ov)
+        .arg("-o")
+        .arg(out)
+        .output()
+        .unwrap();
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+fn moved(mesh: &Mesh, d: DVec2) -> Mesh {
+    let mut m = mesh.clone();
+    for p in &mut m.points {
+        p.x += d.x;
+        p.y += d.y;
+    }
+    m
+}
+
+fn assert_refused(bg: &Path, ov: &Path, needles: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("merged.msh");
+    let (code, stderr) = merge_cli(bg, ov, &out);
+    assert!(code.is_some_and(|c| c != 0), "{stderr}");
+    for n in needles {
+        assert!(stderr.contains(n), "missing '{n}' in: {stderr}");
+    }
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(!out.exists(), "no output on failure");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "no temp file left"
+    );
+}
+
+#[test]
+fn components_that_do_not_overlap_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let ov = read_mesh(&fixture("naca0012/naca0012_nearbody.msh")).unwrap();
+    let far = dir.path().join("far_away.msh");
+    write_mesh(&moved(&ov, DVec2::new(100.0, 0.0)), &far).unwrap();
+    assert_refused(
+        &fixture("naca0012/naca0012_background.msh"),
+        &far,
+        &["naca0012_background", "far_away", "overlap"],
+    );
+}
+
+#[test]
+fn a_wall_crossing_another_wall_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let ov = read_mesh(&fixture("naca0012/naca0012_nearbody.msh")).unwrap();
+    let shifted = dir.path().join("shifted.msh");
+    write_mesh(&moved(&ov, DVec2::new(0.3, 0.02)), &shifted).unwrap();
+    assert_refused(
+        &fixture("naca0012/naca0012_nearbody.msh"),
+        &shifted,
+        &["shifted", "wall"],
+    );
+}
+
+#[test]
+fn an_inverted_cell_is_refused_naming_component_and_cell() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut ov = read_mesh(&fixture("naca0012/naca0012_nearbody.msh")).unwrap();
+    let victim = 777;
+    let mut cells = overmend::mesh::Cells::new();
+    for (i, (k, n)) in ov.cells.iter().enumerate() {
+        let mut n = n.to_vec();
+        if i == victim {
+            n.reverse();
+        }
+        cells.push(k, &n);
+    }
+    ov.cells = cells;
+    let bad = dir.path().join("inverted.msh");
+    write_mesh(&ov, &bad).unwrap();
+    assert_refused(
+        &fixture("naca0012/naca0012_background.msh"),
+        &bad,
+        &["inverted", &victim.to_string()],
+    );
+}
+
+#[test]
+fn an_overset_sticking_out_of_the_background_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let ov = read_mesh(&fixture("naca0012/naca0012_nearbody.msh")).unwrap();
+    let edge = dir.path().join("at_the_edge.msh");
+    // The background disc has radius 10 around the origin; the overset circle has radius 0.75.
+    write_mesh(&moved(&ov, DVec2::new(9.6, 0.0)), &edge).unwrap();
+    assert_refused(
+        &fixture("naca0012/naca0012_background.msh"),
+        &edge,
+        &["at_the_edge", "sticks out"],
+    );
+}
