@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Sets up (scripts/setup.sh), builds overmend in release mode and runs it on the bundled
-# NACA0012 case: checks the near-body and background meshes and converts one to VTK.
+# Sets up (scripts/setup.sh), builds overmend in release mode and runs the main job on the
+# bundled NACA0012 case: the gmsh near-body mesh (quad boundary layer) merged into the gmsh
+# background disc, then checked. Writes the merged mesh, its picture and the debug files.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -9,9 +10,8 @@ cargo build --release --quiet
 bin=target/release/overmend
 out=${OUT_DIR:-example-output}
 mkdir -p "$out"
-for m in tests/fixtures/naca0012/naca0012_nearbody.msh tests/fixtures/naca0012/naca0012_background.msh; do
-  echo "== overmend check $m"
-  "$bin" check "$m"
-done
-"$bin" convert tests/fixtures/naca0012/naca0012_nearbody.msh "$out/naca0012_nearbody.vtu"
-echo "wrote $out/naca0012_nearbody.vtu (open it in ParaView)"
+case=tests/fixtures/naca0012
+"$bin" merge "$case/naca0012_background.msh" "$case/naca0012_nearbody.msh" \
+  -o "$out/naca0012_merged.msh" --picture "$out/naca0012_merged.png" --debug-dir "$out/debug"
+"$bin" check "$out/naca0012_merged.msh"
+echo "wrote $out/naca0012_merged.msh, $out/naca0012_merged.png and $out/debug/*.vtu (ParaView)"
