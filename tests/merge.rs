@@ -364,3 +364,33 @@ fn an_overset_sticking_out_of_the_background_is_refused() {
         &["at_the_edge", "sticks out"],
     );
 }
+
+#[test]
+fn a_wall_less_refinement_patch_over_a_near_body_mesh() {
+    // The patch has no walls: it wins inside its own domain minus the fringe, and the
+    // background's boundary layer next to it is left alone.
+    let out = check_case(&Case {
+        name: "wake patch",
+        background: "naca0012/naca0012_nearbody.msh",
+        overset: "patch/wake_patch.msh",
+    });
+    let bg = read_mesh(&fixture("naca0012/naca0012_nearbody.msh")).unwrap();
+    let quads_in = bg
+        .cells
+        .kinds()
+        .iter()
+        .filter(|&&k| k == CellKind::Quad)
+        .count();
+    let origin = &out.cell_field("origin").unwrap().data;
+    let quads_kept = (0..out.cells.len())
+        .filter(|&i| out.cells.kind(i) == CellKind::Quad && origin[i] == 0.0)
+        .count();
+    // The patch starts 0.02 chord behind the trailing edge, where the last boundary-layer
+    // quads of the trailing-edge fan end: those few may give way, the rest stay.
+    assert!(
+        quads_kept as f64 >= 0.98 * quads_in as f64,
+        "background boundary-layer quads kept: {quads_kept} of {quads_in}"
+    );
+    let patch_kept = origin.iter().filter(|&&o| o == 1.0).count();
+    assert!(patch_kept > 600, "patch cells kept: {patch_kept} of 1280");
+}
