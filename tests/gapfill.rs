@@ -11,7 +11,7 @@ use overmend::holecut::blank;
 use overmend::interface::HoleRegion;
 use overmend::io::read_mesh;
 use overmend::kernels::Backend;
-use overmend::mesh::polysplit::split_polygons;
+use overmend::mesh::polysplit::split_polygons_with_stats;
 use overmend::mesh::{validate, CellKind, Mesh};
 
 use common::fixture;
@@ -331,17 +331,23 @@ fn cylinder_overset_over_cartesian_background() {
 fn aerofoil_polygons_split_then_merged() {
     let bg = load("openfoam/aeroFoil/aeroFoil_background.vtk");
     let ov = load("openfoam/aeroFoil/aeroFoil_nearbody.vtk");
-    let (bgs, nb) = split_polygons(&bg).unwrap();
-    let (ovs, no) = split_polygons(&ov).unwrap();
-    assert_eq!((nb, no), (72, 346));
-    for (orig, s, what) in [(&bg, &bgs, "background"), (&ov, &ovs, "near-body")] {
+    let (bgs, nb) = split_polygons_with_stats(&bg).unwrap();
+    let (ovs, no) = split_polygons_with_stats(&ov).unwrap();
+    assert_eq!((nb.polygons, no.polygons), (72, 346));
+    for (orig, s, n, what) in [(&bg, &bgs, nb, "background"), (&ov, &ovs, no, "near-body")] {
         common::assert_valid(s, what);
         assert!((s.total_measure() - orig.total_measure()).abs() < 1e-12 * orig.total_measure());
-        assert_eq!(s.points, orig.points);
+        // Interior points of fanned polygons are appended; the originals stay put.
+        assert_eq!(s.points.len(), orig.points.len() + n.steiner_points);
+        assert_eq!(s.points[..orig.points.len()], orig.points[..]);
     }
     let d = ellipse(DVec2::new(0.75, 0.0), 1.15, 0.42, 128);
     let out = merge_pair(&bg, &ov, &d, &FillOptions::default(), Backend::Cgal).unwrap();
     assert_eq!(out.polygons_split, [72, 346]);
+    assert_eq!(
+        out.polygon_points_added,
+        [nb.steiner_points, no.steiner_points]
+    );
     let q = check_merge(&bgs, &ovs, &d, &out, "aeroFoil");
     assert_fill_quality(&q, "aeroFoil");
 }

@@ -37,7 +37,7 @@ use crate::holecut::{
 };
 use crate::interface::HoleRegion;
 use crate::kernels::{Backend, Cdt2Input, CrossingPolicy};
-use crate::mesh::polysplit::{min_angle, split_polygons};
+use crate::mesh::polysplit::{min_angle, split_polygons_with_stats};
 use crate::mesh::{validate, CellKind, Field, Marker, Mesh, NO_MARKER};
 
 /// Value of the `origin` cell field for fill triangles (background cells have 0, overset 1).
@@ -113,6 +113,8 @@ pub struct MergeOutcome {
     pub fill: FillStats,
     /// Polygons split into triangles and quads, per component (background, overset).
     pub polygons_split: [usize; 2],
+    /// Interior points those splits added, per component (appended to its points).
+    pub polygon_points_added: [usize; 2],
 }
 
 /// The fill boundary of two blanked meshes.
@@ -727,7 +729,7 @@ fn assemble_topo(
 }
 
 /// Blanking, clean-up, hull, fill and assembly for one background and one overset mesh.
-/// Polygonal cells are split first ([`split_polygons`]); cell indices in the returned
+/// Polygonal cells are split first ([`split_polygons_with_stats`]); cell indices in the returned
 /// [`Blanked`] refer to the split meshes. Each input must pass [`validate`] (the error names
 /// the component and its first finding).
 pub fn merge_pair(
@@ -738,6 +740,7 @@ pub fn merge_pair(
     backend: Backend,
 ) -> Result<MergeOutcome> {
     let mut split = [0usize; 2];
+    let mut added = [0usize; 2];
     let mut meshes = Vec::with_capacity(2);
     for (k, (m, name)) in [(background, "background"), (overset, "overset")]
         .into_iter()
@@ -769,8 +772,10 @@ pub fn merge_pair(
                 m.cells.kind(i).name()
             )));
         }
-        let (s, n) = split_polygons(m).map_err(|e| Error::InvalidMesh(format!("{name}: {e}")))?;
-        split[k] = n;
+        let (s, n) =
+            split_polygons_with_stats(m).map_err(|e| Error::InvalidMesh(format!("{name}: {e}")))?;
+        split[k] = n.polygons;
+        added[k] = n.steiner_points;
         meshes.push(s);
     }
     let (bg, ov) = (&meshes[0], &meshes[1]);
@@ -792,5 +797,6 @@ pub fn merge_pair(
         blanked,
         fill: f.stats,
         polygons_split: split,
+        polygon_points_added: added,
     })
 }
