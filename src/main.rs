@@ -11,7 +11,7 @@ use overmend::gapfill::ORIGIN_FILL;
 use overmend::interface::Criterion;
 use overmend::io::{self, Format};
 use overmend::kernels::Backend;
-use overmend::merge::{merge_two, write_debug, MergeOptions};
+use overmend::merge::{merge_many, write_debug_many, MergeOptions};
 use overmend::mesh::validate;
 use overmend::{picture, quality, Error};
 
@@ -50,7 +50,7 @@ enum Command {
         #[arg(long, default_value_t = 20)]
         max_findings: usize,
     },
-    /// Merge an overset mesh into a background mesh: one conformal mesh out.
+    /// Merge overset meshes into a background mesh: one conformal mesh out.
     ///
     /// The thesis's 2D method: each component's walls are pierced by x/y-constant lines, an
     /// auxiliary quadtree is refined to that spacing and along the body's medial axis, and the
@@ -60,16 +60,21 @@ enum Command {
     /// with a vertex outside D are blanked, and the gap between the two is filled by a
     /// constrained Delaunay triangulation graded to the neighbouring cells. Walls and the far
     /// field keep their markers; a cell field `origin` says where each cell came from
-    /// (0 background, 1 overset, 2 fill).
+    /// (0 background, k the k-th overset, -1 fill).
+    ///
+    /// Several oversets are merged incrementally in the order given, each into the result so
+    /// far (which keeps the walls of every component merged before it); oversets may overlap
+    /// one another as well as the background.
     ///
     /// Boundaries come from the meshes themselves: a component's outermost loop is its far
-    /// field (background) or fringe (overset), inner loops are walls. The overset must lie
+    /// field (background) or fringe (overset), inner loops are walls. Every overset must lie
     /// inside the background's far field.
     Merge {
         /// The background mesh (far field; may have walls, or be meshed across the bodies).
         background: PathBuf,
-        /// The overset (near-body, patch) mesh laid over it.
-        overset: PathBuf,
+        /// The overset (near-body, patch) meshes laid over it, merged in this order.
+        #[arg(required = true, num_args = 1..)]
+        oversets: Vec<PathBuf>,
         /// The merged mesh (.msh, .vtk, .vtu, .su2); written only if the merge succeeds.
         #[arg(short, long)]
         output: PathBuf,
@@ -183,7 +188,7 @@ fn run(cli: Cli) -> Result<i32, Error> {
         } => check(&mesh, json, max_findings),
         Command::Merge {
             background,
-            overset,
+            oversets,
             output,
             offset,
             criterion,
@@ -218,34 +223,46 @@ fn run(cli: Cli) -> Result<i32, Error> {
             opts.fill.grading = grading;
             // Check the output's format before the work, so a typo costs nothing.
             let format = Format::from_path(&output)?;
-            let bg = io::read_mesh(&background)?;
-            let ov = io::read_mesh(&overset)?;
-            let merged = merge_two(bg, ov, [&stem(&background), &stem(&overset)], &opts)?;
+            let paths: Vec<PathBuf> = std::iter::once(background).chain(oversets).collect();
+            let mut components = Vec::with_capacity(paths.len());
+            for p in &paths {
+                components.push((stem(p), io::read_mesh(p)?));
+            }
+            let merged = merge_many(components, &opts)?;
             if let Some(dir) = &debug_dir {
-                write_debug(dir, &merged)?;
+                write_debug_many(dir, &merged)?;
             }
             let mesh = merged.mesh();
             io::write_mesh_as(mesh, &output, format)?;
             if let Some(png) = &picture {
                 let zoom = picture::cells_window(mesh, "origin", ORIGIN_FILL, 0.25);
-                let popts = picture::PictureOptions::default();
+                let popts = picture::PictureOptions {
+                    categories: picture::origin_categories(&merged.names),
+                    ..Default::default()
+                };
                 match zoom {
                     Some(w) => picture::render_overview_and_zoom_png(mesh, png, w, &popts)?,
                     None => picture::render_png(mesh, png, &popts)?,
                 }
             }
-            let b = &merged.outcome.blanked;
+            for (k, step) in merged.steps.iter().enumerate() {
+                let b = &step.outcome.blanked;
+                eprintln!(
+                    "overmend: step {}: {} ({} cells) + {} ({} cells): kept {} + {}, fill {} \
+                     triangles (min angle {:.1}°)",
+                    k + 1,
+                    merged.names[..=k].join("+"),
+                    b.background.cells_in,
+                    merged.names[k + 1],
+                    b.overset.cells_in,
+                    b.background.kept(),
+                    b.overset.kept(),
+                    step.outcome.fill.triangles,
+                    step.outcome.fill.min_angle_deg,
+                );
+            }
             eprintln!(
-                "overmend: merged {} ({} cells) and {} ({} cells): kept {} + {}, fill {} \
-                 triangles (min angle {:.1}°) → {} ({} cells, area {:.6e})",
-                background.display(),
-                b.background.cells_in,
-                overset.display(),
-                b.overset.cells_in,
-                b.background.kept(),
-                b.overset.kept(),
-                merged.outcome.fill.triangles,
-                merged.outcome.fill.min_angle_deg,
+                "overmend: wrote {} ({} cells, area {:.6e})",
                 output.display(),
                 mesh.cells.len(),
                 mesh.total_measure()

@@ -1,17 +1,18 @@
 //! The 2D merge, stage by stage (thesis §2.1): per component [`Component::prepare`]
 //! (boundaries, piercing, auxiliary quadtree, medial refinement, wall distance), then between
 //! the two the hole-cutting region D ([`hole_region`]), then blanking, clean-up and the gap
-//! fill ([`merge_pair`]).
+//! fill ([`merge_pair`]). [`merge_many`] merges N components incrementally: each overset into
+//! the result so far, which becomes the next step's background.
 
 use std::path::Path;
 use std::time::Instant;
 
 use crate::component::{Component, PrepareOptions};
-use crate::gapfill::{merge_pair, FillOptions, MergeOutcome};
+use crate::gapfill::{merge_pair, CellSource, FillOptions, MergeOutcome, ORIGIN_FILL};
 use crate::interface::{aux_debug_mesh, hole_region, region_mesh, CutOptions, HoleCut};
 use crate::io::write_mesh;
 use crate::kernels::Backend;
-use crate::mesh::{Field, Mesh};
+use crate::mesh::{CellKind, Field, Mesh};
 use crate::Result;
 
 /// Every option of a two-component merge.
@@ -92,6 +93,100 @@ pub fn merge_two(
     })
 }
 
+/// An N-component merge: step k (0-based) merged component k + 1 into the result of the
+/// steps before it (component 0, the background, for step 0).
+#[derive(Debug, Clone)]
+pub struct MergedMany {
+    /// Component names, in merge order (0: the background).
+    pub names: Vec<String>,
+    /// One two-component merge per overset. The `origin` field of each step's mesh holds
+    /// component indices into `names` (and [`ORIGIN_FILL`] for every fill cell so far).
+    pub steps: Vec<Merged>,
+}
+
+impl MergedMany {
+    /// The final mesh.
+    pub fn mesh(&self) -> &Mesh {
+        self.steps
+            .last()
+            .expect("a multi-merge has at least one step")
+            .mesh()
+    }
+}
+
+/// Merges `components` incrementally in the order given: the first is the background, each
+/// next one is an overset merged into the result so far (which has the walls of every
+/// component merged before it). In the final mesh the cell field `origin` is the index of the
+/// component a kept cell came from, or [`ORIGIN_FILL`] for cells of any step's gap fill.
+pub fn merge_many(components: Vec<(String, Mesh)>, opts: &MergeOptions) -> Result<MergedMany> {
+    if components.len() < 2 {
+        return Err(crate::Error::BadOption(format!(
+            "a merge needs a background and at least one overset ({} component(s) given)",
+            components.len()
+        )));
+    }
+    let names: Vec<String> = components.iter().map(|(n, _)| n.clone()).collect();
+    let mut it = components.into_iter();
+    let (_, mut current) = it.next().expect("checked above");
+    let mut steps: Vec<Merged> = Vec::with_capacity(names.len() - 1);
+    for (k, (name, overset)) in it.enumerate() {
+        let so_far = names[..=k].join("+");
+        // Step 0's background has no origin field yet: all its cells are component 0.
+        if current.cell_field("origin").is_none() {
+            current.cell_fields.push(Field {
+                name: "origin".into(),
+                components: 1,
+                data: vec![0.0; current.cells.len()],
+            });
+        }
+        let mut merged = merge_two(current, overset, [&so_far, &name], opts)?;
+        relabel_origin(&mut merged, (k + 1) as f64)?;
+        current = merged.mesh().clone();
+        steps.push(merged);
+    }
+    Ok(MergedMany { names, steps })
+}
+
+/// Rewrites the step's `origin` field from the cells' sources: a background cell keeps the
+/// background's own origin (a component index or fill from an earlier step), an overset cell
+/// gets `overset_index`.
+fn relabel_origin(merged: &mut Merged, overset_index: f64) -> Result<()> {
+    let bg = &merged.background.mesh;
+    // Sources index the polygon-split background; splitting copies cell fields.
+    let split;
+    let bg_split = if bg.cells.kinds().contains(&CellKind::Polygon) {
+        split = crate::mesh::polysplit::split_polygons(bg)?.0;
+        &split
+    } else {
+        bg
+    };
+    let prev = bg_split
+        .cell_field("origin")
+        .filter(|f| f.components == 1 && f.data.len() == bg_split.cells.len())
+        .map(|f| f.data.clone())
+        .unwrap_or_else(|| vec![0.0; bg_split.cells.len()]);
+    let data: Vec<f64> = merged
+        .outcome
+        .sources
+        .iter()
+        .map(|s| match *s {
+            CellSource::Background(i) => prev[i as usize],
+            CellSource::Overset(_) => overset_index,
+            CellSource::Fill(_) => ORIGIN_FILL,
+        })
+        .collect();
+    let mesh = &mut merged.outcome.mesh;
+    match mesh.cell_fields.iter_mut().find(|f| f.name == "origin") {
+        Some(f) => f.data = data,
+        None => mesh.cell_fields.push(Field {
+            name: "origin".into(),
+            components: 1,
+            data,
+        }),
+    }
+    Ok(())
+}
+
 /// An overset whose outer boundary leaves the background's far field is refused: the merged
 /// domain would be the union, which the gap fill does not build (its far field would be
 /// part background, part overset fringe).
@@ -118,19 +213,21 @@ fn check_inside(bg: &Component, ov: &Component) -> Result<()> {
 
 /// Writes what ParaView users want to look at into `dir` (created if missing): each
 /// auxiliary quadtree with its distance and criterion fields, region D with the interface,
-/// and each input with a cell field `kept` (1 kept, 0 removed).
-pub fn write_debug(dir: &Path, merged: &Merged) -> Result<()> {
+/// and each input with a cell field `kept` (1 kept, 0 removed). Every file name starts with
+/// `prefix` (e.g. `step1_`).
+pub fn write_debug(dir: &Path, prefix: &str, merged: &Merged) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| crate::Error::io(dir, e))?;
+    let file = |name: &str| dir.join(format!("{prefix}{name}"));
     let cut = &merged.cut;
     write_mesh(
         &aux_debug_mesh(&merged.background, Some(&cut.background)),
-        &dir.join("aux_background.vtu"),
+        &file("aux_background.vtu"),
     )?;
     write_mesh(
         &aux_debug_mesh(&merged.overset, Some(&cut.overset)),
-        &dir.join("aux_overset.vtu"),
+        &file("aux_overset.vtu"),
     )?;
-    write_mesh(&region_mesh(cut), &dir.join("region_d.vtu"))?;
+    write_mesh(&region_mesh(cut), &file("region_d.vtu"))?;
     let blanked = &merged.outcome.blanked;
     for (comp, keep, name) in [
         (
@@ -150,7 +247,15 @@ pub fn write_debug(dir: &Path, merged: &Merged) -> Result<()> {
             components: 1,
             data: keep.iter().map(|&k| f64::from(u8::from(k))).collect(),
         });
-        write_mesh(&m, &dir.join(name))?;
+        write_mesh(&m, &file(name))?;
+    }
+    Ok(())
+}
+
+/// [`write_debug`] for every step of an N-component merge: `step1_*`, `step2_*`, ...
+pub fn write_debug_many(dir: &Path, merged: &MergedMany) -> Result<()> {
+    for (k, step) in merged.steps.iter().enumerate() {
+        write_debug(dir, &format!("step{}_", k + 1), step)?;
     }
     Ok(())
 }

@@ -20,6 +20,7 @@ use tiny_skia::{
 };
 
 use crate::error::{Error, Result};
+use crate::gapfill::ORIGIN_FILL;
 use crate::io::atomic_write;
 use crate::mesh::{CellKind, Mesh, NO_MARKER};
 
@@ -97,7 +98,8 @@ pub struct Category {
 }
 
 /// How a picture is drawn. `Default` gives 1600×800, fill by `origin` (0 background,
-/// 1 overset, 2 fill), legend and title on.
+/// 1 overset, [`ORIGIN_FILL`] fill; see [`origin_categories`] for N named components),
+/// legend and title on.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PictureOptions {
     pub width: u32,
@@ -159,21 +161,12 @@ const NAN_FILL: [u8; 3] = [225, 225, 225];
 
 impl Default for PictureOptions {
     fn default() -> Self {
-        let cat = |v: f64, l: &str, c: [u8; 3]| Category {
-            value: v,
-            label: l.into(),
-            colour: c,
-        };
         PictureOptions {
             width: 1600,
             height: 800,
             view: None,
             fill_field: Some("origin".into()),
-            categories: vec![
-                cat(0.0, "background", FILLS[0]),
-                cat(1.0, "overset", FILLS[1]),
-                cat(2.0, "fill", FILLS[2]),
-            ],
+            categories: origin_categories(&["background", "overset"]),
             edge_width: 0.8,
             edge_colour: [40, 40, 40],
             boundary_width: 3.0,
@@ -182,6 +175,28 @@ impl Default for PictureOptions {
             title: None,
         }
     }
+}
+
+/// Legend categories of the merge's `origin` field: component k (0: the background) named
+/// `names[k]`, and the gap fill. The fill keeps one colour whatever the component count.
+pub fn origin_categories<S: AsRef<str>>(names: &[S]) -> Vec<Category> {
+    let fill_colour = FILLS[2];
+    let mut spare = FILLS.iter().filter(|&&c| c != fill_colour).cycle();
+    let mut cats: Vec<Category> = names
+        .iter()
+        .enumerate()
+        .map(|(k, n)| Category {
+            value: k as f64,
+            label: n.as_ref().to_string(),
+            colour: *spare.next().expect("FILLS has more than one colour"),
+        })
+        .collect();
+    cats.push(Category {
+        value: ORIGIN_FILL,
+        label: "fill".into(),
+        colour: fill_colour,
+    });
+    cats
 }
 
 /// The fill colour of a cell kind when no field colours the cells.

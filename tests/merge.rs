@@ -11,9 +11,10 @@ use std::path::Path;
 use std::process::Command;
 
 use glam::DVec2;
-use overmend::gapfill::ORIGIN_FILL;
+use overmend::gapfill::{CellSource, ORIGIN_FILL};
 use overmend::io::{read_mesh, write_mesh};
-use overmend::merge::{merge_two, MergeOptions};
+use overmend::merge::{merge_many, merge_two, MergeOptions, MergedMany};
+use overmend::mesh::polysplit::split_polygons;
 use overmend::mesh::{polygon_signed_area, validate, CellKind, Mesh};
 
 use common::{assert_valid, fixture};
@@ -87,6 +88,99 @@ fn is_convex(p: &[DVec2]) -> bool {
         let (a, b, c) = (p[k], p[(k + 1) % p.len()], p[(k + 2) % p.len()]);
         (b - a).perp_dot(c - b) >= -1e-12 * (b - a).length() * (c - b).length()
     })
+}
+
+/// Area of the intersection of two simple polygons of which at least one is convex (a
+/// non-convex quad of the other is split along its interior diagonal). Sutherland–Hodgman
+/// clipping of a non-convex subject by a convex clip leaves zero-width bridges, which add no
+/// area.
+fn intersection_area(a: &[DVec2], b: &[DVec2]) -> f64 {
+    let (a, b) = (ccw(a.to_vec()), ccw(b.to_vec()));
+    if is_convex(&b) {
+        area(&clip_convex(&a, &b))
+    } else if is_convex(&a) {
+        area(&clip_convex(&b, &a))
+    } else if b.len() == 4 {
+        // The diagonal from the reflex corner is inside.
+        let r = (0..4)
+            .find(|&k| (b[k] - b[(k + 3) % 4]).perp_dot(b[(k + 1) % 4] - b[k]) < 0.0)
+            .expect("a non-convex quad has a reflex corner");
+        let t1 = [b[r], b[(r + 1) % 4], b[(r + 2) % 4]];
+        let t2 = [b[r], b[(r + 2) % 4], b[(r + 3) % 4]];
+        area(&clip_convex(&a, &t1)) + area(&clip_convex(&a, &t2))
+    } else {
+        panic!("intersection_area: neither polygon is convex nor a quad");
+    }
+}
+
+fn bbox(p: &[DVec2]) -> (DVec2, DVec2) {
+    p.iter().fold(
+        (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+        |(lo, hi), &q| (lo.min(q), hi.max(q)),
+    )
+}
+
+fn cell_polygon(m: &Mesh, i: usize) -> Vec<DVec2> {
+    m.cells
+        .nodes(i)
+        .iter()
+        .map(|&n| m.points[n as usize].truncate())
+        .collect()
+}
+
+/// Area of the mesh inside the simple polygon `domain` (cells outside its box skipped).
+fn mesh_area_in(m: &Mesh, domain: &[DVec2]) -> f64 {
+    let (lo, hi) = bbox(domain);
+    (0..m.cells.len())
+        .map(|i| cell_polygon(m, i))
+        .filter(|c| {
+            let (clo, chi) = bbox(c);
+            clo.x <= hi.x && chi.x >= lo.x && clo.y <= hi.y && chi.y >= lo.y
+        })
+        .map(|c| intersection_area(domain, &c))
+        .sum()
+}
+
+/// A cell keyed by its vertex coordinates from its lowest one on (orientation kept).
+fn cell_key(m: &Mesh, i: usize) -> Vec<(u64, u64)> {
+    let mut k: Vec<(u64, u64)> = cell_polygon(m, i)
+        .iter()
+        .map(|p| (p.x.to_bits(), p.y.to_bits()))
+        .collect();
+    let start = (0..k.len()).min_by_key(|&j| k[j]).unwrap();
+    k.rotate_left(start);
+    k
+}
+
+/// Every output cell whose source is an input cell has that cell's exact coordinates (inputs
+/// polygon-split as merge_pair does; the merge orients cells counter-clockwise, as the
+/// inputs here already are).
+fn check_sources(out: &Mesh, sources: &[CellSource], bg: &Mesh, ov: &Mesh, what: &str) {
+    assert_eq!(
+        sources.len(),
+        out.cells.len(),
+        "{what}: one source per cell"
+    );
+    let (bg, ov) = (split_polygons(bg).unwrap().0, split_polygons(ov).unwrap().0);
+    for (i, s) in sources.iter().enumerate() {
+        let (m, c) = match *s {
+            CellSource::Background(c) => (&bg, c as usize),
+            CellSource::Overset(c) => (&ov, c as usize),
+            CellSource::Fill(_) => {
+                assert_eq!(
+                    out.cells.kind(i),
+                    CellKind::Triangle,
+                    "{what}: fill cell {i}"
+                );
+                continue;
+            }
+        };
+        assert_eq!(
+            cell_key(out, i),
+            cell_key(m, c),
+            "{what}: cell {i} vs {s:?}"
+        );
+    }
 }
 
 struct Case {
@@ -177,6 +271,7 @@ fn check_case(case: &Case) -> Mesh {
         "{what}: unmarked boundary edges"
     );
 
+    check_sources(out, &merged.outcome.sources, &bg, &ov, what);
     // Cells keep their origin; fill cells exist.
     let origin = out.cell_field("origin").expect("origin field");
     let fill = origin.data.iter().filter(|&&o| o == ORIGIN_FILL).count();
@@ -257,6 +352,216 @@ fn openfoam_aerofoil_with_polygons_over_its_background() {
         background: "openfoam/aeroFoil/aeroFoil_background.vtk",
         overset: "openfoam/aeroFoil/aeroFoil_nearbody.vtk",
     });
+}
+
+// ------------------------------------------------------------------ N components
+
+fn quads(m: &Mesh) -> usize {
+    m.cells
+        .kinds()
+        .iter()
+        .filter(|&&k| k == CellKind::Quad)
+        .count()
+}
+
+/// What an N-component merge produced, per input component (index into the case's files).
+#[derive(Debug)]
+struct ManyResult {
+    merged: MergedMany,
+    /// Output cells whose origin is the component.
+    kept: Vec<usize>,
+    /// Output quads whose origin is the component, and the component's input quads.
+    quads_kept: Vec<usize>,
+    quads_in: Vec<usize>,
+}
+
+/// Merges `files` (background first) incrementally and checks the result: valid, one
+/// region, the area identity globally and inside each overset's domain, the boundary exactly
+/// the far field and every wall, each kept cell an exact copy of a cell of the component its
+/// `origin` names, and OpenFOAM's checkMesh.
+fn check_many(what: &str, files: &[&str]) -> ManyResult {
+    let inputs: Vec<Mesh> = files
+        .iter()
+        .map(|f| read_mesh(&fixture(f)).unwrap())
+        .collect();
+    let comps: Vec<(String, Mesh)> = files
+        .iter()
+        .zip(&inputs)
+        .map(|(f, m)| {
+            (
+                Path::new(f).file_stem().unwrap().to_string_lossy().into(),
+                m.clone(),
+            )
+        })
+        .collect();
+    let merged =
+        merge_many(comps, &MergeOptions::default()).unwrap_or_else(|e| panic!("{what}: {e}"));
+    assert_eq!(
+        merged.steps.len(),
+        files.len() - 1,
+        "{what}: one step per overset"
+    );
+    for (k, step) in merged.steps.iter().enumerate() {
+        assert_valid(step.mesh(), &format!("{what}: step {}", k + 1));
+    }
+    let out = merged.mesh().clone();
+    assert_valid(&out, what);
+    let report = validate(&out);
+    assert_eq!(report.regions, 1, "{what}: regions");
+    assert_eq!(
+        report.unmarked_boundary_facets, 0,
+        "{what}: unmarked boundary edges"
+    );
+    assert!(
+        out.cells
+            .kinds()
+            .iter()
+            .all(|k| matches!(k, CellKind::Triangle | CellKind::Quad)),
+        "{what}: only triangles and quads"
+    );
+
+    let loops_in: Vec<_> = inputs.iter().map(loops).collect();
+    let walls: Vec<&Vec<DVec2>> = loops_in.iter().flat_map(|(_, w)| w).collect();
+    let bodies: f64 = walls.iter().map(|w| area(w)).sum();
+    let want = loops_in[0].0.iter().map(|l| area(l)).sum::<f64>() - bodies;
+    let got = out.total_measure();
+    assert!(
+        (got - want).abs() <= 5e-3 * want,
+        "{what}: area {got} vs {want}"
+    );
+    for (k, (outer, _)) in loops_in.iter().enumerate().skip(1) {
+        assert_eq!(outer.len(), 1, "{what}: component {k}: one fringe loop");
+        let fringe = &outer[0];
+        let want_k = area(fringe)
+            - walls
+                .iter()
+                .map(|w| intersection_area(fringe, w))
+                .sum::<f64>();
+        let got_k = mesh_area_in(&out, fringe);
+        assert!(
+            (got_k - want_k).abs() <= 5e-3 * want_k,
+            "{what}: area inside {}'s domain {got_k} vs {want_k}",
+            files[k]
+        );
+    }
+
+    let (out_outer, out_walls) = loops(&out);
+    let mut want_edges = edge_set(&loops_in[0].0);
+    for (_, w) in &loops_in {
+        want_edges.extend(edge_set(w));
+    }
+    let mut got_edges = edge_set(&out_outer);
+    got_edges.extend(edge_set(&out_walls));
+    assert_eq!(
+        got_edges.len(),
+        want_edges.len(),
+        "{what}: boundary edge count"
+    );
+    assert!(got_edges == want_edges, "{what}: boundary edges differ");
+    assert_eq!(out_walls.len(), walls.len(), "{what}: wall loops");
+
+    // Origins: every kept cell is a cell of the component it names.
+    let origin = &out.cell_field("origin").expect("origin field").data;
+    let keys: Vec<BTreeSet<Vec<(u64, u64)>>> = inputs
+        .iter()
+        .map(|m| {
+            let m = split_polygons(m).unwrap().0;
+            (0..m.cells.len()).map(|i| cell_key(&m, i)).collect()
+        })
+        .collect();
+    let n = files.len();
+    let mut kept = vec![0; n];
+    let mut quads_kept = vec![0; n];
+    let mut fill = 0;
+    for (i, &o) in origin.iter().enumerate() {
+        if o == ORIGIN_FILL {
+            assert_eq!(
+                out.cells.kind(i),
+                CellKind::Triangle,
+                "{what}: fill cell {i}"
+            );
+            fill += 1;
+            continue;
+        }
+        assert!(
+            o >= 0.0 && o < n as f64 && o.fract() == 0.0,
+            "{what}: origin {o}"
+        );
+        let k = o as usize;
+        assert!(
+            keys[k].contains(&cell_key(&out, i)),
+            "{what}: cell {i} is not a cell of {}",
+            files[k]
+        );
+        kept[k] += 1;
+        if out.cells.kind(i) == CellKind::Quad {
+            quads_kept[k] += 1;
+        }
+    }
+    assert!(fill > 0, "{what}: a gap was filled");
+    assert!(
+        kept.iter().all(|&c| c > 0),
+        "{what}: every component keeps cells: {kept:?}"
+    );
+    check_mesh(&out, what);
+    ManyResult {
+        merged,
+        kept,
+        quads_kept,
+        quads_in: inputs.iter().map(quads).collect(),
+    }
+}
+
+fn assert_boundary_layers_kept(r: &ManyResult, what: &str, elements: &[usize]) {
+    for &k in elements {
+        assert!(
+            r.quads_kept[k] as f64 >= 0.9 * r.quads_in[k] as f64,
+            "{what}: boundary-layer quads of {}: {} of {}",
+            r.merged.names[k],
+            r.quads_kept[k],
+            r.quads_in[k]
+        );
+    }
+    eprintln!(
+        "{what}: cells kept {:?}, quads kept {:?} of {:?}, fill min angle per step {:?}",
+        r.kept,
+        r.quads_kept,
+        r.quads_in,
+        r.merged
+            .steps
+            .iter()
+            .map(|s| s.outcome.fill.min_angle_deg)
+            .collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn thirty_p30n_four_components_main_slat_flap_over_background() {
+    let r = check_many(
+        "30p30n main+slat+flap",
+        &[
+            "30p30n/elements/30p30n_background.msh",
+            "30p30n/elements/30p30n_main.msh",
+            "30p30n/elements/30p30n_slat.msh",
+            "30p30n/elements/30p30n_flap.msh",
+        ],
+    );
+    assert_boundary_layers_kept(&r, "30p30n", &[1, 2, 3]);
+}
+
+#[test]
+fn thirty_p30n_four_components_in_another_order() {
+    // The order decides which step meets which earlier fill; both orders must work.
+    let r = check_many(
+        "30p30n main+flap+slat",
+        &[
+            "30p30n/elements/30p30n_background.msh",
+            "30p30n/elements/30p30n_main.msh",
+            "30p30n/elements/30p30n_flap.msh",
+            "30p30n/elements/30p30n_slat.msh",
+        ],
+    );
+    assert_boundary_layers_kept(&r, "30p30n (flap first)", &[1, 2, 3]);
 }
 
 // ------------------------------------------------------------------ bad input, via the CLI

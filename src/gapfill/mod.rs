@@ -40,8 +40,18 @@ use crate::kernels::{Backend, Cdt2Input, CrossingPolicy};
 use crate::mesh::polysplit::{min_angle, split_polygons_with_stats};
 use crate::mesh::{validate, CellKind, Field, Marker, Mesh, NO_MARKER};
 
-/// Value of the `origin` cell field for fill triangles (background cells have 0, overset 1).
-pub const ORIGIN_FILL: f64 = 2.0;
+/// Value of the `origin` cell field for fill triangles. Kept cells carry their component's
+/// index: 0 background, 1 overset here; k for the k-th overset of an N-component merge.
+pub const ORIGIN_FILL: f64 = -1.0;
+
+/// Where one output cell of [`merge_pair`] / [`assemble`] came from. Indices are cells of the
+/// polygon-split inputs (the numbering of [`Blanked`]) or fill triangles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum CellSource {
+    Background(u32),
+    Overset(u32),
+    Fill(u32),
+}
 
 /// Gap-fill parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -109,6 +119,8 @@ pub struct FillStats {
 #[derive(Debug, Clone)]
 pub struct MergeOutcome {
     pub mesh: Mesh,
+    /// Per cell of `mesh`: the input cell or fill triangle it is.
+    pub sources: Vec<CellSource>,
     pub blanked: Blanked,
     pub fill: FillStats,
     /// Polygons split into triangles and quads, per component (background, overset).
@@ -588,14 +600,15 @@ impl EdgeGrid {
     }
 }
 
-/// Kept cells of both meshes plus the fill, with merged markers and the `origin` field.
+/// Kept cells of both meshes plus the fill, with merged markers and the `origin` field, and
+/// per output cell its source.
 pub fn assemble(
     background: &Mesh,
     overset: &Mesh,
     blanked: &Blanked,
     hull: &Hull,
     fill: &Fill,
-) -> Mesh {
+) -> (Mesh, Vec<CellSource>) {
     let tb = Topo::new(background, true);
     let to = Topo::new(overset, false);
     assemble_topo(background, overset, &tb, &to, blanked, hull, fill)
@@ -609,7 +622,7 @@ fn assemble_topo(
     blanked: &Blanked,
     hull: &Hull,
     fill: &Fill,
-) -> Mesh {
+) -> (Mesh, Vec<CellSource>) {
     let nb = bg.points.len();
     let no = ov.points.len();
     let nh = hull.points.len();
@@ -676,6 +689,7 @@ fn assemble_topo(
     };
 
     let mut origin = Vec::new();
+    let mut sources = Vec::new();
     let mut buf = Vec::new();
     for (m, keep, off, is_ov) in [
         (bg, &blanked.background.keep, 0usize, false),
@@ -689,12 +703,18 @@ fn assemble_topo(
             buf.extend(nodes.iter().map(|&n| map(n as usize + off, &mut points)));
             out.push_cell(kind, &buf, remap_marker(m.cell_marker[i], is_ov));
             origin.push(if is_ov { 1.0 } else { 0.0 });
+            sources.push(if is_ov {
+                CellSource::Overset(i as u32)
+            } else {
+                CellSource::Background(i as u32)
+            });
         }
     }
-    for t in &fill.triangles {
+    for (k, t) in fill.triangles.iter().enumerate() {
         let tri = t.map(|v| map(fill_global(v), &mut points));
         out.push_cell(CellKind::Triangle, &tri, NO_MARKER);
         origin.push(ORIGIN_FILL);
+        sources.push(CellSource::Fill(k as u32));
     }
     for (m, t, off, is_ov) in [(bg, tb, 0usize, false), (ov, to, nb, true)] {
         for (i, (kind, nodes)) in m.boundary.iter().enumerate() {
@@ -725,7 +745,7 @@ fn assemble_topo(
         components: 1,
         data: origin,
     });
-    out
+    (out, sources)
 }
 
 /// Blanking, clean-up, hull, fill and assembly for one background and one overset mesh.
@@ -791,9 +811,10 @@ pub fn merge_pair(
     }
     let h = hull_topo(bg, ov, &tb, &to, &blanked);
     let f = fill(&h, opts, backend)?;
-    let mesh = assemble_topo(bg, ov, &tb, &to, &blanked, &h, &f);
+    let (mesh, sources) = assemble_topo(bg, ov, &tb, &to, &blanked, &h, &f);
     Ok(MergeOutcome {
         mesh,
+        sources,
         blanked,
         fill: f.stats,
         polygons_split: split,
