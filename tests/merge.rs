@@ -373,6 +373,23 @@ struct ManyResult {
     /// Output quads whose origin is the component, and the component's input quads.
     quads_kept: Vec<usize>,
     quads_in: Vec<usize>,
+    /// Output cells with an edge on the component's own walls, and input cells with one.
+    wall_cells_kept: Vec<usize>,
+    wall_cells_in: Vec<usize>,
+}
+
+/// Cells with an edge on one of `walls` (exact coordinates).
+fn wall_cells(m: &Mesh, walls: &[Vec<DVec2>], only: impl Fn(usize) -> bool) -> usize {
+    let w = edge_set(walls);
+    (0..m.cells.len())
+        .filter(|&i| {
+            only(i)
+                && edge_set(&[cell_polygon(m, i)])
+                    .intersection(&w)
+                    .next()
+                    .is_some()
+        })
+        .count()
 }
 
 /// Merges `files` (background first) incrementally and checks the result: valid, one
@@ -509,6 +526,12 @@ fn check_many(what: &str, files: &[&str]) -> ManyResult {
         kept,
         quads_kept,
         quads_in: inputs.iter().map(quads).collect(),
+        wall_cells_kept: (0..n)
+            .map(|k| wall_cells(&out, &loops_in[k].1, |i| origin[i] == k as f64))
+            .collect(),
+        wall_cells_in: (0..n)
+            .map(|k| wall_cells(&inputs[k], &loops_in[k].1, |_| true))
+            .collect(),
     }
 }
 
@@ -523,10 +546,13 @@ fn assert_boundary_layers_kept(r: &ManyResult, what: &str, elements: &[usize]) {
         );
     }
     eprintln!(
-        "{what}: cells kept {:?}, quads kept {:?} of {:?}, fill min angle per step {:?}",
+        "{what}: cells kept {:?}, quads kept {:?} of {:?}, wall cells kept {:?} of {:?}, fill \
+         min angle per step {:?}",
         r.kept,
         r.quads_kept,
         r.quads_in,
+        r.wall_cells_kept,
+        r.wall_cells_in,
         r.merged
             .steps
             .iter()
@@ -562,6 +588,29 @@ fn thirty_p30n_four_components_in_another_order() {
         ],
     );
     assert_boundary_layers_kept(&r, "30p30n (flap first)", &[1, 2, 3]);
+}
+
+#[test]
+fn openfoam_two_simple_rotors_overlapping_each_other() {
+    let r = check_many(
+        "twoSimpleRotors",
+        &[
+            "openfoam/twoSimpleRotors/twoSimpleRotors_background.msh",
+            "openfoam/twoSimpleRotors/twoSimpleRotors_rotor1.msh",
+            "openfoam/twoSimpleRotors/twoSimpleRotors_rotor2.msh",
+        ],
+    );
+    // Each rotor keeps its whole first cell ring around its blade hole, even rotor 1's
+    // where rotor 2's domain overlaps it.
+    for k in [1, 2] {
+        assert!(r.wall_cells_in[k] > 0);
+        assert_eq!(
+            r.wall_cells_kept[k], r.wall_cells_in[k],
+            "twoSimpleRotors: {}: cells on the hole wall kept",
+            r.merged.names[k]
+        );
+    }
+    assert_boundary_layers_kept(&r, "twoSimpleRotors", &[]);
 }
 
 // ------------------------------------------------------------------ bad input, via the CLI
