@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Instant;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
@@ -11,7 +12,7 @@ use overmend::gapfill::ORIGIN_FILL;
 use overmend::interface::Criterion;
 use overmend::io::{self, Format};
 use overmend::kernels::Backend;
-use overmend::merge::{merge_many, write_debug_many, MergeOptions};
+use overmend::merge::{merge_many, write_debug_many, MergeOptions, MergeReport, StageTime};
 use overmend::mesh::validate;
 use overmend::{picture, quality, Error};
 
@@ -119,6 +120,14 @@ enum Command {
         /// Draw the merged mesh, and a zoom on the gap fill, into this PNG file.
         #[arg(long)]
         picture: Option<PathBuf>,
+        /// Write the merge report as JSON: per component cells in, kept, blanked by region D
+        /// and removed by the clean-up (by reason); per step the fill; the fill's angles; the
+        /// area identity; time per stage.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// Do not print the summary on stderr.
+        #[arg(short, long)]
+        quiet: bool,
     },
     /// Convert a mesh between formats (by extension), keeping markers and fields.
     Convert {
@@ -201,6 +210,8 @@ fn run(cli: Cli) -> Result<i32, Error> {
             kernel,
             debug_dir,
             picture,
+            report,
+            quiet,
         } => {
             let mut opts = MergeOptions {
                 backend: match kernel {
@@ -224,11 +235,14 @@ fn run(cli: Cli) -> Result<i32, Error> {
             // Check the output's format before the work, so a typo costs nothing.
             let format = Format::from_path(&output)?;
             let paths: Vec<PathBuf> = std::iter::once(background).chain(oversets).collect();
+            let clock = Instant::now();
             let mut components = Vec::with_capacity(paths.len());
             for p in &paths {
                 components.push((stem(p), io::read_mesh(p)?));
             }
+            let read_time = clock.elapsed().as_secs_f64();
             let merged = merge_many(components, &opts)?;
+            let clock = Instant::now();
             if let Some(dir) = &debug_dir {
                 write_debug_many(dir, &merged)?;
             }
@@ -245,28 +259,27 @@ fn run(cli: Cli) -> Result<i32, Error> {
                     None => picture::render_png(mesh, png, &popts)?,
                 }
             }
-            for (k, step) in merged.steps.iter().enumerate() {
-                let b = &step.outcome.blanked;
-                eprintln!(
-                    "overmend: step {}: {} ({} cells) + {} ({} cells): kept {} + {}, fill {} \
-                     triangles (min angle {:.1}°)",
-                    k + 1,
-                    merged.names[..=k].join("+"),
-                    b.background.cells_in,
-                    merged.names[k + 1],
-                    b.overset.cells_in,
-                    b.background.kept(),
-                    b.overset.kept(),
-                    step.outcome.fill.triangles,
-                    step.outcome.fill.min_angle_deg,
-                );
+            let mut summary = MergeReport::new(&merged);
+            summary.io_times = vec![
+                StageTime {
+                    stage: "read",
+                    seconds: read_time,
+                },
+                StageTime {
+                    stage: "write",
+                    seconds: clock.elapsed().as_secs_f64(),
+                },
+            ];
+            if let Some(path) = &report {
+                io::atomic_write(path, |w| {
+                    serde_json::to_writer_pretty(&mut *w, &summary)?;
+                    writeln!(w)
+                })?;
             }
-            eprintln!(
-                "overmend: wrote {} ({} cells, area {:.6e})",
-                output.display(),
-                mesh.cells.len(),
-                mesh.total_measure()
-            );
+            if !quiet {
+                eprintln!("{}", summary.summary());
+                eprintln!("overmend: wrote {}", output.display());
+            }
             Ok(0)
         }
         Command::Convert {

@@ -13,7 +13,7 @@ use std::process::Command;
 use glam::DVec2;
 use overmend::gapfill::{CellSource, ORIGIN_FILL};
 use overmend::io::{read_mesh, write_mesh};
-use overmend::merge::{merge_many, merge_two, MergeOptions, MergedMany};
+use overmend::merge::{merge_many, merge_two, MergeOptions, MergeReport, MergedMany};
 use overmend::mesh::polysplit::split_polygons;
 use overmend::mesh::{polygon_signed_area, validate, CellKind, Mesh};
 
@@ -613,6 +613,74 @@ fn openfoam_two_simple_rotors_overlapping_each_other() {
     assert_boundary_layers_kept(&r, "twoSimpleRotors", &[]);
 }
 
+#[test]
+fn cli_merges_three_components_with_report_debug_dump_and_quiet() {
+    let dir = tempfile::tempdir().unwrap();
+    let files = [
+        "openfoam/twoSimpleRotors/twoSimpleRotors_background.msh",
+        "openfoam/twoSimpleRotors/twoSimpleRotors_rotor1.msh",
+        "openfoam/twoSimpleRotors/twoSimpleRotors_rotor2.msh",
+    ];
+    let run = |extra: &[&str], out: &Path| {
+        let o = Command::new(env!("CARGO_BIN_EXE_overmend"))
+            .arg("merge")
+            .args(files.iter().map(|f| fixture(f)))
+            .arg("-o")
+            .arg(out)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let out = dir.path().join("merged.vtu");
+    let report = dir.path().join("report.json");
+    let debug = dir.path().join("debug");
+    let stderr = run(
+        &[
+            "--report",
+            report.to_str().unwrap(),
+            "--debug-dir",
+            debug.to_str().unwrap(),
+        ],
+        &out,
+    );
+    let mesh = read_mesh(&out).unwrap();
+    assert_valid(&mesh, "cli three components");
+    let origin = &mesh.cell_field("origin").unwrap().data;
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let comps = json["components"].as_array().unwrap();
+    assert_eq!(comps.len(), 3);
+    for (k, c) in comps.iter().enumerate() {
+        let kept = origin.iter().filter(|&&o| o == k as f64).count();
+        assert_eq!(c["kept"].as_u64().unwrap() as usize, kept, "{c}");
+        assert!(stderr.contains(c["name"].as_str().unwrap()), "{stderr}");
+    }
+    assert_eq!(json["steps"].as_array().unwrap().len(), 2);
+    let fill = origin.iter().filter(|&&o| o == ORIGIN_FILL).count();
+    assert_eq!(json["fill"]["triangles"].as_u64().unwrap() as usize, fill);
+    assert!(json["area"]["relative_error"].as_f64().unwrap().abs() < 5e-3);
+    assert!(
+        stderr.contains("area:") && stderr.contains("step 2:"),
+        "{stderr}"
+    );
+    for step in ["step1_", "step2_"] {
+        for f in [
+            "aux_background",
+            "aux_overset",
+            "region_d",
+            "blanked_background",
+        ] {
+            assert!(debug.join(format!("{step}{f}.vtu")).exists(), "{step}{f}");
+        }
+    }
+    assert!(!debug.join("step3_region_d.vtu").exists());
+
+    let quiet = run(&["--quiet"], &dir.path().join("quiet.msh"));
+    assert!(quiet.is_empty(), "--quiet printed: {quiet}");
+}
+
 // ------------------------------------------------------------------ bad input, via the CLI
 
 fn merge_cli(bg: &Path, ov: &Path, out: &Path) -> (Option<i32>, String) {
@@ -747,4 +815,11 @@ fn a_wall_less_refinement_patch_over_a_near_body_mesh() {
     );
     let patch_kept = origin.iter().filter(|&&o| o == 1.0).count();
     assert!(patch_kept > 600, "patch cells kept: {patch_kept} of 1280");
+}
+
+#[test]
+fn a_merge_of_one_component_is_refused() {
+    let bg = read_mesh(&fixture("naca0012/naca0012_background.msh")).unwrap();
+    let e = merge_many(vec![("bg".into(), bg)], &MergeOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("at least one overset"), "{e}");
 }
