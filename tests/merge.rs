@@ -520,6 +520,44 @@ fn check_many(what: &str, files: &[&str]) -> ManyResult {
         kept.iter().all(|&c| c > 0),
         "{what}: every component keeps cells: {kept:?}"
     );
+
+    // The report counts what the mesh holds, and every input cell is accounted for once.
+    let rep = MergeReport::new(&merged);
+    assert_eq!(rep.cells, out.cells.len(), "{what}: report cells");
+    assert_eq!(rep.fill.triangles, fill, "{what}: report fill");
+    assert!(
+        rep.fill.min_angle_deg > 0.0 && rep.fill.min_angle_deg <= rep.fill.median_min_angle_deg
+    );
+    assert!(
+        rep.area.relative_error.abs() <= 5e-3,
+        "{what}: {:?}",
+        rep.area
+    );
+    assert!((rep.area.output - got).abs() <= 1e-12 * got);
+    for (k, c) in rep.components.iter().enumerate() {
+        assert_eq!(c.kept, kept[k], "{what}: report kept {}", c.name);
+        assert_eq!(
+            c.quads_kept, quads_kept[k],
+            "{what}: report quads {}",
+            c.name
+        );
+        assert_eq!(
+            c.cells_in,
+            split_polygons(&inputs[k]).unwrap().0.cells.len(),
+            "{what}: {}",
+            c.name
+        );
+        assert_eq!(
+            c.cells_in,
+            c.kept + c.blanked + c.removed.values().sum::<usize>(),
+            "{what}: {} cells accounted for: {c:?}",
+            c.name
+        );
+    }
+    // Earlier fill removed by later steps: what all steps filled minus what is left.
+    let filled: usize = rep.steps.iter().map(|s| s.fill.triangles).sum();
+    let refilled: usize = rep.steps.iter().map(|s| s.earlier_fill_removed).sum();
+    assert_eq!(filled - refilled, fill, "{what}: fill cells accounted for");
     check_mesh(&out, what);
     ManyResult {
         merged,
