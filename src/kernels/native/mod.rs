@@ -1,18 +1,197 @@
-//! Pure-Rust kernels for comparison builds. The native-kernels issue fills these; until then
-//! each constructor says clearly that the kernel is not available natively.
+//! Pure-Rust kernels, compiled into every build: constrained Delaunay with refinement and
+//! Delaunay/Voronoi in 2D on [spade](https://docs.rs/spade) (exact predicates, well kept),
+//! closest-primitive search on a compact BVH of our own. They follow the CGAL backend's
+//! contracts (input points first, duplicates mapped to their first occurrence, CCW triangles,
+//! odd nesting level for `inside_only`, the same refinement bounds and errors), so either
+//! backend can drive the merge. There is no native PLC tetrahedralizer:
+//! [`Backend::plc_tetrahedralizer`](super::Backend::plc_tetrahedralizer) uses TetGen when it is
+//! compiled in, whichever backend is chosen, and says it is unavailable otherwise.
+
+mod bvh;
+mod cdt2;
+mod delaunay2;
+mod exact;
+
+use glam::{DVec2, DVec3};
+
+pub use cdt2::MAX_MIN_ANGLE_DEG;
 
 use super::{
-    unavailable, ClosestPrimitiveBuilder, ConstrainedTriangulator2, Delaunay2, KernelResult,
+    Cdt2Input, Cdt2Output, ClosestPrimitiveBuilder, ClosestPrimitiveIndex,
+    ConstrainedTriangulator2, Delaunay2, Delaunay2Output, KernelResult,
 };
+use crate::error::KernelError;
+
+/// The native kernels. Stateless; every call builds its own structures.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Native;
 
 pub fn constrained_triangulator() -> KernelResult<Box<dyn ConstrainedTriangulator2>> {
-    Err(unavailable("constrained Delaunay (native)", "cgal"))
+    Ok(Box::new(Native))
 }
 
 pub fn delaunay2() -> KernelResult<Box<dyn Delaunay2>> {
-    Err(unavailable("Delaunay/Voronoi 2D (native)", "cgal"))
+    Ok(Box::new(Native))
 }
 
 pub fn closest_primitive() -> KernelResult<Box<dyn ClosestPrimitiveBuilder>> {
-    Err(unavailable("closest-primitive search (native)", "cgal"))
+    Ok(Box::new(Native))
+}
+
+impl ConstrainedTriangulator2 for Native {
+    /// spade's `ConstrainedDelaunayTriangulation`. Duplicate points share the vertex of their
+    /// first occurrence, zero-length segments are ignored. With
+    /// [`CrossingPolicy::Reject`](super::CrossingPolicy::Reject) only crossings that would need
+    /// a new point are errors (T-junctions and collinear overlaps are accepted), naming the
+    /// first segment that crosses an earlier one and the earliest segment it crosses.
+    /// Refinement is spade's Ruppert/Chew refinement with the angle bound, followed by
+    /// splitting every edge longer than `max_edge` in the kept region (spade bounds areas, not
+    /// edges) until none is left; `min_angle_deg` must be in [0, [`MAX_MIN_ANGLE_DEG`]].
+    fn triangulate(&self, input: &Cdt2Input<'_>) -> KernelResult<Cdt2Output> {
+        cdt2::triangulate(input)
+    }
+}
+
+impl Delaunay2 for Native {
+    /// spade's `DelaunayTriangulation`; circumcentres with an exact fallback for slivers, so
+    /// nearly collinear input still gives finite, equidistant Voronoi vertices.
+    fn delaunay(&self, points: &[DVec2]) -> KernelResult<Delaunay2Output> {
+        delaunay2::delaunay(points)
+    }
+}
+
+impl ClosestPrimitiveBuilder for Native {
+    fn segments_2d(
+        &self,
+        points: &[DVec2],
+        segments: &[[u32; 2]],
+    ) -> KernelResult<Box<dyn ClosestPrimitiveIndex>> {
+        bvh::segments_2d(points, segments)
+    }
+
+    fn triangles_3d(
+        &self,
+        points: &[DVec3],
+        triangles: &[[u32; 3]],
+    ) -> KernelResult<Box<dyn ClosestPrimitiveIndex>> {
+        bvh::triangles_3d(points, triangles)
+    }
+}
+
+/// Largest accepted coordinate magnitude for the BVH (as the CGAL backend's).
+pub const MAX_COORDINATE: f64 = 1e150;
+
+/// Largest coordinate magnitude spade's exact predicates accept (2^201, rounded down).
+pub const MAX_TRIANGULATION_COORDINATE: f64 = 3.2e60;
+
+fn check_points_2d(points: &[DVec2], max: f64) -> KernelResult<()> {
+    // `max_element` ignores NaN, hence `is_finite` first.
+    match points
+        .iter()
+        .position(|p| !p.is_finite() || p.abs().max_element() > max)
+    {
+        Some(i) => Err(KernelError::InvalidInput(format!(
+            "point {i} = {} is not finite or exceeds {max:e} in magnitude",
+            points[i]
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// Points for spade: finite, below its range, and without the tiny non-zero coordinates
+/// (below 2^-142) its predicates would underflow on.
+fn check_triangulation_points(points: &[DVec2]) -> KernelResult<()> {
+    if points.len() >= u32::MAX as usize {
+        return Err(KernelError::InvalidInput(format!(
+            "{} points exceed the 32-bit index range",
+            points.len()
+        )));
+    }
+    check_points_2d(points, MAX_TRIANGULATION_COORDINATE)?;
+    let tiny = |v: f64| v != 0.0 && v.abs() < spade::MIN_ALLOWED_VALUE;
+    match points.iter().position(|p| tiny(p.x) || tiny(p.y)) {
+        Some(i) => Err(KernelError::InvalidInput(format!(
+            "point {i} = {} has a non-zero coordinate below {:e} in magnitude",
+            points[i],
+            spade::MIN_ALLOWED_VALUE
+        ))),
+        None => Ok(()),
+    }
+}
+
+fn check_points_3d(points: &[DVec3]) -> KernelResult<()> {
+    match points
+        .iter()
+        .position(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE)
+    {
+        Some(i) => Err(KernelError::InvalidInput(format!(
+            "point {i} = {} is not finite or exceeds {MAX_COORDINATE:e} in magnitude",
+            points[i]
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// Every index of every item must be below `n`.
+fn check_indices<const N: usize>(items: &[[u32; N]], n: usize, what: &str) -> KernelResult<()> {
+    for (k, item) in items.iter().enumerate() {
+        if let Some(&i) = item.iter().find(|&&i| i as usize >= n) {
+            return Err(KernelError::InvalidInput(format!(
+                "{what} {k} refers to point {i}, but there are only {n} points"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Unique points in input order and, per input point, its first occurrence (`vertex_of`)
+/// and its rank among the unique points. `-0.0` equals `0.0`, as for spade and CGAL.
+struct Dedup {
+    unique: Vec<DVec2>,
+    /// Input index of each unique point.
+    first: Vec<u32>,
+    /// Unique rank of each input point.
+    rank: Vec<u32>,
+}
+
+fn dedup(points: &[DVec2]) -> Dedup {
+    let key = |p: DVec2| ((p.x + 0.0).to_bits(), (p.y + 0.0).to_bits());
+    let mut order: Vec<u32> = (0..points.len() as u32).collect();
+    order.sort_unstable_by_key(|&i| (key(points[i as usize]), i));
+    let mut first_of = vec![0u32; points.len()];
+    for w in 0..order.len() {
+        let i = order[w];
+        first_of[i as usize] =
+            if w > 0 && key(points[order[w - 1] as usize]) == key(points[i as usize]) {
+                first_of[order[w - 1] as usize]
+            } else {
+                i
+            };
+    }
+    let mut rank = vec![0u32; points.len()];
+    let (mut unique, mut first) = (Vec::new(), Vec::new());
+    for i in 0..points.len() {
+        let f = first_of[i] as usize;
+        if f == i {
+            rank[i] = unique.len() as u32;
+            unique.push(points[i]);
+            first.push(i as u32);
+        } else {
+            rank[i] = rank[f];
+        }
+    }
+    Dedup {
+        unique,
+        first,
+        rank,
+    }
+}
+
+fn to_spade(p: DVec2) -> spade::Point2<f64> {
+    // `+ 0.0` turns -0.0 into 0.0, so keys and positions agree.
+    spade::Point2::new(p.x + 0.0, p.y + 0.0)
+}
+
+fn spade_error(op: &str, e: spade::InsertionError) -> KernelError {
+    KernelError::InvalidInput(format!("{op}: spade refused a point: {e:?}"))
 }

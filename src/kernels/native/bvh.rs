@@ -1,0 +1,353 @@
+//! Closest-primitive search over 2D segments (at z = 0) and 3D triangles: a compact
+//! bounding-volume hierarchy (median splits, leaves of up to [`LEAF`] primitives) searched
+//! depth first, nearer child first, seeded with the previous query's answer.
+//!
+//! Answers are exact minima over all primitives: a node is skipped only when its box is
+//! farther than the best squared distance so far, so every primitive at the minimum is seen,
+//! and among equally close primitives the lowest index wins. The result therefore depends on
+//! neither the traversal, the seed nor the thread count. (CGAL's AABB tree keeps whichever
+//! tied primitive it meets first, which depends on its tree and hint.)
+
+use std::fmt;
+
+use glam::{DVec2, DVec3};
+use rayon::prelude::*;
+
+use super::{check_indices, check_points_2d, check_points_3d, MAX_COORDINATE};
+use crate::error::KernelError;
+use crate::kernels::{Closest, ClosestPrimitiveIndex, KernelResult};
+
+/// Most primitives in a leaf.
+const LEAF: usize = 4;
+
+/// Queries per rayon task (and per seed chain): fixed, so work splits the same way whatever
+/// the thread count (the answers would not change anyway, see the module doc).
+const CHUNK: usize = 1024;
+
+trait Primitive: Send + Sync + Copy {
+    fn bounds(&self) -> (DVec3, DVec3);
+    fn closest(&self, q: DVec3) -> DVec3;
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Segment(DVec3, DVec3);
+
+#[derive(Debug, Clone, Copy)]
+struct Triangle(DVec3, DVec3, DVec3);
+
+impl Primitive for Segment {
+    fn bounds(&self) -> (DVec3, DVec3) {
+        (self.0.min(self.1), self.0.max(self.1))
+    }
+    fn closest(&self, q: DVec3) -> DVec3 {
+        closest_on_segment(q, self.0, self.1)
+    }
+}
+
+impl Primitive for Triangle {
+    fn bounds(&self) -> (DVec3, DVec3) {
+        (
+            self.0.min(self.1).min(self.2),
+            self.0.max(self.1).max(self.2),
+        )
+    }
+    fn closest(&self, q: DVec3) -> DVec3 {
+        closest_on_triangle(q, self.0, self.1, self.2)
+    }
+}
+
+fn closest_on_segment(p: DVec3, a: DVec3, b: DVec3) -> DVec3 {
+    let ab = b - a;
+    let l2 = ab.length_squared();
+    if l2 == 0.0 {
+        return a;
+    }
+    let t = ((p - a).dot(ab) / l2).clamp(0.0, 1.0);
+    if t == 1.0 {
+        b
+    } else {
+        a + t * ab
+    }
+}
+
+/// Ericson, Real-Time Collision Detection, 5.1.5; degenerate triangles (collinear or a point)
+/// by their edges.
+fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    if ab.cross(ac).length_squared() == 0.0 {
+        return [
+            closest_on_segment(p, a, b),
+            closest_on_segment(p, b, c),
+            closest_on_segment(p, c, a),
+        ]
+        .into_iter()
+        .min_by(|x, y| x.distance_squared(p).total_cmp(&y.distance_squared(p)))
+        .unwrap_or(a);
+    }
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + d1 / (d1 - d3) * ab;
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + d2 / (d2 - d6) * ac;
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
+        return b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b);
+    }
+    let denom = 1.0 / (va + vb + vc);
+    a + ab * (vb * denom) + ac * (vc * denom)
+}
+
+/// A node: a leaf holds `order[start..start + count]`, an inner node (`count == 0`) has its
+/// children at `start` and `start + 1`.
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    lo: DVec3,
+    hi: DVec3,
+    start: u32,
+    count: u32,
+}
+
+fn box_distance_squared(lo: DVec3, hi: DVec3, q: DVec3) -> f64 {
+    (lo - q).max(q - hi).max(DVec3::ZERO).length_squared()
+}
+
+struct Bvh<P: Primitive> {
+    prims: Vec<P>,
+    /// Primitive indices in leaf order.
+    order: Vec<u32>,
+    nodes: Vec<Node>,
+    kind: &'static str,
+}
+
+impl<P: Primitive> fmt::Debug for Bvh<P> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Bvh")
+            .field("kind", &self.kind)
+            .field("primitives", &self.prims.len())
+            .field("nodes", &self.nodes.len())
+            .finish()
+    }
+}
+
+impl<P: Primitive> Bvh<P> {
+    fn new(prims: Vec<P>, kind: &'static str) -> Self {
+        let bounds: Vec<(DVec3, DVec3)> = prims.iter().map(|p| p.bounds()).collect();
+        let centre: Vec<DVec3> = bounds.iter().map(|(lo, hi)| 0.5 * (*lo + *hi)).collect();
+        let mut order: Vec<u32> = (0..prims.len() as u32).collect();
+        let mut nodes = Vec::with_capacity(2 * prims.len() / LEAF + 1);
+        if !prims.is_empty() {
+            nodes.push(Node {
+                lo: DVec3::ZERO,
+                hi: DVec3::ZERO,
+                start: 0,
+                count: 0,
+            });
+            // (node, range) to fill.
+            let mut todo = vec![(0usize, 0usize, prims.len())];
+            while let Some((node, s, e)) = todo.pop() {
+                let ids = &mut order[s..e];
+                let (lo, hi) = ids.iter().fold(
+                    (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+                    |(lo, hi), &i| (lo.min(bounds[i as usize].0), hi.max(bounds[i as usize].1)),
+                );
+                nodes[node].lo = lo;
+                nodes[node].hi = hi;
+                if e - s <= LEAF {
+                    nodes[node].start = s as u32;
+                    nodes[node].count = (e - s) as u32;
+                    continue;
+                }
+                let (clo, chi) = ids.iter().fold(
+                    (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+                    |(lo, hi), &i| (lo.min(centre[i as usize]), hi.max(centre[i as usize])),
+                );
+                let ext = chi - clo;
+                let axis = if ext.x >= ext.y && ext.x >= ext.z {
+                    0
+                } else if ext.y >= ext.z {
+                    1
+                } else {
+                    2
+                };
+                let mid = (e - s) / 2;
+                // Ties by index keep the build deterministic.
+                ids.select_nth_unstable_by(mid, |&i, &j| {
+                    centre[i as usize][axis]
+                        .total_cmp(&centre[j as usize][axis])
+                        .then(i.cmp(&j))
+                });
+                let child = nodes.len();
+                let blank = Node {
+                    lo: DVec3::ZERO,
+                    hi: DVec3::ZERO,
+                    start: 0,
+                    count: 0,
+                };
+                nodes.push(blank);
+                nodes.push(blank);
+                nodes[node].start = child as u32;
+                todo.push((child, s, s + mid));
+                todo.push((child + 1, s + mid, e));
+            }
+        }
+        Bvh {
+            prims,
+            order,
+            nodes,
+            kind,
+        }
+    }
+
+    /// The lowest-index primitive at the minimum squared distance, seeded with `seed`.
+    fn query(&self, q: DVec3, seed: Option<u32>) -> Closest {
+        let mut best_id = seed.unwrap_or(self.order[0]);
+        let mut best_p = self.prims[best_id as usize].closest(q);
+        let mut best = best_p.distance_squared(q);
+        let mut stack: Vec<(u32, f64)> = Vec::with_capacity(64);
+        stack.push((
+            0,
+            box_distance_squared(self.nodes[0].lo, self.nodes[0].hi, q),
+        ));
+        while let Some((n, d)) = stack.pop() {
+            if d > best {
+                continue;
+            }
+            let node = self.nodes[n as usize];
+            if node.count > 0 {
+                let s = node.start as usize;
+                for &i in &self.order[s..s + node.count as usize] {
+                    let p = self.prims[i as usize].closest(q);
+                    let d2 = p.distance_squared(q);
+                    if d2 < best || (d2 == best && i < best_id) {
+                        (best, best_id, best_p) = (d2, i, p);
+                    }
+                }
+                continue;
+            }
+            let (l, r) = (node.start, node.start + 1);
+            let dl = {
+                let c = self.nodes[l as usize];
+                box_distance_squared(c.lo, c.hi, q)
+            };
+            let dr = {
+                let c = self.nodes[r as usize];
+                box_distance_squared(c.lo, c.hi, q)
+            };
+            // Nearer child on top.
+            if dl <= dr {
+                stack.push((r, dr));
+                stack.push((l, dl));
+            } else {
+                stack.push((l, dl));
+                stack.push((r, dr));
+            }
+        }
+        Closest {
+            point: best_p,
+            primitive: best_id,
+            distance: best.sqrt(),
+        }
+    }
+}
+
+impl<P: Primitive> ClosestPrimitiveIndex for Bvh<P> {
+    fn closest(&self, queries: &[DVec3], out: &mut [Closest]) -> KernelResult<()> {
+        if queries.len() != out.len() {
+            return Err(KernelError::InvalidInput(format!(
+                "closest: {} queries but room for {} answers",
+                queries.len(),
+                out.len()
+            )));
+        }
+        if let Some(i) = queries
+            .iter()
+            .position(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE)
+        {
+            return Err(KernelError::InvalidInput(format!(
+                "closest: query point {i} = {} is not finite or exceeds {MAX_COORDINATE:e} in \
+                 magnitude",
+                queries[i]
+            )));
+        }
+        if queries.is_empty() {
+            return Ok(());
+        }
+        if self.prims.is_empty() {
+            return Err(KernelError::InvalidInput(format!(
+                "closest: the index of {} has no primitives to be closest to",
+                self.kind
+            )));
+        }
+        queries
+            .par_chunks(CHUNK)
+            .zip(out.par_chunks_mut(CHUNK))
+            .for_each(|(q, o)| {
+                let mut seed = None;
+                for (q, o) in q.iter().zip(o) {
+                    *o = self.query(*q, seed);
+                    seed = Some(o.primitive);
+                }
+            });
+        Ok(())
+    }
+
+    fn primitive_count(&self) -> usize {
+        self.prims.len()
+    }
+}
+
+fn check_count(n: usize, what: &str) -> KernelResult<()> {
+    if n > u32::MAX as usize {
+        return Err(KernelError::InvalidInput(format!(
+            "{n} {what} exceed the 32-bit index range"
+        )));
+    }
+    Ok(())
+}
+
+pub(super) fn segments_2d(
+    points: &[DVec2],
+    segments: &[[u32; 2]],
+) -> KernelResult<Box<dyn ClosestPrimitiveIndex>> {
+    check_count(segments.len(), "segments")?;
+    check_points_2d(points, MAX_COORDINATE)?;
+    check_indices(segments, points.len(), "segment")?;
+    let lift = |i: u32| points[i as usize].extend(0.0);
+    let prims = segments
+        .iter()
+        .map(|s| Segment(lift(s[0]), lift(s[1])))
+        .collect();
+    Ok(Box::new(Bvh::new(prims, "segments 2D")))
+}
+
+pub(super) fn triangles_3d(
+    points: &[DVec3],
+    triangles: &[[u32; 3]],
+) -> KernelResult<Box<dyn ClosestPrimitiveIndex>> {
+    check_count(triangles.len(), "triangles")?;
+    check_points_3d(points)?;
+    check_indices(triangles, points.len(), "triangle")?;
+    let p = |i: u32| points[i as usize];
+    let prims = triangles
+        .iter()
+        .map(|t| Triangle(p(t[0]), p(t[1]), p(t[2])))
+        .collect();
+    Ok(Box::new(Bvh::new(prims, "triangles 3D")))
+}
