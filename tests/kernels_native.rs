@@ -1022,15 +1022,12 @@ fn merge_cylinder_on_native_kernels() {
 #[test]
 fn no_native_tetrahedralizer_without_tetgen() {
     use overmend::kernels::Backend;
-    match Backend::Native.plc_tetrahedralizer() {
-        Ok(_) => assert!(
-            cfg!(feature = "tetgen"),
-            "TetGen is the only PLC tetrahedralizer"
-        ),
-        Err(e) => {
-            assert!(!cfg!(feature = "tetgen"));
-            assert!(matches!(e, KernelError::Unavailable { .. }));
-            assert!(e.to_string().contains("tetgen"), "{e}");
-        }
+    let got = Backend::Native.plc_tetrahedralizer();
+    let tetgen = cfg!(feature = "tetgen");
+    // TetGen is the only PLC tetrahedralizer: both backends use it when it is compiled in.
+    assert_eq!(got.is_ok(), tetgen);
+    if let Err(e) = got {
+        assert!(matches!(e, KernelError::Unavailable { .. }));
+        assert!(e.to_string().contains("tetgen"), "{e}");
     }
 }

@@ -252,6 +252,8 @@ impl Backend {
     }
 }
 
+// Only the C++ backends can be missing.
+#[cfg(not(all(feature = "cgal", feature = "tetgen")))]
 pub(crate) fn unavailable(what: &'static str, feature: &'static str) -> KernelError {
     KernelError::Unavailable { what, feature }
 }

@@ -48,7 +48,7 @@ impl ConstrainedTriangulator2 for Native {
     /// splitting every edge longer than `max_edge` in the kept region (spade bounds areas, not
     /// edges) until none is left; `min_angle_deg` must be in [0, [`MAX_MIN_ANGLE_DEG`]].
     fn triangulate(&self, input: &Cdt2Input<'_>) -> KernelResult<Cdt2Output> {
-        cdt2::triangulate(input)
+        guard("cdt2", || cdt2::triangulate(input))
     }
 }
 
@@ -56,7 +56,7 @@ impl Delaunay2 for Native {
     /// spade's `DelaunayTriangulation`; circumcentres with an exact fallback for slivers, so
     /// nearly collinear input still gives finite, equidistant Voronoi vertices.
     fn delaunay(&self, points: &[DVec2]) -> KernelResult<Delaunay2Output> {
-        delaunay2::delaunay(points)
+        guard("delaunay2", || delaunay2::delaunay(points))
     }
 }
 
@@ -190,6 +190,22 @@ fn dedup(points: &[DVec2]) -> Dedup {
 fn to_spade(p: DVec2) -> spade::Point2<f64> {
     // `+ 0.0` turns -0.0 into 0.0, so keys and positions agree.
     spade::Point2::new(p.x + 0.0, p.y + 0.0)
+}
+
+/// Runs a spade-based kernel, turning a panic inside spade (its assertions on inputs we have
+/// not foreseen) into an error instead of unwinding through the caller. Everything it touches
+/// is owned by the call, so nothing is left half-updated.
+fn guard<T>(op: &str, f: impl FnOnce() -> KernelResult<T>) -> KernelResult<T> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|p| {
+        let msg = p
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| p.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown panic".into());
+        Err(KernelError::InvalidInput(format!(
+            "{op}: spade failed on this input: {msg}"
+        )))
+    })
 }
 
 fn spade_error(op: &str, e: spade::InsertionError) -> KernelError {
