@@ -110,7 +110,8 @@ enum Command {
         /// distance is added to the neighbouring cell size).
         #[arg(long, default_value_t = 0.3)]
         grading: f64,
-        /// Geometric kernels: cgal (CGAL) or native (pure Rust, where available).
+        /// Geometric kernels: cgal (CGAL triangulations and AABB trees) or native (spade and a
+        /// Rust BVH; the whole 2D merge runs without C++).
         #[arg(long, value_enum, default_value_t = KernelChoice::default_choice())]
         kernel: KernelChoice,
         /// Write auxiliary quadtrees (distance, criterion), region D and the blanked inputs
