@@ -46,11 +46,19 @@ struct TreeImpl {
     if (points.size() != 3 * m || primitives.size() != m || distances.size() != m)
       throw std::invalid_argument("closest: output slices do not match the queries");
     typename Tree::Point_and_primitive_id hint;
+    Point3 prev(0.0, 0.0, 0.0);
+    double prev_d2 = -1.0;
     for (std::size_t i = 0; i < m; ++i) {
       const Point3 p(q[3 * i], q[3 * i + 1], q[3 * i + 2]);
-      // Queries usually arrive spatially coherent: the previous answer is a good first bound.
-      hint = i == 0 ? tree.closest_point_and_primitive(p)
-                    : tree.closest_point_and_primitive(p, hint);
+      // Spatially coherent queries: the previous answer is a good first bound (2x faster).
+      // A far one is a bad bound (CGAL then visits most of the tree: 15-46x slower in random
+      // order, BENCHMARKS.md), so it is used only when it is at most twice the previous
+      // distance away; otherwise CGAL's own kd-tree picks the first bound.
+      const bool near = prev_d2 >= 0.0 && CGAL::squared_distance(p, prev) <= prev_d2;
+      hint = near ? tree.closest_point_and_primitive(p, hint)
+                  : tree.closest_point_and_primitive(p);
+      prev = p;
+      prev_d2 = CGAL::squared_distance(p, hint.first);
       const Point3 &c = hint.first;
       points[3 * i] = c.x();
       points[3 * i + 1] = c.y();
