@@ -302,6 +302,22 @@ fn check_mesh(mesh: &Mesh, what: &str) {
     );
 }
 
+/// Quads of the output whose `origin` is `origin`, and the quads of that input fixture.
+fn quads_kept(out: &Mesh, input: &str, origin: f64) -> (usize, usize) {
+    let m = read_mesh(&fixture(input)).unwrap();
+    let quads_in = m
+        .cells
+        .kinds()
+        .iter()
+        .filter(|&&k| k == CellKind::Quad)
+        .count();
+    let o = &out.cell_field("origin").unwrap().data;
+    let kept = (0..out.cells.len())
+        .filter(|&i| out.cells.kind(i) == CellKind::Quad && o[i] == origin)
+        .count();
+    (kept, quads_in)
+}
+
 #[test]
 fn naca0012_near_body_over_gmsh_background_disc() {
     let out = check_case(&Case {
@@ -310,17 +326,7 @@ fn naca0012_near_body_over_gmsh_background_disc() {
         overset: "naca0012/naca0012_nearbody.msh",
     });
     // The boundary layer survives: ≥ 90 % of the near-body's quads are kept.
-    let ov = read_mesh(&fixture("naca0012/naca0012_nearbody.msh")).unwrap();
-    let quads_in = ov
-        .cells
-        .kinds()
-        .iter()
-        .filter(|&&k| k == CellKind::Quad)
-        .count();
-    let origin = &out.cell_field("origin").unwrap().data;
-    let quads_kept = (0..out.cells.len())
-        .filter(|&i| out.cells.kind(i) == CellKind::Quad && origin[i] == 1.0)
-        .count();
+    let (quads_kept, quads_in) = quads_kept(&out, "naca0012/naca0012_nearbody.msh", 1.0);
     assert!(
         quads_kept as f64 >= 0.9 * quads_in as f64,
         "boundary-layer quads kept: {quads_kept} of {quads_in}"
@@ -834,17 +840,8 @@ fn a_wall_less_refinement_patch_over_a_near_body_mesh() {
         background: "naca0012/naca0012_nearbody.msh",
         overset: "patch/wake_patch.msh",
     });
-    let bg = read_mesh(&fixture("naca0012/naca0012_nearbody.msh")).unwrap();
-    let quads_in = bg
-        .cells
-        .kinds()
-        .iter()
-        .filter(|&&k| k == CellKind::Quad)
-        .count();
+    let (quads_kept, quads_in) = quads_kept(&out, "naca0012/naca0012_nearbody.msh", 0.0);
     let origin = &out.cell_field("origin").unwrap().data;
-    let quads_kept = (0..out.cells.len())
-        .filter(|&i| out.cells.kind(i) == CellKind::Quad && origin[i] == 0.0)
-        .count();
     // The patch starts 0.02 chord behind the trailing edge, where the last boundary-layer
     // quads of the trailing-edge fan end: those few may give way, the rest stay.
     assert!(
