@@ -50,7 +50,7 @@ impl Default for GridOptions {
 /// component's outer boundary. Nodes outside are inactive (the thesis drops them); their
 /// distance is still computed, which costs little and keeps the bilinear interpolation of
 /// leaves straddling the outer boundary defined.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct AuxGrid {
     pub tree: QuadTree,
     /// Per node: inside the outer boundary (walls' interiors included).

@@ -6,7 +6,7 @@
 use glam::DVec2;
 
 /// One intersection of a grid line with a wall edge.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PiercePoint {
     pub point: DVec2,
     /// Unit tangent of the wall edge that was hit, in the loop's direction (fluid on the left).

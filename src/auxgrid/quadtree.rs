@@ -16,7 +16,7 @@ pub const MAX_LEVEL: u8 = 30;
 
 const NONE: u32 = u32::MAX;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Cell {
     level: u8,
     ix: u32,
@@ -26,7 +26,7 @@ struct Cell {
 }
 
 /// An axis-aligned square.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Square {
     pub lo: DVec2,
     pub size: f64,
@@ -49,7 +49,7 @@ impl Square {
 /// The quadtree. Build with [`QuadTree::new`], refine ([`QuadTree::refine_point`],
 /// [`QuadTree::refine_segment`]), [`QuadTree::balance`], then [`QuadTree::finalize`] to get
 /// nodes and leaf corners (any refinement after that calls `finalize` again).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct QuadTree {
     root: Square,
     cells: Vec<Cell>,

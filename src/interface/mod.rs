@@ -28,7 +28,7 @@ use glam::{DVec2, DVec3};
 pub use criterion::Criterion;
 pub use region::HoleRegion;
 
-use crate::component::Component;
+use crate::component::{Component, Placed};
 use crate::distance::{transfer, Transferred};
 use crate::mesh::{CellKind, Field, Mesh};
 use crate::{Error, Result};
@@ -51,7 +51,9 @@ pub struct CutFields {
     pub criterion: Vec<f64>,
 }
 
-/// The result of the hole cutting between a background and an overset.
+/// The result of the hole cutting between a background and an overset. Coordinates of
+/// `region` and `interface` are world coordinates (the overset as placed); the per-node
+/// fields are on the overset's auxiliary grid, in its own frame.
 #[derive(Debug, Clone)]
 pub struct HoleCut {
     /// Region D.
@@ -60,105 +62,119 @@ pub struct HoleCut {
     pub interface: Vec<Vec<DVec2>>,
     /// The fringe margin used.
     pub fringe: f64,
-    pub background: CutFields,
     pub overset: CutFields,
     /// φ at the overset's auxiliary nodes.
     pub phi: Vec<f64>,
 }
 
-/// Hole cutting between `background` and `overset` (items 5–8 of thesis §2.1): region D
-/// where the overset wins. Errors: the components do not overlap; a wall of one crosses a
-/// wall of the other; D is empty (the overset wins nowhere).
+/// Hole cutting between `background` and `overset` (items 5–8 of thesis §2.1), both unmoved:
+/// [`hole_region_placed`] with one background part.
 pub fn hole_region(
     background: &Component,
     overset: &Component,
     opts: &CutOptions,
 ) -> Result<HoleCut> {
+    hole_region_placed(&[Placed::fixed(background)], &Placed::fixed(overset), opts)
+}
+
+/// Hole cutting (items 5–8 of thesis §2.1): region D where the overset wins over a
+/// background made of `background`, the components merged so far, each as placed.
+///
+/// The background is their union: its domain is the first part's (the others lie inside
+/// it), and its wall distance at a point is the minimum of the parts' transferred
+/// distances, each part counting where the point lies inside its own domain (a component
+/// claims by its walls where it has cells; the signed minimum is the distance to the
+/// nearest wall, negative inside any body since bodies do not intersect). A node is blanked
+/// outright when it is blanked in any part. Query points are mapped into each part's own
+/// frame through its inverse motion, so no part is re-prepared.
+///
+/// Errors: the components do not overlap; a wall of one crosses a wall of the other; D is
+/// empty (the overset wins nowhere).
+pub fn hole_region_placed(
+    background: &[Placed],
+    overset: &Placed,
+    opts: &CutOptions,
+) -> Result<HoleCut> {
+    if background.is_empty() {
+        return Err(Error::BadOption("hole cutting needs a background".into()));
+    }
+    let bg_name = background
+        .iter()
+        .map(|b| b.name())
+        .collect::<Vec<_>>()
+        .join("+");
     let pair_err = |msg: String| Error::Components {
-        first: background.name.clone(),
-        second: overset.name.clone(),
+        first: bg_name.clone(),
+        second: overset.name().to_string(),
         msg,
     };
-    if let Some((a, b)) = walls_cross(background, overset) {
-        return Err(pair_err(format!(
-            "a wall of '{}' crosses a wall of '{}' (edge {:?}–{:?} crosses {:?}–{:?}); \
-             bodies must not intersect",
-            background.name, overset.name, a[0], a[1], b[0], b[1]
-        )));
+    let ov_walls = overset.wall_polylines();
+    for part in background {
+        if let Some((a, b)) = walls_cross(&part.wall_polylines(), &ov_walls) {
+            return Err(pair_err(format!(
+                "a wall of '{}' crosses a wall of '{}' (edge {:?}–{:?} crosses {:?}–{:?}); \
+                 bodies must not intersect",
+                part.name(),
+                overset.name(),
+                a[0],
+                a[1],
+                b[0],
+                b[1]
+            )));
+        }
     }
-    let ov_nodes = overset.grid.tree.nodes();
-    let bg_nodes = background.grid.tree.nodes();
-    let ov_other = transfer(
-        ov_nodes,
-        &background.grid.tree,
-        &background.distance,
-        background.outer_set(),
-    );
-    let bg_other = transfer(
-        bg_nodes,
-        &overset.grid.tree,
-        &overset.distance,
-        overset.outer_set(),
-    );
+    let ov = overset.component;
+    let ov_world = overset.rigid.apply_all(ov.grid.tree.nodes());
+    let ov_other = transfer_union(&ov_world, background);
     let overlap = ov_other
         .iter()
-        .zip(&overset.grid.inside)
+        .zip(&ov.grid.inside)
         .any(|(t, &inside)| inside && *t != Transferred::Outside);
     if !overlap {
         return Err(pair_err("do not overlap".into()));
     }
-    let fringe = opts.fringe.unwrap_or_else(|| overset.outer_edge_length());
+    let fringe = opts.fringe.unwrap_or_else(|| ov.outer_edge_length());
     if !(fringe.is_finite() && fringe >= 0.0) {
         return Err(Error::BadOption(format!(
             "fringe {fringe} must be a non-negative length"
         )));
     }
-    let big = overset
-        .grid
-        .tree
-        .root()
-        .size
-        .max(background.grid.tree.root().size);
+    let big = background
+        .iter()
+        .map(|b| b.component.grid.tree.root().size)
+        .fold(ov.grid.tree.root().size, f64::max);
     let clamp = |v: f64| if v.is_nan() { -big } else { v.clamp(-big, big) };
     let ov_claim: Vec<f64> = ov_other
         .iter()
-        .zip(&overset.distance)
+        .zip(&ov.distance)
         .map(|(t, &d_ov)| match *t {
             Transferred::Blanked => -big,
             Transferred::Outside => clamp(opts.criterion.claim(None, d_ov)),
             Transferred::Value(d_bg) => clamp(opts.criterion.claim(Some(d_bg), d_ov)),
         })
         .collect();
-    let bg_claim: Vec<f64> = bg_other
-        .iter()
-        .zip(&background.distance)
-        .map(|(t, &d_bg)| match *t {
-            Transferred::Blanked => big,
-            Transferred::Outside => -big,
-            Transferred::Value(d_ov) => clamp(opts.criterion.claim(Some(d_bg), d_ov)),
-        })
-        .collect();
     let phi: Vec<f64> = ov_claim
         .iter()
-        .zip(&overset.outer_distance)
+        .zip(&ov.outer_distance)
         .map(|(&c, &d)| c.min(clamp(d - fringe)))
         .collect();
-    let contour = marching::positive_region(&overset.grid.tree, &phi);
-    let region = HoleRegion::from_triangles(contour.triangles);
+    let contour = marching::positive_region(&ov.grid.tree, &phi);
+    let place = |t: [DVec2; 3]| t.map(|p| overset.rigid.apply(p));
+    let region = HoleRegion::from_triangles(contour.triangles.into_iter().map(place).collect());
     if region.triangles().is_empty() {
         return Err(pair_err(format!(
-            "the hole-cutting region is empty: '{}' wins nowhere over '{}'",
-            overset.name, background.name
+            "the hole-cutting region is empty: '{}' wins nowhere over '{bg_name}'",
+            overset.name()
         )));
     }
+    let interface = marching::chain(&contour.segments)
+        .into_iter()
+        .map(|l| overset.rigid.apply_all(&l))
+        .collect();
     Ok(HoleCut {
         region,
-        interface: marching::chain(&contour.segments),
+        interface,
         fringe,
-        background: CutFields {
-            distance_other: bg_other,
-            criterion: bg_claim,
-        },
         overset: CutFields {
             distance_other: ov_other,
             criterion: ov_claim,
@@ -167,15 +183,73 @@ pub fn hole_region(
     })
 }
 
-/// The first pair of crossing wall edges (background edge, overset edge), if any. Walls that
-/// only touch at a point also count: a wall may not run into another body.
-fn walls_cross(a: &Component, b: &Component) -> Option<([DVec2; 2], [DVec2; 2])> {
-    let edges = |c: &Component| -> Vec<[DVec2; 2]> {
-        c.walls
-            .iter()
+/// The wall distance of the union of `parts` (placed components) at world points `world`:
+/// outside the first part's domain `Outside`; blanked where any part blanks; else the
+/// minimum of the values of the parts whose domain holds the point.
+pub fn transfer_union(world: &[DVec2], parts: &[Placed]) -> Vec<Transferred> {
+    let mut out: Vec<Transferred> = Vec::new();
+    for (k, part) in parts.iter().enumerate() {
+        let c = part.component;
+        let own: Vec<DVec2>;
+        let q = if part.rigid.is_identity() {
+            world
+        } else {
+            own = world.iter().map(|&p| part.rigid.inverse_apply(p)).collect();
+            &own
+        };
+        let t = transfer(q, &c.grid.tree, &c.distance, c.outer_set());
+        if k == 0 {
+            out = t;
+            continue;
+        }
+        for (o, t) in out.iter_mut().zip(t) {
+            *o = match (*o, t) {
+                (Transferred::Outside, _) => Transferred::Outside,
+                (Transferred::Blanked, _) | (_, Transferred::Blanked) => Transferred::Blanked,
+                (v, Transferred::Outside) => v,
+                (Transferred::Value(a), Transferred::Value(b)) => Transferred::Value(a.min(b)),
+            };
+        }
+    }
+    out
+}
+
+/// The debug fields of one background part against the overset (the overset's wall
+/// distance transferred to the part's nodes, and the overset's claim there).
+pub fn background_fields(part: &Placed, overset: &Placed, opts: &CutOptions) -> CutFields {
+    let c = part.component;
+    let world = part.rigid.apply_all(c.grid.tree.nodes());
+    let other = transfer_union(&world, &[*overset]);
+    let big = c
+        .grid
+        .tree
+        .root()
+        .size
+        .max(overset.component.grid.tree.root().size);
+    let clamp = |v: f64| if v.is_nan() { -big } else { v.clamp(-big, big) };
+    let criterion = other
+        .iter()
+        .zip(&c.distance)
+        .map(|(t, &d_bg)| match *t {
+            Transferred::Blanked => big,
+            Transferred::Outside => -big,
+            Transferred::Value(d_ov) => clamp(opts.criterion.claim(Some(d_bg), d_ov)),
+        })
+        .collect();
+    CutFields {
+        distance_other: other,
+        criterion,
+    }
+}
+
+/// The first pair of crossing wall edges (an edge of `a`, an edge of `b`), if any. Walls
+/// that only touch at a point also count: a wall may not run into another body.
+fn walls_cross(a: &[Vec<DVec2>], b: &[Vec<DVec2>]) -> Option<([DVec2; 2], [DVec2; 2])> {
+    let edges = |c: &[Vec<DVec2>]| -> Vec<[DVec2; 2]> {
+        c.iter()
             .flat_map(|w| {
-                let n = w.points.len();
-                (0..n).map(move |k| [w.points[k], w.points[(k + 1) % n]])
+                let n = w.len();
+                (0..n).map(move |k| [w[k], w[(k + 1) % n]])
             })
             .collect()
     };
