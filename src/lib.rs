@@ -6,6 +6,7 @@
 //! stages (auxiliary grid, wall distance, interface, hole cutting, gap filling) build on these.
 
 pub mod auxgrid;
+pub mod case;
 pub mod component;
 pub mod distance;
 pub mod error;

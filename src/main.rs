@@ -12,7 +12,12 @@ use overmend::gapfill::ORIGIN_FILL;
 use overmend::interface::Criterion;
 use overmend::io::{self, Format};
 use overmend::kernels::Backend;
-use overmend::merge::{merge_many, write_debug_many, MergeOptions, MergeReport, StageTime};
+use std::io::IsTerminal;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use overmend::case::Case;
+use overmend::component::Motion;
+use overmend::merge::{write_debug_many, MergeOptions, MergeReport, Session, StageTime};
 use overmend::mesh::validate;
 use overmend::{picture, quality, Error};
 
@@ -72,18 +77,27 @@ enum Command {
     /// inside the background's far field.
     Merge {
         /// The background mesh (far field; may have walls, or be meshed across the bodies).
-        background: PathBuf,
+        /// Not with --case.
+        #[arg(required_unless_present = "case")]
+        background: Option<PathBuf>,
         /// The overset (near-body, patch) meshes laid over it, merged in this order.
-        #[arg(required = true, num_args = 1..)]
+        #[arg(num_args = 0..)]
         oversets: Vec<PathBuf>,
+        /// A case file (TOML) naming the components (mesh, name, priority, criterion, offset,
+        /// fringe, motion) and global options; flags given here override its global options.
+        /// Merge order: ascending priority (stable); the lowest is the background.
+        #[arg(long, conflicts_with = "background")]
+        case: Option<PathBuf>,
         /// The merged mesh (.msh, .vtk, .vtu, .su2); written only if the merge succeeds.
+        /// Required unless the case file gives `output`.
         #[arg(short, long)]
-        output: PathBuf,
+        output: Option<PathBuf>,
         /// Offset added to the distance difference: the overset wins where
         /// d_overset - d_background + OFFSET < 0. A positive offset shrinks the overset's
         /// region D and widens the gap on its side (thesis §2.1.3); negative enlarges it.
-        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-        offset: f64,
+        /// Default 0.
+        #[arg(long, allow_hyphen_values = true)]
+        offset: Option<f64>,
         /// A criterion expression of d_bg and d_ov instead of the distance difference: the
         /// overset wins where it is positive, e.g. '(d_bg - d_ov) - 2.5*d_bg*d_ov' (the
         /// thesis's NACA0012 case). Distances are signed: negative inside a body.
@@ -97,23 +111,42 @@ enum Command {
         #[arg(long)]
         wall_spacing: Option<f64>,
         /// Medial-axis filter: a Voronoi edge refines the auxiliary grid when the angles between
-        /// its Delaunay edge and the walls at both ends lie in [A·π, (1-A)·π].
-        #[arg(long, default_value_t = 0.05)]
-        alpha: f64,
+        /// its Delaunay edge and the walls at both ends lie in [A·π, (1-A)·π]. Default 0.05.
+        #[arg(long)]
+        alpha: Option<f64>,
         /// Skip the medial-axis refinement of the auxiliary grids.
         #[arg(long)]
         no_medial: bool,
-        /// Target smallest angle of fill triangles, degrees.
-        #[arg(long, default_value_t = 25.0)]
-        min_angle: f64,
+        /// Target smallest angle of fill triangles, degrees. Default 25.
+        #[arg(long)]
+        min_angle: Option<f64>,
         /// Growth of fill triangle size with distance from the kept cells (0.3: 30 % of the
-        /// distance is added to the neighbouring cell size).
-        #[arg(long, default_value_t = 0.3)]
-        grading: f64,
+        /// distance is added to the neighbouring cell size). Default 0.3.
+        #[arg(long)]
+        grading: Option<f64>,
         /// Geometric kernels: cgal (CGAL triangulations and AABB trees) or native (spade and a
-        /// Rust BVH; the whole 2D merge runs without C++).
-        #[arg(long, value_enum, default_value_t = KernelChoice::default_choice())]
-        kernel: KernelChoice,
+        /// Rust BVH; the whole 2D merge runs without C++). Default: cgal when built in.
+        #[arg(long, value_enum)]
+        kernel: Option<KernelChoice>,
+        /// Move a component rigidly before merging: rotate it by ANGLE degrees
+        /// (counter-clockwise) about its pivot, then translate it by (DX, DY). COMPONENT is
+        /// its name as in the report (the file stem, or the case file's name) or its 0-based
+        /// index. Repeatable. The pivot defaults to the centroid of the component's bodies
+        /// (of its domain if it has no walls); see --pivot.
+        #[arg(long = "move", num_args = 4, value_names = ["COMPONENT", "DX", "DY", "ANGLE"],
+              allow_hyphen_values = true, action = clap::ArgAction::Append)]
+        moves: Vec<String>,
+        /// The pivot of COMPONENT's rotation, in its own (mesh file) coordinates. Repeatable.
+        #[arg(long, num_args = 3, value_names = ["COMPONENT", "X", "Y"],
+              allow_hyphen_values = true, action = clap::ArgAction::Append)]
+        pivot: Vec<String>,
+        /// Keep each component's prepared work (pierce points, auxiliary quadtree, wall
+        /// distance) in this folder, keyed by a hash of its mesh content, the prepare options,
+        /// the kernels and overmend's version; a later run with the same inputs (e.g. the next
+        /// step of a moving-body loop, with another --move) skips the prepare. An unreadable or
+        /// mismatching entry is recomputed and overwritten (the report says "stale").
+        #[arg(long)]
+        cache: Option<PathBuf>,
         /// Write auxiliary quadtrees (distance, criterion), region D and the blanked inputs
         /// as .vtu files into this folder, for ParaView.
         #[arg(long)]
@@ -122,11 +155,12 @@ enum Command {
         #[arg(long)]
         picture: Option<PathBuf>,
         /// Write the merge report as JSON: per component cells in, kept, blanked by region D
-        /// and removed by the clean-up (by reason); per step the fill; the fill's angles; the
-        /// area identity; time per stage.
+        /// and removed by the clean-up (by reason), how its prepare was obtained (reused or
+        /// not) and its motion; per step the fill; the fill's angles; the area identity; time
+        /// per stage and the time saved by reuse.
         #[arg(long)]
         report: Option<PathBuf>,
-        /// Do not print the summary on stderr.
+        /// Do not print the summary or progress bars on stderr.
         #[arg(short, long)]
         quiet: bool,
     },
@@ -199,6 +233,7 @@ fn run(cli: Cli) -> Result<i32, Error> {
         Command::Merge {
             background,
             oversets,
+            case,
             output,
             offset,
             criterion,
@@ -209,80 +244,35 @@ fn run(cli: Cli) -> Result<i32, Error> {
             min_angle,
             grading,
             kernel,
+            moves,
+            pivot,
+            cache,
             debug_dir,
             picture,
             report,
             quiet,
-        } => {
-            let mut opts = MergeOptions {
-                backend: match kernel {
-                    KernelChoice::Cgal => Backend::Cgal,
-                    KernelChoice::Native => Backend::Native,
-                },
-                ..MergeOptions::default()
-            };
-            opts.cut.criterion = match criterion {
-                Some(text) => Criterion::expression(&text)?,
-                None => Criterion::Difference { offset },
-            };
-            opts.cut.fringe = fringe;
-            if let Some(h) = wall_spacing {
-                opts.prepare.grid.wall_spacing = Spacing::Fixed(h);
-            }
-            opts.prepare.grid.alpha_threshold = alpha;
-            opts.prepare.grid.medial = !no_medial;
-            opts.fill.min_angle_deg = min_angle;
-            opts.fill.grading = grading;
-            // Check the output's format before the work, so a typo costs nothing.
-            let format = Format::from_path(&output)?;
-            let paths: Vec<PathBuf> = std::iter::once(background).chain(oversets).collect();
-            let clock = Instant::now();
-            let mut components = Vec::with_capacity(paths.len());
-            for p in &paths {
-                components.push((stem(p), io::read_mesh(p)?));
-            }
-            let read_time = clock.elapsed().as_secs_f64();
-            let merged = merge_many(components, &opts)?;
-            let clock = Instant::now();
-            if let Some(dir) = &debug_dir {
-                write_debug_many(dir, &merged)?;
-            }
-            let mesh = merged.mesh();
-            io::write_mesh_as(mesh, &output, format)?;
-            if let Some(png) = &picture {
-                let zoom = picture::cells_window(mesh, "origin", ORIGIN_FILL, 0.25);
-                let popts = picture::PictureOptions {
-                    categories: picture::origin_categories(&merged.names),
-                    ..Default::default()
-                };
-                match zoom {
-                    Some(w) => picture::render_overview_and_zoom_png(mesh, png, w, &popts)?,
-                    None => picture::render_png(mesh, png, &popts)?,
-                }
-            }
-            let mut summary = MergeReport::new(&merged);
-            summary.io_times = vec![
-                StageTime {
-                    stage: "read",
-                    seconds: read_time,
-                },
-                StageTime {
-                    stage: "write",
-                    seconds: clock.elapsed().as_secs_f64(),
-                },
-            ];
-            if let Some(path) = &report {
-                io::atomic_write(path, |w| {
-                    serde_json::to_writer_pretty(&mut *w, &summary)?;
-                    writeln!(w)
-                })?;
-            }
-            if !quiet {
-                eprintln!("{}", summary.summary());
-                eprintln!("overmend: wrote {}", output.display());
-            }
-            Ok(0)
-        }
+        } => merge(MergeArgs {
+            background,
+            oversets,
+            case,
+            output,
+            offset,
+            criterion,
+            fringe,
+            wall_spacing,
+            alpha,
+            no_medial,
+            min_angle,
+            grading,
+            kernel,
+            moves,
+            pivot,
+            cache,
+            debug_dir,
+            picture,
+            report,
+            quiet,
+        }),
         Command::Convert {
             input,
             output,
@@ -304,6 +294,232 @@ fn run(cli: Cli) -> Result<i32, Error> {
             Ok(0)
         }
     }
+}
+
+struct MergeArgs {
+    background: Option<PathBuf>,
+    oversets: Vec<PathBuf>,
+    case: Option<PathBuf>,
+    output: Option<PathBuf>,
+    offset: Option<f64>,
+    criterion: Option<String>,
+    fringe: Option<f64>,
+    wall_spacing: Option<f64>,
+    alpha: Option<f64>,
+    no_medial: bool,
+    min_angle: Option<f64>,
+    grading: Option<f64>,
+    kernel: Option<KernelChoice>,
+    moves: Vec<String>,
+    pivot: Vec<String>,
+    cache: Option<PathBuf>,
+    debug_dir: Option<PathBuf>,
+    picture: Option<PathBuf>,
+    report: Option<PathBuf>,
+    quiet: bool,
+}
+
+/// One component to merge: name, mesh file, and its case-file settings.
+struct Input {
+    name: String,
+    path: PathBuf,
+    criterion: Option<Criterion>,
+    offset: Option<f64>,
+    fringe: Option<f64>,
+    motion: Option<Motion>,
+}
+
+fn number(what: &str, s: &str) -> Result<f64, Error> {
+    s.parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite())
+        .ok_or_else(|| Error::BadOption(format!("{what}: '{s}' is not a finite number")))
+}
+
+fn merge(a: MergeArgs) -> Result<i32, Error> {
+    let case = a.case.as_deref().map(Case::load).transpose()?;
+    let copt = case.as_ref().map(|c| c.options.clone()).unwrap_or_default();
+    let inputs: Vec<Input> = match &case {
+        Some(c) => c
+            .components
+            .iter()
+            .map(|r| Input {
+                name: r.name.clone(),
+                path: r.mesh.clone(),
+                criterion: r.criterion.clone(),
+                offset: r.offset,
+                fringe: r.fringe,
+                motion: r.motion,
+            })
+            .collect(),
+        None => {
+            if a.oversets.is_empty() {
+                return Err(Error::BadOption(
+                    "merge needs a background and at least one overset mesh".into(),
+                ));
+            }
+            a.background
+                .into_iter()
+                .chain(a.oversets)
+                .map(|p| Input {
+                    name: stem(&p),
+                    criterion: None,
+                    offset: None,
+                    fringe: None,
+                    motion: None,
+                    path: p,
+                })
+                .collect()
+        }
+    };
+    let output = a.output.or(copt.output.clone()).ok_or_else(|| {
+        Error::BadOption("no output: give -o OUT (or `output` in the case file)".into())
+    })?;
+    let kernel = match (a.kernel, copt.kernel.as_deref()) {
+        (Some(k), _) => k,
+        (None, Some("native")) => KernelChoice::Native,
+        (None, Some(_)) => KernelChoice::Cgal,
+        (None, None) => KernelChoice::default_choice(),
+    };
+    let mut opts = MergeOptions {
+        backend: match kernel {
+            KernelChoice::Cgal => Backend::Cgal,
+            KernelChoice::Native => Backend::Native,
+        },
+        ..MergeOptions::default()
+    };
+    // Global criterion: a flag, else the case file's, else the default difference.
+    opts.cut.criterion = match (&a.criterion, a.offset) {
+        (Some(text), _) => Criterion::expression(text)?,
+        (None, Some(offset)) => Criterion::Difference { offset },
+        (None, None) => match (&copt.criterion, copt.offset) {
+            (Some(text), _) => Criterion::expression(text)?,
+            (None, offset) => Criterion::Difference {
+                offset: offset.unwrap_or(0.0),
+            },
+        },
+    };
+    opts.cut.fringe = a.fringe.or(copt.fringe);
+    if let Some(h) = a.wall_spacing.or(copt.wall_spacing) {
+        opts.prepare.grid.wall_spacing = Spacing::Fixed(h);
+    }
+    opts.prepare.grid.alpha_threshold = a.alpha.or(copt.alpha).unwrap_or(0.05);
+    opts.prepare.grid.medial = !a.no_medial && copt.medial.unwrap_or(true);
+    opts.fill.min_angle_deg = a.min_angle.or(copt.min_angle).unwrap_or(25.0);
+    opts.fill.grading = a.grading.or(copt.grading).unwrap_or(0.3);
+    let report = a.report.or(copt.report.clone());
+    let cache = a.cache.or(copt.cache.clone());
+    // Check the output's format before the work, so a typo costs nothing.
+    let format = Format::from_path(&output)?;
+
+    let clock = Instant::now();
+    let mut session = Session::new(opts.clone());
+    if let Some(dir) = cache {
+        session = session.with_cache(dir);
+    }
+    for inp in &inputs {
+        let k = session.add(inp.name.clone(), io::read_mesh(&inp.path)?);
+        if let Some(m) = inp.motion {
+            session.set_motion(k, m);
+        }
+        if inp.criterion.is_some() || inp.offset.is_some() || inp.fringe.is_some() {
+            let mut cut = opts.cut.clone();
+            if let Some(c) = &inp.criterion {
+                cut.criterion = c.clone();
+            } else if let Some(offset) = inp.offset {
+                cut.criterion = Criterion::Difference { offset };
+            }
+            if inp.fringe.is_some() {
+                cut.fringe = inp.fringe;
+            }
+            session.set_cut_options(k, cut);
+        }
+    }
+    let read_time = clock.elapsed().as_secs_f64();
+    for m in a.moves.chunks(4) {
+        let k = session.find(&m[0])?;
+        let what = format!("--move {}", m[0]);
+        let mut motion = session.motion(k);
+        motion.dx = number(&what, &m[1])?;
+        motion.dy = number(&what, &m[2])?;
+        motion.angle_deg = number(&what, &m[3])?;
+        session.set_motion(k, motion);
+    }
+    for p in a.pivot.chunks(3) {
+        let k = session.find(&p[0])?;
+        let what = format!("--pivot {}", p[0]);
+        let mut motion = session.motion(k);
+        motion.pivot = Some([number(&what, &p[1])?, number(&what, &p[2])?]);
+        session.set_motion(k, motion);
+    }
+    let bar = (!a.quiet && std::io::stderr().is_terminal()).then(progress_bar);
+    if let Some(bar) = &bar {
+        let bar = bar.clone();
+        let start = Instant::now();
+        session.set_progress(move |p| {
+            bar.set_length(p.total as u64);
+            bar.set_position(p.done as u64);
+            bar.set_message(p.stage.to_string());
+            // Only stages running past about a second get a bar.
+            if bar.is_hidden() && start.elapsed().as_secs_f64() > 1.0 {
+                bar.set_draw_target(ProgressDrawTarget::stderr());
+            }
+        });
+    }
+    let merged = session.merge();
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    let merged = merged?;
+    let clock = Instant::now();
+    if let Some(dir) = &a.debug_dir {
+        write_debug_many(dir, &merged)?;
+    }
+    let mesh = merged.mesh();
+    io::write_mesh_as(mesh, &output, format)?;
+    if let Some(png) = &a.picture {
+        let zoom = picture::cells_window(mesh, "origin", ORIGIN_FILL, 0.25);
+        let popts = picture::PictureOptions {
+            categories: picture::origin_categories(&merged.names),
+            ..Default::default()
+        };
+        match zoom {
+            Some(w) => picture::render_overview_and_zoom_png(mesh, png, w, &popts)?,
+            None => picture::render_png(mesh, png, &popts)?,
+        }
+    }
+    let mut summary = MergeReport::new(&merged);
+    summary.io_times = vec![
+        StageTime {
+            stage: "read",
+            seconds: read_time,
+        },
+        StageTime {
+            stage: "write",
+            seconds: clock.elapsed().as_secs_f64(),
+        },
+    ];
+    if let Some(path) = &report {
+        io::atomic_write(path, |w| {
+            serde_json::to_writer_pretty(&mut *w, &summary)?;
+            writeln!(w)
+        })?;
+    }
+    if !a.quiet {
+        eprintln!("{}", summary.summary());
+        eprintln!("overmend: wrote {}", output.display());
+    }
+    Ok(0)
+}
+
+/// A bar drawn nowhere until the merge has run for a second (see `merge`).
+fn progress_bar() -> ProgressBar {
+    let bar = ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::hidden());
+    if let Ok(style) = ProgressStyle::with_template("{elapsed:>4} [{bar:30}] {pos}/{len} {msg}") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    bar
 }
 
 /// A component's name in messages: its file name without extension.

@@ -1,0 +1,233 @@
+//! Case files (`overmend merge --case case.toml`): the components of a merge with their
+//! per-component settings, and global options, for configurations one does not want to
+//! retype.
+//!
+//! ```toml
+//! output = "merged.msh"          # paths are relative to the case file
+//! kernel = "cgal"                # global options; command-line flags override them
+//!
+//! [[component]]
+//! name = "background"            # default: the mesh file's stem
+//! mesh = "elements/30p30n_background.msh"
+//! priority = 0                   # merge order: ascending priority, stable
+//!
+//! [[component]]
+//! mesh = "elements/30p30n_slat.msh"
+//! priority = 2
+//! offset = 0.0                   # or criterion = "d_bg - d_ov"
+//! fringe = 0.002
+//! motion = { dx = 0.0, dy = 0.0, angle = -3.0, pivot = [0.0, 0.0] }
+//! ```
+//!
+//! Merge order is ascending `priority` (default 0), stable for equal priorities (file
+//! order); the lowest is the background. A component's `criterion`, `offset` and `fringe`
+//! apply to the step in which it is merged as the overset, so the background may not have
+//! them. Precedence for a step's hole-cutting options: the component's keys, then the
+//! command line's flags, then the case file's global keys, then the defaults. Unknown keys
+//! are errors naming the file and the key.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::component::Motion;
+use crate::interface::Criterion;
+use crate::{Error, Result};
+
+/// The global keys of a case file (each a command-line flag of `overmend merge`).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseOptions {
+    pub output: Option<PathBuf>,
+    pub report: Option<PathBuf>,
+    pub cache: Option<PathBuf>,
+    /// "cgal" or "native".
+    pub kernel: Option<String>,
+    pub criterion: Option<String>,
+    pub offset: Option<f64>,
+    pub fringe: Option<f64>,
+    pub wall_spacing: Option<f64>,
+    pub alpha: Option<f64>,
+    pub medial: Option<bool>,
+    pub min_angle: Option<f64>,
+    pub grading: Option<f64>,
+    /// The `[[component]]` tables as written (emptied in [`Case::options`], whose
+    /// components are in [`Case::components`]).
+    #[serde(rename = "component", default)]
+    pub components: Vec<CaseComponent>,
+}
+
+/// A component's rigid motion in a case file (degrees, counter-clockwise; `pivot` in the
+/// component's own coordinates, default the centroid of its bodies).
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseMotion {
+    #[serde(default)]
+    pub dx: f64,
+    #[serde(default)]
+    pub dy: f64,
+    #[serde(default)]
+    pub angle: f64,
+    pub pivot: Option<[f64; 2]>,
+}
+
+impl From<CaseMotion> for Motion {
+    fn from(m: CaseMotion) -> Motion {
+        Motion {
+            dx: m.dx,
+            dy: m.dy,
+            angle_deg: m.angle,
+            pivot: m.pivot,
+        }
+    }
+}
+
+/// One `[[component]]` table. New per-component keys go here (and are then accepted by
+/// `deny_unknown_fields`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseComponent {
+    pub name: Option<String>,
+    /// The mesh file, relative to the case file.
+    pub mesh: PathBuf,
+    #[serde(default)]
+    pub priority: i64,
+    pub criterion: Option<String>,
+    pub offset: Option<f64>,
+    pub fringe: Option<f64>,
+    pub motion: Option<CaseMotion>,
+}
+
+/// A component of a loaded case: name resolved, mesh path resolved against the case file,
+/// criterion parsed.
+#[derive(Debug, Clone)]
+pub struct ResolvedComponent {
+    pub name: String,
+    pub mesh: PathBuf,
+    pub priority: i64,
+    pub criterion: Option<Criterion>,
+    pub offset: Option<f64>,
+    pub fringe: Option<f64>,
+    pub motion: Option<Motion>,
+}
+
+/// A loaded case file.
+#[derive(Debug, Clone)]
+pub struct Case {
+    pub file: PathBuf,
+    /// Global options with paths resolved against the case file's folder.
+    pub options: CaseOptions,
+    /// In merge order (ascending priority, stable).
+    pub components: Vec<ResolvedComponent>,
+}
+
+impl Case {
+    /// Reads and checks a case file. Errors name the file, and the line for TOML syntax,
+    /// unknown keys and wrong types; a missing mesh file, a duplicate name, a bad criterion,
+    /// fewer than two components, or hole-cutting keys on the background name the component.
+    pub fn load(path: &Path) -> Result<Case> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::parse(&text, path)
+    }
+
+    /// [`Case::load`] of `text`, as if read from `path`.
+    pub fn parse(text: &str, path: &Path) -> Result<Case> {
+        let mut raw: CaseOptions = toml::from_str(text).map_err(|e| {
+            let line = e
+                .span()
+                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+            Error::parse(path, line, e.message().trim().to_string())
+        })?;
+        let dir = path.parent().unwrap_or(Path::new("")).to_path_buf();
+        let bad = |msg: String| Error::parse(path, None, msg);
+        let resolve = |p: &Option<PathBuf>| p.as_ref().map(|p| dir.join(p));
+        let raw_components = std::mem::take(&mut raw.components);
+        let mut options = raw.clone();
+        options.output = resolve(&raw.output);
+        options.report = resolve(&raw.report);
+        options.cache = resolve(&raw.cache);
+        if let Some(k) = &options.kernel {
+            if k != "cgal" && k != "native" {
+                return Err(bad(format!(
+                    "kernel '{k}' is not one of \"cgal\", \"native\""
+                )));
+            }
+        }
+        if let Some(text) = &options.criterion {
+            Criterion::expression(text).map_err(|e| bad(e.to_string()))?;
+        }
+        if raw_components.len() < 2 {
+            return Err(bad(format!(
+                "a case needs at least two [[component]] tables (a background and an \
+                 overset); {} given",
+                raw_components.len()
+            )));
+        }
+        let mut components: Vec<ResolvedComponent> = Vec::with_capacity(raw_components.len());
+        for (k, c) in raw_components.iter().enumerate() {
+            let mesh = dir.join(&c.mesh);
+            let name = match &c.name {
+                Some(n) if n.trim().is_empty() => {
+                    return Err(bad(format!("component {k}: the name is empty")))
+                }
+                Some(n) => n.clone(),
+                None => mesh
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| format!("component{k}")),
+            };
+            if components.iter().any(|o| o.name == name) {
+                return Err(bad(format!(
+                    "two components are named '{name}' (names must be unique; set `name`)"
+                )));
+            }
+            if !mesh.is_file() {
+                return Err(bad(format!(
+                    "component '{name}': mesh file {} not found",
+                    mesh.display()
+                )));
+            }
+            let criterion = match &c.criterion {
+                Some(t) => Some(
+                    Criterion::expression(t)
+                        .map_err(|e| bad(format!("component '{name}': {e}")))?,
+                ),
+                None => None,
+            };
+            if c.criterion.is_some() && c.offset.is_some() {
+                return Err(bad(format!(
+                    "component '{name}': give `criterion` or `offset`, not both"
+                )));
+            }
+            for (key, v) in [("offset", c.offset), ("fringe", c.fringe)] {
+                if v.is_some_and(|v| !v.is_finite()) {
+                    return Err(bad(format!("component '{name}': {key} must be finite")));
+                }
+            }
+            components.push(ResolvedComponent {
+                name,
+                mesh,
+                priority: c.priority,
+                criterion,
+                offset: c.offset,
+                fringe: c.fringe,
+                motion: c.motion.map(Motion::from),
+            });
+        }
+        // Stable: equal priorities keep file order.
+        components.sort_by_key(|c| c.priority);
+        let bg = &components[0];
+        if bg.criterion.is_some() || bg.offset.is_some() || bg.fringe.is_some() {
+            return Err(bad(format!(
+                "component '{}' is the background (lowest priority): criterion, offset and \
+                 fringe apply to the overset of a step and have no meaning for it",
+                bg.name
+            )));
+        }
+        Ok(Case {
+            file: path.to_path_buf(),
+            options,
+            components,
+        })
+    }
+}
