@@ -30,8 +30,11 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use crate::auxgrid::piercing::Spacing;
 use crate::component::Motion;
 use crate::interface::Criterion;
+use crate::kernels::Backend;
+use crate::merge::{MergeOptions, Session};
 use crate::{Error, Result};
 
 /// The global keys of a case file (each a command-line flag of `overmend merge`).
@@ -229,5 +232,70 @@ impl Case {
             options,
             components,
         })
+    }
+}
+
+impl Case {
+    /// The case's global options over `opts` (keys it does not set keep `opts`' values).
+    /// The command line applies its own flags after this, so they override the case file.
+    pub fn apply_options(&self, opts: &mut MergeOptions) -> Result<()> {
+        let o = &self.options;
+        if let Some(k) = &o.kernel {
+            opts.backend = if k == "native" {
+                Backend::Native
+            } else {
+                Backend::Cgal
+            };
+        }
+        match (&o.criterion, o.offset) {
+            (Some(text), _) => opts.cut.criterion = Criterion::expression(text)?,
+            (None, Some(offset)) => opts.cut.criterion = Criterion::Difference { offset },
+            (None, None) => {}
+        }
+        if o.fringe.is_some() {
+            opts.cut.fringe = o.fringe;
+        }
+        if let Some(h) = o.wall_spacing {
+            opts.prepare.grid.wall_spacing = Spacing::Fixed(h);
+        }
+        if let Some(a) = o.alpha {
+            opts.prepare.grid.alpha_threshold = a;
+        }
+        if let Some(m) = o.medial {
+            opts.prepare.grid.medial = m;
+        }
+        if let Some(a) = o.min_angle {
+            opts.fill.min_angle_deg = a;
+        }
+        if let Some(g) = o.grading {
+            opts.fill.grading = g;
+        }
+        Ok(())
+    }
+
+    /// A merge session of the case: its components read and added in merge order, each with
+    /// its motion and its hole-cutting keys over `opts.cut`.
+    pub fn session(&self, opts: MergeOptions) -> Result<Session> {
+        let global = opts.cut.clone();
+        let mut s = Session::new(opts);
+        for c in &self.components {
+            let k = s.add(c.name.clone(), crate::io::read_mesh(&c.mesh)?);
+            if let Some(m) = c.motion {
+                s.set_motion(k, m);
+            }
+            if c.criterion.is_some() || c.offset.is_some() || c.fringe.is_some() {
+                let mut cut = global.clone();
+                if let Some(cr) = &c.criterion {
+                    cut.criterion = cr.clone();
+                } else if let Some(offset) = c.offset {
+                    cut.criterion = Criterion::Difference { offset };
+                }
+                if c.fringe.is_some() {
+                    cut.fringe = c.fringe;
+                }
+                s.set_cut_options(k, cut);
+            }
+        }
+        Ok(s)
     }
 }

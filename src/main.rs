@@ -16,7 +16,6 @@ use std::io::IsTerminal;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use overmend::case::Case;
-use overmend::component::Motion;
 use overmend::merge::{write_debug_many, MergeOptions, MergeReport, Session, StageTime};
 use overmend::mesh::validate;
 use overmend::{picture, quality, Error};
@@ -182,15 +181,6 @@ enum KernelChoice {
     Native,
 }
 
-impl KernelChoice {
-    fn default_choice() -> Self {
-        match Backend::default_available() {
-            Backend::Cgal => KernelChoice::Cgal,
-            Backend::Native => KernelChoice::Native,
-        }
-    }
-}
-
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum OutFormat {
     Msh22,
@@ -319,16 +309,6 @@ struct MergeArgs {
     quiet: bool,
 }
 
-/// One component to merge: name, mesh file, and its case-file settings.
-struct Input {
-    name: String,
-    path: PathBuf,
-    criterion: Option<Criterion>,
-    offset: Option<f64>,
-    fringe: Option<f64>,
-    motion: Option<Motion>,
-}
-
 fn number(what: &str, s: &str) -> Result<f64, Error> {
     s.parse::<f64>()
         .ok()
@@ -339,101 +319,66 @@ fn number(what: &str, s: &str) -> Result<f64, Error> {
 fn merge(a: MergeArgs) -> Result<i32, Error> {
     let case = a.case.as_deref().map(Case::load).transpose()?;
     let copt = case.as_ref().map(|c| c.options.clone()).unwrap_or_default();
-    let inputs: Vec<Input> = match &case {
-        Some(c) => c
-            .components
-            .iter()
-            .map(|r| Input {
-                name: r.name.clone(),
-                path: r.mesh.clone(),
-                criterion: r.criterion.clone(),
-                offset: r.offset,
-                fringe: r.fringe,
-                motion: r.motion,
-            })
-            .collect(),
-        None => {
-            if a.oversets.is_empty() {
-                return Err(Error::BadOption(
-                    "merge needs a background and at least one overset mesh".into(),
-                ));
-            }
-            a.background
-                .into_iter()
-                .chain(a.oversets)
-                .map(|p| Input {
-                    name: stem(&p),
-                    criterion: None,
-                    offset: None,
-                    fringe: None,
-                    motion: None,
-                    path: p,
-                })
-                .collect()
-        }
-    };
     let output = a.output.or(copt.output.clone()).ok_or_else(|| {
         Error::BadOption("no output: give -o OUT (or `output` in the case file)".into())
     })?;
-    let kernel = match (a.kernel, copt.kernel.as_deref()) {
-        (Some(k), _) => k,
-        (None, Some("native")) => KernelChoice::Native,
-        (None, Some(_)) => KernelChoice::Cgal,
-        (None, None) => KernelChoice::default_choice(),
-    };
-    let mut opts = MergeOptions {
-        backend: match kernel {
+    // Defaults, then the case file's global keys, then the flags given here.
+    let mut opts = MergeOptions::default();
+    if let Some(c) = &case {
+        c.apply_options(&mut opts)?;
+    }
+    if let Some(k) = a.kernel {
+        opts.backend = match k {
             KernelChoice::Cgal => Backend::Cgal,
             KernelChoice::Native => Backend::Native,
-        },
-        ..MergeOptions::default()
-    };
-    // Global criterion: a flag, else the case file's, else the default difference.
-    opts.cut.criterion = match (&a.criterion, a.offset) {
-        (Some(text), _) => Criterion::expression(text)?,
-        (None, Some(offset)) => Criterion::Difference { offset },
-        (None, None) => match (&copt.criterion, copt.offset) {
-            (Some(text), _) => Criterion::expression(text)?,
-            (None, offset) => Criterion::Difference {
-                offset: offset.unwrap_or(0.0),
-            },
-        },
-    };
-    opts.cut.fringe = a.fringe.or(copt.fringe);
-    if let Some(h) = a.wall_spacing.or(copt.wall_spacing) {
+        };
+    }
+    if let Some(text) = &a.criterion {
+        opts.cut.criterion = Criterion::expression(text)?;
+    } else if let Some(offset) = a.offset {
+        opts.cut.criterion = Criterion::Difference { offset };
+    }
+    if a.fringe.is_some() {
+        opts.cut.fringe = a.fringe;
+    }
+    if let Some(h) = a.wall_spacing {
         opts.prepare.grid.wall_spacing = Spacing::Fixed(h);
     }
-    opts.prepare.grid.alpha_threshold = a.alpha.or(copt.alpha).unwrap_or(0.05);
-    opts.prepare.grid.medial = !a.no_medial && copt.medial.unwrap_or(true);
-    opts.fill.min_angle_deg = a.min_angle.or(copt.min_angle).unwrap_or(25.0);
-    opts.fill.grading = a.grading.or(copt.grading).unwrap_or(0.3);
+    if let Some(v) = a.alpha {
+        opts.prepare.grid.alpha_threshold = v;
+    }
+    if a.no_medial {
+        opts.prepare.grid.medial = false;
+    }
+    if let Some(v) = a.min_angle {
+        opts.fill.min_angle_deg = v;
+    }
+    if let Some(v) = a.grading {
+        opts.fill.grading = v;
+    }
     let report = a.report.or(copt.report.clone());
     let cache = a.cache.or(copt.cache.clone());
     // Check the output's format before the work, so a typo costs nothing.
     let format = Format::from_path(&output)?;
 
     let clock = Instant::now();
-    let mut session = Session::new(opts.clone());
+    let mut session = match &case {
+        Some(c) => c.session(opts)?,
+        None => {
+            if a.oversets.is_empty() {
+                return Err(Error::BadOption(
+                    "merge needs a background and at least one overset mesh".into(),
+                ));
+            }
+            let mut s = Session::new(opts);
+            for p in a.background.iter().chain(&a.oversets) {
+                s.add(stem(p), io::read_mesh(p)?);
+            }
+            s
+        }
+    };
     if let Some(dir) = cache {
         session = session.with_cache(dir);
-    }
-    for inp in &inputs {
-        let k = session.add(inp.name.clone(), io::read_mesh(&inp.path)?);
-        if let Some(m) = inp.motion {
-            session.set_motion(k, m);
-        }
-        if inp.criterion.is_some() || inp.offset.is_some() || inp.fringe.is_some() {
-            let mut cut = opts.cut.clone();
-            if let Some(c) = &inp.criterion {
-                cut.criterion = c.clone();
-            } else if let Some(offset) = inp.offset {
-                cut.criterion = Criterion::Difference { offset };
-            }
-            if inp.fringe.is_some() {
-                cut.fringe = inp.fringe;
-            }
-            session.set_cut_options(k, cut);
-        }
     }
     let read_time = clock.elapsed().as_secs_f64();
     for m in a.moves.chunks(4) {

@@ -951,7 +951,8 @@ impl MergeReport {
                 .iter()
                 .filter(|p| p.reused)
                 .map(|p| (p.prepare_seconds - p.seconds).max(0.0))
-                .sum(),
+                .sum::<f64>()
+                + 0.0, // an empty sum is -0.0
             prepare_seconds: m.prepare.iter().map(|p| p.seconds).sum(),
         }
     }
