@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use clap::{Parser, Subcommand, ValueEnum};
 
@@ -398,20 +398,28 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
         session.set_motion(k, motion);
     }
     let bar = (!a.quiet && std::io::stderr().is_terminal()).then(progress_bar);
+    // The bar shows up only once the merge has run for a second.
+    let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
+    let shower = bar.clone().map(|bar| {
+        std::thread::spawn(move || {
+            if done_rx.recv_timeout(Duration::from_secs(1)).is_err() {
+                bar.set_draw_target(ProgressDrawTarget::stderr());
+            }
+        })
+    });
     if let Some(bar) = &bar {
         let bar = bar.clone();
-        let start = Instant::now();
         session.set_progress(move |p| {
             bar.set_length(p.total as u64);
             bar.set_position(p.done as u64);
             bar.set_message(p.stage.to_string());
-            // Only stages running past about a second get a bar.
-            if bar.is_hidden() && start.elapsed().as_secs_f64() > 1.0 {
-                bar.set_draw_target(ProgressDrawTarget::stderr());
-            }
         });
     }
     let merged = session.merge();
+    drop(done_tx);
+    if let Some(t) = shower {
+        let _ = t.join();
+    }
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
@@ -457,13 +465,13 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
     Ok(0)
 }
 
-/// A bar drawn nowhere until the merge has run for a second (see `merge`).
+/// A bar drawn nowhere until `merge` gives it stderr.
 fn progress_bar() -> ProgressBar {
     let bar = ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::hidden());
     if let Ok(style) = ProgressStyle::with_template("{elapsed:>4} [{bar:30}] {pos}/{len} {msg}") {
         bar.set_style(style.progress_chars("=> "));
     }
-    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    bar.enable_steady_tick(Duration::from_millis(200));
     bar
 }
 
