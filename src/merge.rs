@@ -456,17 +456,11 @@ impl Session {
             let stage = format!("prepare {}", self.entries[k].name);
             self.tick(done, total, &stage);
             let e = &mut self.entries[k];
-            let mesh = match e.mesh.take() {
-                Some(m) => m,
-                None => e
-                    .prepared
-                    .take()
-                    .map(|(c, _)| {
-                        Arc::try_unwrap(c)
-                            .map(|c| c.mesh)
-                            .unwrap_or_else(|c| c.mesh.clone())
-                    })
-                    .expect("an entry has a mesh or a component"),
+            // A copy: a failed prepare leaves the entry as it was, ready for another merge.
+            let mesh = match (&e.mesh, &e.prepared) {
+                (Some(m), _) => m.clone(),
+                (None, Some((c, _))) => c.mesh.clone(),
+                (None, None) => unreachable!("an entry has a mesh or a component"),
             };
             let clock = Instant::now();
             let (comp, cache, stored_seconds) =
@@ -477,6 +471,7 @@ impl Session {
                 e.prepares += 1;
             }
             e.prepare_seconds = stored_seconds.unwrap_or(seconds);
+            e.mesh = None;
             e.prepared = Some((Arc::new(comp), key));
             prepare.push(PrepareInfo {
                 source: if from_cache { "cache" } else { "prepared" },

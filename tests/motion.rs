@@ -448,3 +448,25 @@ fn cli_moves_a_component_and_reuses_the_cache_between_runs() {
         "{err}"
     );
 }
+
+#[test]
+fn a_refused_move_leaves_the_session_ready_for_the_next_one() {
+    let (names, meshes) = inputs();
+    let mut s = session(&names[..3], &meshes[..3]);
+    // The slat pushed into the main element: its wall crosses the main's.
+    s.set_motion(
+        SLAT,
+        Motion {
+            dx: 0.05,
+            ..Motion::default()
+        },
+    );
+    let e = s.merge().unwrap_err().to_string();
+    assert!(e.contains("30p30n_slat") && e.contains("cross"), "{e}");
+    // Back in place: merges, from the work prepared by the refused merge.
+    s.set_motion(SLAT, Motion::default());
+    let m = s.merge().unwrap();
+    assert!(m.prepare.iter().all(|p| p.source == "kept"));
+    assert!((0..3).all(|k| s.prepare_count(k) == 1));
+    assert_valid(m.mesh(), "after a refused move");
+}
