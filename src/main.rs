@@ -32,6 +32,8 @@ struct Cli {
     command: Command,
 }
 
+// Parsed once per run: the size of the Merge variant costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Check a mesh's validity and report its quality.
@@ -129,6 +131,16 @@ enum Command {
         /// Do not print the summary on stderr.
         #[arg(short, long)]
         quiet: bool,
+        /// Feature-driven patch (thesis §3.2): COMPONENT (file stem or 0-based index of a
+        /// wall-less overset) takes its distance d_ov from the polylines in FILE (`x y` per
+        /// line, `#` comments, a blank line between polylines), e.g. a shock outline; use with
+        /// --criterion '(d_bg - d_ov) - 2.5*d_bg*d_ov'. Repeatable.
+        #[arg(long, num_args = 2, value_names = ["COMPONENT", "FILE"])]
+        feature: Vec<String>,
+        /// Grade the gap fill from one mesh's cell size to the other's across the gap
+        /// (thesis fig. 3.6) instead of following the finer side.
+        #[arg(long)]
+        smooth_transition: bool,
     },
     /// Convert a mesh between formats (by extension), keeping markers and fields.
     Convert {
@@ -213,6 +225,8 @@ fn run(cli: Cli) -> Result<i32, Error> {
             picture,
             report,
             quiet,
+            feature,
+            smooth_transition,
         } => {
             let mut opts = MergeOptions {
                 backend: match kernel {
@@ -233,6 +247,7 @@ fn run(cli: Cli) -> Result<i32, Error> {
             opts.prepare.grid.medial = !no_medial;
             opts.fill.min_angle_deg = min_angle;
             opts.fill.grading = grading;
+            opts.fill.blend = smooth_transition;
             // Check the output's format before the work, so a typo costs nothing.
             let format = Format::from_path(&output)?;
             let paths: Vec<PathBuf> = std::iter::once(background).chain(oversets).collect();
@@ -240,6 +255,12 @@ fn run(cli: Cli) -> Result<i32, Error> {
             let mut components = Vec::with_capacity(paths.len());
             for p in &paths {
                 components.push((stem(p), io::read_mesh(p)?));
+            }
+            let names: Vec<String> = components.iter().map(|(n, _)| n.clone()).collect();
+            for pair in feature.chunks(2) {
+                let k = overmend::distance::feature::component_index(&pair[0], &names)?;
+                let lines = overmend::distance::feature::read_feature_file(pair[1].as_ref())?;
+                opts.features.0.insert(k, lines);
             }
             let read_time = clock.elapsed().as_secs_f64();
             let merged = merge_many(components, &opts)?;

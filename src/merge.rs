@@ -24,6 +24,8 @@ pub struct MergeOptions {
     pub cut: CutOptions,
     pub fill: FillOptions,
     pub backend: Backend,
+    /// Feature-driven components (`--feature`): distance from a feature, not walls.
+    pub features: crate::distance::feature::Features,
 }
 
 impl Default for MergeOptions {
@@ -33,6 +35,7 @@ impl Default for MergeOptions {
             cut: CutOptions::default(),
             fill: FillOptions::default(),
             backend: Backend::default_available(),
+            features: Default::default(),
         }
     }
 }
@@ -78,7 +81,10 @@ pub fn merge_two(
     };
     let bg = Component::prepare(background, names[0], &opts.prepare, opts.backend)?;
     lap("prepare background");
-    let ov = Component::prepare(overset, names[1], &opts.prepare, opts.backend)?;
+    let mut ov = Component::prepare(overset, names[1], &opts.prepare, opts.backend)?;
+    if let Some(lines) = opts.features.get(1) {
+        ov.use_feature_distance(lines, opts.backend)?;
+    }
     lap("prepare overset");
     // The hole cutting reports components that do not overlap and walls that cross.
     let cut = hole_region(&bg, &ov, &opts.cut)?;
@@ -131,6 +137,7 @@ pub fn merge_many(components: Vec<(String, Mesh)>, opts: &MergeOptions) -> Resul
         )));
     }
     let names: Vec<String> = components.iter().map(|(n, _)| n.clone()).collect();
+    opts.features.check(&names)?;
     let mut it = components.into_iter();
     let (_, mut current) = it.next().expect("checked above");
     let mut steps: Vec<Merged> = Vec::with_capacity(names.len() - 1);
@@ -145,7 +152,11 @@ pub fn merge_many(components: Vec<(String, Mesh)>, opts: &MergeOptions) -> Resul
                 data: vec![0.0; current.cells.len()],
             });
         }
-        let mut merged = merge_two(current, overset, [&so_far, &name], opts)?;
+        let step_opts = MergeOptions {
+            features: opts.features.for_step(k),
+            ..opts.clone()
+        };
+        let mut merged = merge_two(current, overset, [&so_far, &name], &step_opts)?;
         background_origins.push(relabel_origin(&mut merged, (k + 1) as f64)?);
         current = merged.mesh().clone();
         steps.push(merged);

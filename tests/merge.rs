@@ -403,6 +403,11 @@ fn wall_cells(m: &Mesh, walls: &[Vec<DVec2>], only: impl Fn(usize) -> bool) -> u
 /// the far field and every wall, each kept cell an exact copy of a cell of the component its
 /// `origin` names, and OpenFOAM's checkMesh.
 fn check_many(what: &str, files: &[&str]) -> ManyResult {
+    check_many_opts(what, files, &MergeOptions::default())
+}
+
+/// [`check_many`] with given merge options.
+fn check_many_opts(what: &str, files: &[&str], opts: &MergeOptions) -> ManyResult {
     let inputs: Vec<Mesh> = files
         .iter()
         .map(|f| read_mesh(&fixture(f)).unwrap())
@@ -417,8 +422,7 @@ fn check_many(what: &str, files: &[&str]) -> ManyResult {
             )
         })
         .collect();
-    let merged =
-        merge_many(comps, &MergeOptions::default()).unwrap_or_else(|e| panic!("{what}: {e}"));
+    let merged = merge_many(comps, opts).unwrap_or_else(|e| panic!("{what}: {e}"));
     assert_eq!(
         merged.steps.len(),
         files.len() - 1,
@@ -857,4 +861,395 @@ fn a_merge_of_one_component_is_refused() {
     let bg = read_mesh(&fixture("naca0012/naca0012_background.msh")).unwrap();
     let e = merge_many(vec![("bg".into(), bg)], &MergeOptions::default()).unwrap_err();
     assert!(e.to_string().contains("at least one overset"), "{e}");
+}
+
+// ------------------------------------------------------------------ wall-less components
+// (issue 4 item 2, helper `shock`)
+
+#[test]
+fn openfoam_two_simple_rotors_wall_less_three_overlapping_rectangles() {
+    // The tutorial's own three blocks without the blade cut: no component has a wall, and the
+    // two rotor boxes overlap each other as well as the background.
+    let files = [
+        "openfoam/twoSimpleRotors/twoSimpleRotors_background.msh",
+        "openfoam/twoSimpleRotors/twoSimpleRotors_rotor1_nowalls.msh",
+        "openfoam/twoSimpleRotors/twoSimpleRotors_rotor2_nowalls.msh",
+    ];
+    for f in &files {
+        let (_, walls) = loops(&read_mesh(&fixture(f)).unwrap());
+        assert!(walls.is_empty(), "{f} has no wall loop");
+    }
+    let r = check_many("twoSimpleRotors without walls", &files);
+    // A wall-less overset wins its whole domain minus the fringe: rotor 2, merged last, keeps
+    // nearly all its cells; rotor 1 gives up the part rotor 2 covers.
+    let rotor = |k: usize| {
+        let m = read_mesh(&fixture(files[k])).unwrap();
+        let (outer, _) = loops(&m);
+        (m.cells.len(), outer[0].clone())
+    };
+    let (n2, _) = rotor(2);
+    let (n1, fringe1) = rotor(1);
+    let (_, fringe2) = rotor(2);
+    assert!(
+        r.kept[2] as f64 >= 0.85 * n2 as f64,
+        "rotor 2 kept {} of {n2}",
+        r.kept[2]
+    );
+    let overlap = intersection_area(&fringe1, &fringe2) / area(&fringe1);
+    assert!(overlap > 0.05, "the rotor boxes overlap ({overlap})");
+    assert!(
+        (r.kept[1] as f64) < (1.0 - overlap) * n1 as f64,
+        "rotor 1 kept {} of {n1}, overlap fraction {overlap}",
+        r.kept[1]
+    );
+    assert!(
+        r.kept[1] as f64 > 0.5 * (1.0 - overlap) * n1 as f64,
+        "rotor 1 kept {} of {n1}",
+        r.kept[1]
+    );
+    // No cell of the final mesh inside rotor 2's box came from rotor 1 beyond one fringe
+    // ring of rotor 2's boundary: rotor 2, merged last, wins there.
+    let out = r.merged.mesh();
+    let origin = &out.cell_field("origin").unwrap().data;
+    let (lo, hi) = bbox(&fringe2);
+    let h2 = (hi.x - lo.x) / 24.0;
+    let inner = |p: DVec2| {
+        p.x > lo.x + 3.0 * h2
+            && p.x < hi.x - 3.0 * h2
+            && p.y > lo.y + 3.0 * h2
+            && p.y < hi.y - 3.0 * h2
+    };
+    for i in 0..out.cells.len() {
+        if origin[i] == 1.0 || origin[i] == 0.0 {
+            let c = cell_polygon(out, i);
+            assert!(
+                !c.iter().any(|&p| inner(p)),
+                "cell {i} (origin {}) lies inside rotor 2's box",
+                origin[i]
+            );
+        }
+    }
+    assert_boundary_layers_kept(&r, "twoSimpleRotors without walls", &[]);
+}
+
+// ------------------------------------------------------------------ feature-driven patch
+// (issue 4 item 3, thesis §3.2, helper `shock`)
+
+const SHOCK_FILES: [&str; 2] = ["shock/shock_background.msh", "shock/shock_patch.msh"];
+const SHOCK_CRITERION: &str = "(d_bg - d_ov) - 2.5*d_bg*d_ov";
+
+fn shock_outline() -> Vec<Vec<DVec2>> {
+    overmend::distance::feature::read_feature_file(&fixture("shock/shock_outline.txt")).unwrap()
+}
+
+fn shock_opts(criterion: Option<&str>, blend: bool) -> MergeOptions {
+    let mut opts = MergeOptions::default();
+    if let Some(c) = criterion {
+        opts.cut.criterion = overmend::interface::Criterion::expression(c).unwrap();
+    }
+    opts.features.0.insert(1, shock_outline());
+    opts.fill.blend = blend;
+    opts
+}
+
+/// Distance from `p` to the closed polygons `walls` (brute force, unsigned).
+fn wall_distance(walls: &[Vec<DVec2>], p: DVec2) -> f64 {
+    overmend::distance::brute_force_distance(walls, p)
+}
+
+/// Size of a cell as the edge of the square (quad) or equilateral triangle of its area.
+fn cell_size(m: &Mesh, i: usize) -> f64 {
+    let a = m.cell_measure(i).abs();
+    match m.cells.kind(i) {
+        CellKind::Triangle => (4.0 * a / 3f64.sqrt()).sqrt(),
+        _ => a.sqrt(),
+    }
+}
+
+/// Over every edge shared by two cells of which at least one is a fill triangle: the size
+/// ratio of the two cells (≥ 1). Returns (max, 95th percentile, median).
+fn size_jumps(m: &Mesh) -> (f64, f64, f64) {
+    let origin = &m.cell_field("origin").unwrap().data;
+    let mut by_edge: std::collections::HashMap<(u32, u32), Vec<usize>> = Default::default();
+    for i in 0..m.cells.len() {
+        let n = m.cells.nodes(i);
+        for k in 0..n.len() {
+            let (a, b) = (n[k], n[(k + 1) % n.len()]);
+            by_edge.entry((a.min(b), a.max(b))).or_default().push(i);
+        }
+    }
+    let mut r: Vec<f64> = by_edge
+        .values()
+        .filter(|c| c.len() == 2 && c.iter().any(|&i| origin[i] == ORIGIN_FILL))
+        .map(|c| {
+            let (a, b) = (cell_size(m, c[0]), cell_size(m, c[1]));
+            a.max(b) / a.min(b)
+        })
+        .collect();
+    r.sort_by(f64::total_cmp);
+    let q = |f: f64| r[((r.len() - 1) as f64 * f) as usize];
+    (*r.last().unwrap(), q(0.95), q(0.5))
+}
+
+#[test]
+fn naca0012_shock_patch_kept_where_the_criterion_says() {
+    let what = "NACA0012 shock patch";
+    let r = check_many_opts(
+        what,
+        &SHOCK_FILES,
+        &shock_opts(Some(SHOCK_CRITERION), false),
+    );
+    let step = &r.merged.steps[0];
+    let patch = split_polygons(&step.overset.mesh).unwrap().0;
+    let keep = &step.outcome.blanked.overset.keep;
+    let removed: BTreeSet<usize> = step
+        .outcome
+        .blanked
+        .overset
+        .removed
+        .iter()
+        .map(|x| x.cell)
+        .collect();
+    let d = &step.cut.region;
+    let wing = step.background.wall_polylines();
+    let outline = shock_outline();
+    let claim = |p: DVec2| {
+        let (db, ds) = (
+            wall_distance(&wing, p),
+            overmend::distance::feature::brute_force_polyline_distance(&outline, p),
+        );
+        (db - ds) - 2.5 * db * ds
+    };
+    // Aux-grid size: the claim is interpolated bilinearly on it, so D follows the exact
+    // claim to within about that.
+    let h = step.overset.grid.outer_spacing;
+    let (mut kept, mut blanked) = (0, 0);
+    for i in 0..patch.cells.len() {
+        let v = cell_polygon(&patch, i);
+        if keep[i] {
+            kept += 1;
+            for &p in &v {
+                assert!(
+                    d.contains(p),
+                    "{what}: kept patch cell {i} has {p} outside D"
+                );
+                assert!(
+                    claim(p) > -h,
+                    "{what}: kept patch cell {i}: exact claim {} at {p}",
+                    claim(p)
+                );
+            }
+        } else if !removed.contains(&i) {
+            blanked += 1;
+            assert!(
+                v.iter().any(|&p| !d.contains(p)),
+                "{what}: blanked patch cell {i} has every vertex in D"
+            );
+        }
+    }
+    assert_eq!(kept, r.kept[1], "{what}");
+    assert_eq!(kept + blanked + removed.len(), patch.cells.len());
+    // Cells along the shock line (midway between the outline's two sides) are kept, away
+    // from the patch's edges and the wall.
+    let fringe = &step.cut.fringe;
+    let patch_outer = step.overset.outer_polylines();
+    let mut on_shock = 0;
+    for k in 0..outline[0].len() {
+        let p = 0.5 * (outline[0][k] + outline[1][k]);
+        let Some(i) = (0..patch.cells.len()).find(|&i| {
+            let v = cell_polygon(&patch, i);
+            (0..v.len()).all(|j| (v[(j + 1) % v.len()] - v[j]).perp_dot(p - v[j]) >= 0.0)
+        }) else {
+            continue; // above the patch
+        };
+        let v = cell_polygon(&patch, i);
+        let far_from_edges = v
+            .iter()
+            .all(|&q| overmend::distance::brute_force_distance(&patch_outer, q) > fringe + h);
+        if far_from_edges && wall_distance(&wing, p) > 0.1 {
+            on_shock += 1;
+            assert!(
+                keep[i],
+                "{what}: patch cell {i} on the shock line at {p} is not kept"
+            );
+        }
+    }
+    assert!(
+        on_shock >= 10,
+        "{what}: {on_shock} shock-line cells checked"
+    );
+    // Near the wall and off the shock the wing wins: no patch cell there is kept.
+    let mut near_wall = 0;
+    for i in 0..patch.cells.len() {
+        let v = cell_polygon(&patch, i);
+        let c = v.iter().copied().sum::<DVec2>() / v.len() as f64;
+        let ds = overmend::distance::feature::brute_force_polyline_distance(&outline, c);
+        if wall_distance(&wing, c) < 0.08 && ds > 0.08 {
+            near_wall += 1;
+            assert!(
+                !keep[i],
+                "{what}: patch cell {i} near the wall at {c} is kept"
+            );
+        }
+    }
+    assert!(
+        near_wall >= 50,
+        "{what}: {near_wall} near-wall cells checked"
+    );
+    // The background's boundary layer is untouched.
+    assert_eq!(r.quads_kept[0], r.quads_in[0], "{what}: background quads");
+    let (jmax, j95, jmed) = size_jumps(r.merged.mesh());
+    let f = &MergeReport::new(&r.merged).fill;
+    eprintln!(
+        "{what}: patch kept {kept}, blanked {blanked}, removed {}; on-shock cells {on_shock}, \
+         near-wall cells {near_wall}; size jump across the fill max {jmax:.2} p95 {j95:.2} \
+         median {jmed:.2}; fill {} triangles, min angle {:.1}, median {:.1}",
+        removed.len(),
+        f.triangles,
+        f.min_angle_deg,
+        f.median_min_angle_deg
+    );
+}
+
+#[test]
+fn naca0012_shock_patch_the_product_term_shrinks_the_patch_far_from_the_wing() {
+    // Expression = difference − 2.5·d_wing·d_shock ≤ difference: the expression's kept patch
+    // cells are a subset of the plain difference's, and the cells only the difference keeps
+    // lie where the product term flips the sign, away from the wing.
+    let run = |c: Option<&str>| {
+        let comps: Vec<(String, Mesh)> = SHOCK_FILES
+            .iter()
+            .map(|f| (f.to_string(), read_mesh(&fixture(f)).unwrap()))
+            .collect();
+        merge_many(comps, &shock_opts(c, false)).unwrap()
+    };
+    let (expr, diff) = (run(Some(SHOCK_CRITERION)), run(None));
+    let ke = &expr.steps[0].outcome.blanked.overset.keep;
+    let kd = &diff.steps[0].outcome.blanked.overset.keep;
+    let patch = split_polygons(&expr.steps[0].overset.mesh).unwrap().0;
+    let wing = expr.steps[0].background.wall_polylines();
+    let outline = shock_outline();
+    let mut only_diff = 0;
+    let mut only_diff_dw = Vec::new();
+    for i in 0..ke.len() {
+        assert!(
+            !ke[i] || kd[i],
+            "cell {i} kept by the expression, not the difference"
+        );
+        if kd[i] && !ke[i] {
+            only_diff += 1;
+            let v = cell_polygon(&patch, i);
+            // Some vertex is where the product term makes the claim negative.
+            let flipped = v.iter().any(|&p| {
+                let db = wall_distance(&wing, p);
+                let ds = overmend::distance::feature::brute_force_polyline_distance(&outline, p);
+                (db - ds) - 2.5 * db * ds < 0.02 && db - ds > -0.02
+            });
+            assert!(
+                flipped,
+                "cell {i}: only the difference keeps it, but not by the term"
+            );
+            let c = v.iter().copied().sum::<DVec2>() / v.len() as f64;
+            only_diff_dw.push(wall_distance(&wing, c));
+        }
+    }
+    let n = |k: &[bool]| k.iter().filter(|&&b| b).count();
+    only_diff_dw.sort_by(f64::total_cmp);
+    eprintln!(
+        "kept patch cells: expression {}, difference {}, only the difference {only_diff}; \
+         their wing distance min {:.3} median {:.3}",
+        n(ke),
+        n(kd),
+        only_diff_dw[0],
+        only_diff_dw[only_diff_dw.len() / 2]
+    );
+    assert!(
+        only_diff >= 50,
+        "the product term removes {only_diff} cells"
+    );
+    // The term 2.5·d_wing·d_shock vanishes at the wing and grows away from it.
+    assert!(only_diff_dw[0] > 0.05, "{only_diff_dw:?}");
+    assert!(
+        only_diff_dw[only_diff_dw.len() / 2] > 0.2,
+        "{only_diff_dw:?}"
+    );
+    assert_valid(diff.mesh(), "shock patch, difference criterion");
+}
+
+#[test]
+fn naca0012_shock_patch_smooth_transition_grades_the_fill() {
+    let what = "NACA0012 shock patch, smooth transition";
+    let plain = check_many_opts(
+        "NACA0012 shock patch (no blend)",
+        &SHOCK_FILES,
+        &shock_opts(Some(SHOCK_CRITERION), false),
+    );
+    let smooth = check_many_opts(what, &SHOCK_FILES, &shock_opts(Some(SHOCK_CRITERION), true));
+    // Same cut, only the fill differs.
+    assert_eq!(
+        plain.merged.steps[0].outcome.blanked,
+        smooth.merged.steps[0].outcome.blanked
+    );
+    let (j0, j1) = (
+        size_jumps(plain.merged.mesh()),
+        size_jumps(smooth.merged.mesh()),
+    );
+    let (f0, f1) = (
+        MergeReport::new(&plain.merged).fill,
+        MergeReport::new(&smooth.merged).fill,
+    );
+    eprintln!(
+        "size jump (max, p95, median) without {j0:.2?} with {j1:.2?}; fill triangles {} → {}, \
+         min angle {:.1} → {:.1}, median {:.1} → {:.1}",
+        f0.triangles,
+        f1.triangles,
+        f0.min_angle_deg,
+        f1.min_angle_deg,
+        f0.median_min_angle_deg,
+        f1.median_min_angle_deg
+    );
+    assert!(j1.1 < j0.1, "p95 size jump {} vs {}", j1.1, j0.1);
+    assert!(f1.triangles < f0.triangles);
+    assert!(f1.min_angle_deg >= f0.min_angle_deg);
+}
+
+#[test]
+fn cli_example_shock_patch_with_feature_and_smooth_transition() {
+    // The documented command (README, "Feature-driven patch").
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("shock_merged.vtu");
+    let report = dir.path().join("report.json");
+    let o = Command::new(env!("CARGO_BIN_EXE_overmend"))
+        .arg("merge")
+        .arg(fixture("shock/shock_background.msh"))
+        .arg(fixture("shock/shock_patch.msh"))
+        .args(["--criterion", SHOCK_CRITERION, "--feature", "shock_patch"])
+        .arg(fixture("shock/shock_outline.txt"))
+        .args(["--smooth-transition", "-o"])
+        .arg(&out)
+        .arg("--report")
+        .arg(&report)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    let mesh = read_mesh(&out).unwrap();
+    assert_valid(&mesh, "cli shock patch");
+    assert_eq!(validate(&mesh).regions, 1);
+    // The CLI merge is the library's with the same options.
+    let comps: Vec<(String, Mesh)> = SHOCK_FILES
+        .iter()
+        .map(|f| {
+            let stem = Path::new(f).file_stem().unwrap().to_string_lossy().into();
+            (stem, read_mesh(&fixture(f)).unwrap())
+        })
+        .collect();
+    let lib = merge_many(comps, &shock_opts(Some(SHOCK_CRITERION), true)).unwrap();
+    assert_eq!(mesh.cells.len(), lib.mesh().cells.len());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(
+        json["components"][1]["kept"].as_u64().unwrap() as usize,
+        lib.steps[0].outcome.blanked.overset.kept()
+    );
 }

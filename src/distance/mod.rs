@@ -5,6 +5,8 @@
 //! inside a body; a component without walls has distance `+∞` everywhere (the minimum over an
 //! empty set), which the criterion treats as "no claim" (see `interface::criterion`).
 
+pub mod feature;
+
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 

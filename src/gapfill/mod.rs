@@ -65,6 +65,13 @@ pub struct FillOptions {
     pub size_factor: f64,
     /// Upper bound on refinement rounds (one constrained triangulation each).
     pub max_rounds: usize,
+    /// Smooth transition (thesis fig. 3.6): the size target across the gap is interpolated
+    /// between the two meshes' sizes instead of following the smaller one. With d_b, d_o the
+    /// distances to the nearest background / overset hull segment and h_b, h_o each side's
+    /// graded size (min over its segments of |e| + g · dist), h = (d_o·h_b + d_b·h_o) /
+    /// (d_b + d_o): the background's size at the background, the overset's at the overset,
+    /// linear in between. Off by default (the fill then follows the finer side).
+    pub blend: bool,
 }
 
 impl Default for FillOptions {
@@ -75,6 +82,7 @@ impl Default for FillOptions {
             grading: 0.3,
             size_factor: 1.3,
             max_rounds: 40,
+            blend: false,
         }
     }
 }
@@ -90,6 +98,8 @@ pub struct Hull {
     pub segments: Vec<[u32; 2]>,
     /// Segments that are walls or far field of a removed cell (the rest are kept-cell edges).
     pub boundary_segments: usize,
+    /// Points with a combined index at or above this are the overset's.
+    pub overset_offset: u32,
 }
 
 /// Triangles of the fill over the hull points followed by the Steiner points.
@@ -189,6 +199,7 @@ fn hull_topo(bg: &Mesh, ov: &Mesh, tb: &Topo, to: &Topo, blanked: &Blanked) -> H
         global,
         segments,
         boundary_segments,
+        overset_offset: nb,
     }
 }
 
@@ -232,7 +243,13 @@ pub fn fill(hull: &Hull, opts: &FillOptions, backend: Backend) -> Result<Fill> {
     let mut tris = triangulate(&points)?;
     let region =
         HoleRegion::from_triangles(tris.iter().map(|t| t.map(|v| points[v as usize])).collect());
-    let sizing = Sizing::new(&hull.points, &hull.segments, opts.grading.max(0.0));
+    let sides: Option<Vec<bool>> = opts.blend.then(|| {
+        hull.segments
+            .iter()
+            .map(|s| hull.global[s[0] as usize] >= hull.overset_offset)
+            .collect()
+    });
+    let sizing = Sizing::new(&hull.points, &hull.segments, opts.grading.max(0.0), sides);
     let encroach = EdgeGrid::diametral(&hull.points, &hull.segments);
     let min_ang = opts.min_angle_deg.clamp(0.0, 60.0).to_radians();
     let mut near = PointGrid::new(&points, &hull.segments);
@@ -462,16 +479,21 @@ impl PointGrid {
     }
 }
 
-/// h(p) = min over segments (|e| + g · dist(p, e)), with a bucket grid and ring search.
+/// h(p) = min over segments (|e| + g · dist(p, e)), with a bucket grid and ring search; or,
+/// with `sides` (per segment: true = overset), the blend of both sides' values
+/// ([`FillOptions::blend`]).
 struct Sizing {
     segs: Vec<(DVec2, DVec2, f64)>,
     grid: EdgeGrid,
     g: f64,
     min_len: f64,
+    /// Per segment, its side, when both sides have segments and blending is on.
+    sides: Option<Vec<bool>>,
 }
 
 impl Sizing {
-    fn new(points: &[DVec2], segments: &[[u32; 2]], g: f64) -> Self {
+    fn new(points: &[DVec2], segments: &[[u32; 2]], g: f64, sides: Option<Vec<bool>>) -> Self {
+        let sides = sides.filter(|s| s.iter().any(|&o| o) && s.iter().any(|&o| !o));
         let segs: Vec<(DVec2, DVec2, f64)> = segments
             .iter()
             .map(|s| {
@@ -486,10 +508,60 @@ impl Sizing {
             grid,
             g,
             min_len,
+            sides,
         }
     }
 
     fn at(&self, p: DVec2) -> f64 {
+        match &self.sides {
+            None => self.at_min(p),
+            Some(sides) => self.at_blend(p, sides),
+        }
+    }
+
+    /// Per side (0 background, 1 overset): min (|e| + g · dist) and min dist, by ring search
+    /// until neither can improve.
+    fn at_blend(&self, p: DVec2, sides: &[bool]) -> f64 {
+        let mut h = [f64::INFINITY; 2];
+        let mut d = [f64::INFINITY; 2];
+        let (ci, cj) = self.grid.ij(p);
+        let mut seen = HashSet::new();
+        for r in 0i64.. {
+            let far = ((r - 1).max(0) as f64) * self.grid.cell;
+            let lower = self.min_len + self.g * far;
+            let done = (0..2).all(|s| lower >= h[s] && far >= d[s]);
+            if done || r > self.grid.span() {
+                break;
+            }
+            for i in ci - r..=ci + r {
+                for j in cj - r..=cj + r {
+                    if (i - ci).abs() != r && (j - cj).abs() != r {
+                        continue;
+                    }
+                    let Some(items) = self.grid.buckets.get(&(i, j)) else {
+                        continue;
+                    };
+                    for &k in items {
+                        if !seen.insert(k) {
+                            continue;
+                        }
+                        let (a, b, l) = self.segs[k as usize];
+                        let s = usize::from(sides[k as usize]);
+                        let dist = point_segment_distance(p, a, b);
+                        h[s] = h[s].min(l + self.g * dist);
+                        d[s] = d[s].min(dist);
+                    }
+                }
+            }
+        }
+        let w = d[0] + d[1];
+        if !(w.is_finite() && w > 0.0) {
+            return h[0].min(h[1]);
+        }
+        (d[1] * h[0] + d[0] * h[1]) / w
+    }
+
+    fn at_min(&self, p: DVec2) -> f64 {
         let mut best = f64::INFINITY;
         let (ci, cj) = self.grid.ij(p);
         let mut seen = HashSet::new();

@@ -1,0 +1,308 @@
+//! Feature-driven components (thesis §3.2): a wall-less patch whose auxiliary grid and
+//! distance come from a user-given flow feature (a shock outline) instead of walls.
+//!
+//! The feature file is plain text: one point `x y` per line (whitespace-separated numbers),
+//! `#` starts a comment (anywhere on a line), and a blank line ends a polyline. Each polyline
+//! is open and needs at least two points. Example:
+//!
+//! ```text
+//! # shock outline, upstream side
+//! 0.585 0.047
+//! 0.590 0.200
+//!
+//! # downstream side
+//! 0.615 0.047
+//! 0.612 0.200
+//! ```
+//!
+//! With [`Component::use_feature_distance`] the patch's distance `d_ov` in the criterion is
+//! the unsigned distance to these polylines, so with the thesis's criterion
+//! `(d_bg - d_ov) - 2.5*d_bg*d_ov` the patch wins near the feature and away from the
+//! background's walls.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use glam::{DVec2, DVec3};
+use rayon::prelude::*;
+
+use crate::component::Component;
+use crate::distance::{signed_distance, Inside};
+use crate::kernels::{Backend, Closest, ClosestPrimitiveBuilder};
+use crate::{Error, Result};
+
+/// Queries per closest-primitive batch.
+const BATCH: usize = 4096;
+
+/// Largest feature file read (a polyline of a million points is far beyond any outline).
+const MAX_BYTES: u64 = 64 << 20;
+
+/// Reads a feature file (format in the module doc). Errors name the file and the line.
+pub fn read_feature_file(path: &Path) -> Result<Vec<Vec<DVec2>>> {
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if meta.len() > MAX_BYTES {
+        return Err(Error::parse(
+            path,
+            None,
+            format!(
+                "{} bytes: larger than the {} MiB a feature file may have",
+                meta.len(),
+                MAX_BYTES >> 20
+            ),
+        ));
+    }
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let text = std::str::from_utf8(&bytes)
+        .map_err(|e| Error::parse(path, None, format!("not UTF-8 text: {e}")))?;
+    parse_feature(path, text)
+}
+
+/// Parses feature-file text; `path` names the file in errors.
+pub fn parse_feature(path: &Path, text: &str) -> Result<Vec<Vec<DVec2>>> {
+    let mut lines: Vec<Vec<DVec2>> = Vec::new();
+    // The current polyline and the line its first point was on.
+    let mut cur: Vec<DVec2> = Vec::new();
+    let mut cur_start = 0usize;
+    let mut close = |cur: &mut Vec<DVec2>, start: usize| -> Result<()> {
+        match cur.len() {
+            0 => Ok(()),
+            1 => Err(Error::parse(
+                path,
+                Some(start),
+                "a polyline of one point (each polyline needs at least two; a blank line \
+                 ends a polyline)",
+            )),
+            _ => {
+                lines.push(std::mem::take(cur));
+                Ok(())
+            }
+        }
+    };
+    let mut line_no = 0;
+    for raw in text.lines() {
+        line_no += 1;
+        let content = raw.split('#').next().unwrap_or("").trim();
+        if content.is_empty() {
+            // A comment-only line does not end a polyline; a blank one does.
+            if raw.trim().is_empty() {
+                close(&mut cur, cur_start)?;
+            }
+            continue;
+        }
+        let fields: Vec<&str> = content.split_whitespace().collect();
+        if fields.len() != 2 {
+            return Err(Error::parse(
+                path,
+                Some(line_no),
+                format!(
+                    "expected two numbers 'x y', found {} field(s): '{content}'",
+                    fields.len()
+                ),
+            ));
+        }
+        let mut xy = [0.0; 2];
+        for (k, f) in fields.iter().enumerate() {
+            let v: f64 = f.parse().map_err(|_| {
+                Error::parse(
+                    path,
+                    Some(line_no),
+                    format!("'{f}' is not a number (expected 'x y')"),
+                )
+            })?;
+            if !v.is_finite() {
+                return Err(Error::parse(
+                    path,
+                    Some(line_no),
+                    format!("coordinate '{f}' is not finite"),
+                ));
+            }
+            xy[k] = v;
+        }
+        let p = DVec2::new(xy[0], xy[1]);
+        if cur.last() == Some(&p) {
+            return Err(Error::parse(
+                path,
+                Some(line_no),
+                format!("point ({}, {}) repeats the previous point", p.x, p.y),
+            ));
+        }
+        if cur.is_empty() {
+            cur_start = line_no;
+        }
+        cur.push(p);
+    }
+    close(&mut cur, cur_start)?;
+    if lines.is_empty() {
+        return Err(Error::parse(
+            path,
+            None,
+            "no polyline (a feature file holds 'x y' points, one per line)",
+        ));
+    }
+    Ok(lines)
+}
+
+/// Unsigned distance from each point to the nearest segment of the open polylines `lines`,
+/// through the kernel's closest-primitive index (batched over threads; the result does not
+/// depend on the split). Every distance is `+∞` when there is no segment.
+pub fn polyline_distance(
+    lines: &[Vec<DVec2>],
+    points: &[DVec2],
+    builder: &dyn ClosestPrimitiveBuilder,
+) -> Result<Vec<f64>> {
+    let mut pts = Vec::new();
+    let mut segs = Vec::new();
+    for l in lines {
+        let base = pts.len() as u32;
+        pts.extend_from_slice(l);
+        for k in 1..l.len() as u32 {
+            segs.push([base + k - 1, base + k]);
+        }
+    }
+    if segs.is_empty() {
+        return Ok(vec![f64::INFINITY; points.len()]);
+    }
+    let index = builder.segments_2d(&pts, &segs)?;
+    let chunks: Vec<Vec<f64>> = points
+        .par_chunks(BATCH)
+        .map(|chunk| -> Result<Vec<f64>> {
+            let q: Vec<DVec3> = chunk.iter().map(|p| p.extend(0.0)).collect();
+            let mut out = vec![
+                Closest {
+                    point: DVec3::ZERO,
+                    primitive: 0,
+                    distance: 0.0
+                };
+                q.len()
+            ];
+            index.closest(&q, &mut out)?;
+            Ok(out.iter().map(|c| c.distance).collect())
+        })
+        .collect::<Result<_>>()?;
+    Ok(chunks.concat())
+}
+
+/// Which components take a feature, by component index in the merge (0 is the background).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Features(pub BTreeMap<usize, Vec<Vec<DVec2>>>);
+
+impl Features {
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// The feature of component `k`.
+    pub fn get(&self, k: usize) -> Option<&[Vec<DVec2>]> {
+        self.0.get(&k).map(|v| v.as_slice())
+    }
+
+    /// The features of step `step` of an N-component merge as a two-component merge sees
+    /// them: component `step + 1` becomes the overset, index 1.
+    pub fn for_step(&self, step: usize) -> Features {
+        Features(
+            self.0
+                .get(&(step + 1))
+                .map(|l| BTreeMap::from([(1, l.clone())]))
+                .unwrap_or_default(),
+        )
+    }
+
+    /// Refuses a feature on the background (index 0: later steps' backgrounds are merged
+    /// meshes) or on a component that does not exist.
+    pub fn check(&self, names: &[String]) -> Result<()> {
+        for &k in self.0.keys() {
+            if k == 0 {
+                return Err(Error::BadOption(format!(
+                    "a feature on the background '{}': only an overset (a patch) can take \
+                     its distance from a feature",
+                    names.first().map(String::as_str).unwrap_or("")
+                )));
+            }
+            if k >= names.len() {
+                return Err(Error::BadOption(format!(
+                    "a feature on component {k}, but there are only {} components (0-based)",
+                    names.len()
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Resolves a `--feature COMPONENT` argument: a 0-based index or a component name (file
+/// stem).
+pub fn component_index(spec: &str, names: &[String]) -> Result<usize> {
+    if let Some(k) = names.iter().position(|n| n == spec) {
+        return Ok(k);
+    }
+    match spec.parse::<usize>() {
+        Ok(k) if k < names.len() => Ok(k),
+        _ => Err(Error::BadOption(format!(
+            "feature component '{spec}' is neither a component name ({}) nor an index below {}",
+            names.join(", "),
+            names.len()
+        ))),
+    }
+}
+
+impl Component {
+    /// Makes this (wall-less) component feature-driven (thesis §3.2): its auxiliary quadtree
+    /// is refined along the feature polylines to the outer boundary's cell size, and its
+    /// distance at every auxiliary node becomes the unsigned distance to the polylines, so
+    /// `d_ov` in the criterion is the distance to the feature. Errors: the component has
+    /// walls (their distance is what a near-body mesh is cut by), a polyline has fewer than
+    /// two points, or no feature point lies inside the component's domain.
+    pub fn use_feature_distance(&mut self, lines: &[Vec<DVec2>], backend: Backend) -> Result<()> {
+        let bad = |msg: String| Error::Component {
+            component: self.name.clone(),
+            msg,
+        };
+        if self.has_walls() {
+            return Err(bad(format!(
+                "has {} wall loop(s): a feature distance replaces the wall distance, so it is \
+                 for wall-less patches only",
+                self.walls.len()
+            )));
+        }
+        if let Some(l) = lines.iter().find(|l| l.len() < 2) {
+            return Err(bad(format!(
+                "a feature polyline has {} point(s); it needs at least two",
+                l.len()
+            )));
+        }
+        if lines.iter().flatten().any(|p| !p.is_finite()) {
+            return Err(bad("a feature point is not finite".into()));
+        }
+        let set = self.outer_set().clone();
+        let outer = self.outer_polylines();
+        if !lines.iter().flatten().any(|&p| set.contains(p)) {
+            return Err(bad(
+                "no point of the feature lies inside the component's domain".into(),
+            ));
+        }
+        let tree = &mut self.grid.tree;
+        let level = tree.level_for(self.grid.outer_spacing);
+        for l in lines {
+            for w in l.windows(2) {
+                tree.refine_segment(w[0], w[1], level);
+            }
+        }
+        tree.balance();
+        tree.finalize();
+        let nodes = tree.nodes();
+        let cp = backend.closest_primitive()?;
+        self.grid.inside = nodes.iter().map(|&p| set.contains(p)).collect();
+        self.outer_distance = signed_distance(&outer, nodes, Inside::Positive, &*cp)?;
+        self.distance = polyline_distance(lines, nodes, &*cp)?;
+        Ok(())
+    }
+}
+
+/// Brute-force distance to open polylines (for tests).
+pub fn brute_force_polyline_distance(lines: &[Vec<DVec2>], p: DVec2) -> f64 {
+    lines
+        .iter()
+        .flat_map(|l| l.windows(2))
+        .map(|w| super::point_segment_distance(p, w[0], w[1]))
+        .fold(f64::INFINITY, f64::min)
+}
