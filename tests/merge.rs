@@ -1253,3 +1253,47 @@ fn cli_example_shock_patch_with_feature_and_smooth_transition() {
         lib.steps[0].outcome.blanked.overset.kept()
     );
 }
+
+#[test]
+fn smooth_transition_on_the_30p30n_four_components() {
+    let files = [
+        "30p30n/elements/30p30n_background.msh",
+        "30p30n/elements/30p30n_main.msh",
+        "30p30n/elements/30p30n_slat.msh",
+        "30p30n/elements/30p30n_flap.msh",
+    ];
+    let opts = MergeOptions {
+        fill: overmend::gapfill::FillOptions {
+            blend: true,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let smooth = check_many_opts("30p30n, smooth transition", &files, &opts);
+    assert_boundary_layers_kept(&smooth, "30p30n, smooth transition", &[1, 2, 3]);
+    let plain = merge_many(
+        files
+            .iter()
+            .map(|f| (f.to_string(), read_mesh(&fixture(f)).unwrap()))
+            .collect(),
+        &MergeOptions::default(),
+    )
+    .unwrap();
+    let (j0, j1) = (size_jumps(plain.mesh()), size_jumps(smooth.merged.mesh()));
+    let (f0, f1) = (
+        MergeReport::new(&plain).fill,
+        MergeReport::new(&smooth.merged).fill,
+    );
+    eprintln!(
+        "30p30n size jump (max, p95, median) without {j0:.2?} with {j1:.2?}; fill triangles \
+         {} → {}, min angle {:.1} → {:.1}, median {:.1} → {:.1}",
+        f0.triangles,
+        f1.triangles,
+        f0.min_angle_deg,
+        f1.min_angle_deg,
+        f0.median_min_angle_deg,
+        f1.median_min_angle_deg
+    );
+    assert!(f1.triangles < f0.triangles);
+    assert!(j1.1 < j0.1, "p95 size jump {} vs {}", j1.1, j0.1);
+}
