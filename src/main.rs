@@ -251,16 +251,17 @@ fn run(cli: Cli) -> Result<i32, Error> {
             // Check the output's format before the work, so a typo costs nothing.
             let format = Format::from_path(&output)?;
             let paths: Vec<PathBuf> = std::iter::once(background).chain(oversets).collect();
+            // Features before the meshes: a bad file costs nothing. Repeats add polylines.
+            let names: Vec<String> = paths.iter().map(|p| stem(p)).collect();
+            for pair in feature.chunks(2) {
+                let k = overmend::distance::feature::component_index(&pair[0], &names)?;
+                let lines = overmend::distance::feature::read_feature_file(pair[1].as_ref())?;
+                opts.features.0.entry(k).or_default().extend(lines);
+            }
             let clock = Instant::now();
             let mut components = Vec::with_capacity(paths.len());
             for p in &paths {
                 components.push((stem(p), io::read_mesh(p)?));
-            }
-            let names: Vec<String> = components.iter().map(|(n, _)| n.clone()).collect();
-            for pair in feature.chunks(2) {
-                let k = overmend::distance::feature::component_index(&pair[0], &names)?;
-                let lines = overmend::distance::feature::read_feature_file(pair[1].as_ref())?;
-                opts.features.0.insert(k, lines);
             }
             let read_time = clock.elapsed().as_secs_f64();
             let merged = merge_many(components, &opts)?;

@@ -70,6 +70,8 @@ pub fn merge_two(
     names: [&str; 2],
     opts: &MergeOptions,
 ) -> Result<Merged> {
+    opts.features
+        .check(&[names[0].to_string(), names[1].to_string()])?;
     let mut times = Vec::new();
     let mut clock = Instant::now();
     let mut lap = |stage: &'static str| {

@@ -17,7 +17,10 @@
 //! the kept cells): CGAL's mesher splits encroached constrained edges, so it is not used;
 //! instead Delaunay refinement is run here with interior points only. The size target is
 //! h(p) = min over hull segments e of (|e| + g · dist(p, e)) — equal to the local cell size on
-//! the hull and growing with slope g (`grading`) away from it. A fill triangle is bad when its
+//! the hull and growing with slope g (`grading`) away from it. With `blend` (thesis fig. 3.6,
+//! a smooth transition from a fine patch to a coarse background) the same graded size is
+//! taken per side and interpolated across the gap by the distances to either side, so the
+//! points placed in the gap step from one mesh's size to the other's. A fill triangle is bad when its
 //! smallest angle is below `min_angle_deg` or its longest edge exceeds `size_factor · h` at its
 //! centroid; its circumcentre is inserted if it lies in F, does not encroach a hull segment
 //! (lies in no segment's diametral circle) and is at least h/2 from the points inserted in the
