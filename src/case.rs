@@ -17,6 +17,7 @@
 //! offset = 0.0                   # or criterion = "d_bg - d_ov"
 //! fringe = 0.002
 //! motion = { dx = 0.0, dy = 0.0, angle = -3.0, pivot = [0.0, 0.0] }
+//! # feature = "shock_outline.txt"  # a wall-less patch's distance from a feature (§3.2)
 //! ```
 //!
 //! Merge order is ascending `priority` (default 0), stable for equal priorities (file
@@ -54,6 +55,8 @@ pub struct CaseOptions {
     pub medial: Option<bool>,
     pub min_angle: Option<f64>,
     pub grading: Option<f64>,
+    /// Grade the gap fill between the two meshes' cell sizes (`--smooth-transition`).
+    pub smooth_transition: Option<bool>,
     /// The `[[component]]` tables as written (emptied in [`Case::options`], whose
     /// components are in [`Case::components`]).
     #[serde(rename = "component", default)]
@@ -99,6 +102,9 @@ pub struct CaseComponent {
     pub offset: Option<f64>,
     pub fringe: Option<f64>,
     pub motion: Option<CaseMotion>,
+    /// A feature file (relative to the case file): the component's distance is taken from
+    /// its polylines instead of walls (`--feature`).
+    pub feature: Option<PathBuf>,
 }
 
 /// A component of a loaded case: name resolved, mesh path resolved against the case file,
@@ -112,6 +118,8 @@ pub struct ResolvedComponent {
     pub offset: Option<f64>,
     pub fringe: Option<f64>,
     pub motion: Option<Motion>,
+    /// The feature polylines, read at load.
+    pub feature: Option<Vec<Vec<glam::DVec2>>>,
 }
 
 /// A loaded case file.
@@ -207,6 +215,10 @@ impl Case {
                     return Err(bad(format!("component '{name}': {key} must be finite")));
                 }
             }
+            let feature = match &c.feature {
+                Some(f) => Some(crate::distance::feature::read_feature_file(&dir.join(f))?),
+                None => None,
+            };
             components.push(ResolvedComponent {
                 name,
                 mesh,
@@ -215,6 +227,7 @@ impl Case {
                 offset: c.offset,
                 fringe: c.fringe,
                 motion: c.motion.map(Motion::from),
+                feature,
             });
         }
         // Stable: equal priorities keep file order.
@@ -270,13 +283,21 @@ impl Case {
         if let Some(g) = o.grading {
             opts.fill.grading = g;
         }
+        if let Some(b) = o.smooth_transition {
+            opts.fill.blend = b;
+        }
         Ok(())
     }
 
     /// A merge session of the case: its components read and added in merge order, each with
     /// its motion and its hole-cutting keys over `opts.cut`.
-    pub fn session(&self, opts: MergeOptions) -> Result<Session> {
+    pub fn session(&self, mut opts: MergeOptions) -> Result<Session> {
         let global = opts.cut.clone();
+        for (k, c) in self.components.iter().enumerate() {
+            if let Some(lines) = &c.feature {
+                opts.features.0.insert(k, lines.clone());
+            }
+        }
         let mut s = Session::new(opts);
         for c in &self.components {
             let k = s.add(c.name.clone(), crate::io::read_mesh(&c.mesh)?);

@@ -164,6 +164,17 @@ enum Command {
         /// Do not print the summary or progress bars on stderr.
         #[arg(short, long)]
         quiet: bool,
+        /// Feature-driven patch (thesis §3.2): COMPONENT (file stem or 0-based index of a
+        /// wall-less overset) takes its distance d_ov from the polylines in FILE (`x y` per
+        /// line, `#` comments, a blank line between polylines; the component's own
+        /// coordinates), e.g. a shock outline; use with
+        /// --criterion '(d_bg - d_ov) - 2.5*d_bg*d_ov'. Repeatable.
+        #[arg(long, num_args = 2, value_names = ["COMPONENT", "FILE"])]
+        feature: Vec<String>,
+        /// Grade the gap fill from one mesh's cell size to the other's across the gap
+        /// (thesis fig. 3.6) instead of following the finer side.
+        #[arg(long)]
+        smooth_transition: bool,
     },
     /// Convert a mesh between formats (by extension), keeping markers and fields.
     Convert {
@@ -243,6 +254,8 @@ fn run(cli: Cli) -> Result<i32, Error> {
             picture,
             report,
             quiet,
+            feature,
+            smooth_transition,
         } => merge(MergeArgs {
             background,
             oversets,
@@ -264,6 +277,8 @@ fn run(cli: Cli) -> Result<i32, Error> {
             picture,
             report,
             quiet,
+            feature,
+            smooth_transition,
         }),
         Command::Convert {
             input,
@@ -309,6 +324,8 @@ struct MergeArgs {
     picture: Option<PathBuf>,
     report: Option<PathBuf>,
     quiet: bool,
+    feature: Vec<String>,
+    smooth_transition: bool,
 }
 
 fn number(what: &str, s: &str) -> Result<f64, Error> {
@@ -358,6 +375,17 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
     if let Some(v) = a.grading {
         opts.fill.grading = v;
     }
+    if a.smooth_transition {
+        opts.fill.blend = true;
+    }
+    // Feature files before the meshes: a bad file costs nothing.
+    let mut features = Vec::with_capacity(a.feature.len() / 2);
+    for pair in a.feature.chunks(2) {
+        features.push((
+            pair[0].clone(),
+            overmend::distance::feature::read_feature_file(pair[1].as_ref())?,
+        ));
+    }
     let report = a.report.or(copt.report.clone());
     let cache = a.cache.or(copt.cache.clone());
     // Check the output's format before the work, so a typo costs nothing.
@@ -381,6 +409,12 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
     };
     if let Some(dir) = cache {
         session = session.with_cache(dir);
+    }
+    // Repeats for one component add polylines; a flag adds to the case file's feature.
+    for (spec, lines) in features {
+        let k = session.find(&spec)?;
+        let f = &mut session.options_mut().features;
+        f.0.entry(k).or_default().extend(lines);
     }
     let read_time = clock.elapsed().as_secs_f64();
     for m in a.moves.chunks(4) {

@@ -36,6 +36,10 @@ pub struct MergeOptions {
     pub cut: CutOptions,
     pub fill: FillOptions,
     pub backend: Backend,
+    /// Feature-driven components (`--feature`, thesis §3.2), by component index: their
+    /// distance is taken from the feature polylines (in the component's own coordinates, so
+    /// a feature moves with its component), not from walls.
+    pub features: crate::distance::feature::Features,
 }
 
 impl Default for MergeOptions {
@@ -45,6 +49,7 @@ impl Default for MergeOptions {
             cut: CutOptions::default(),
             fill: FillOptions::default(),
             backend: Backend::default_available(),
+            features: Default::default(),
         }
     }
 }
@@ -94,6 +99,8 @@ pub fn merge_two(
     names: [&str; 2],
     opts: &MergeOptions,
 ) -> Result<Merged> {
+    opts.features
+        .check(&[names[0].to_string(), names[1].to_string()])?;
     let clock = Instant::now();
     let bg = Arc::new(Component::prepare(
         background,
@@ -103,12 +110,11 @@ pub fn merge_two(
     )?);
     let t_bg = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
-    let ov = Arc::new(Component::prepare(
-        overset,
-        names[1],
-        &opts.prepare,
-        opts.backend,
-    )?);
+    let mut ov = Component::prepare(overset, names[1], &opts.prepare, opts.backend)?;
+    if let Some(lines) = opts.features.get(1) {
+        ov.use_feature_distance(lines, opts.backend)?;
+    }
+    let ov = Arc::new(ov);
     let t_ov = clock.elapsed().as_secs_f64();
     let mesh = bg.mesh.clone();
     let mut m = merge_step(
@@ -260,6 +266,8 @@ type ProgressFn = Box<dyn FnMut(Progress) + Send>;
 struct PrepareKey {
     prepare: PrepareOptions,
     backend: Backend,
+    /// Hash of the component's feature polylines (0: none).
+    feature: u64,
 }
 
 #[derive(Debug)]
@@ -430,19 +438,25 @@ impl Session {
                 "a merge needs a background and at least one overset ({n} component(s) given)"
             )));
         }
-        let key = PrepareKey {
-            prepare: self.opts.prepare,
-            backend: self.opts.backend,
-        };
+        self.opts.features.check(&self.names())?;
+        let keys: Vec<PrepareKey> = (0..n)
+            .map(|k| PrepareKey {
+                prepare: self.opts.prepare,
+                backend: self.opts.backend,
+                feature: feature_hash(self.opts.features.get(k)),
+            })
+            .collect();
         let to_prepare = self
             .entries
             .iter()
-            .filter(|e| !matches!(&e.prepared, Some((_, k)) if *k == key))
+            .zip(&keys)
+            .filter(|(e, key)| !matches!(&e.prepared, Some((_, k)) if k == *key))
             .count();
         let total = to_prepare + 2 * (n - 1);
         let mut done = 0;
         let mut prepare = Vec::with_capacity(n);
         for k in 0..n {
+            let key = keys[k];
             if matches!(&self.entries[k].prepared, Some((_, pk)) if *pk == key) {
                 prepare.push(PrepareInfo {
                     source: "kept",
@@ -464,7 +478,7 @@ impl Session {
             };
             let clock = Instant::now();
             let (comp, cache, stored_seconds) =
-                prepare_cached(mesh, &e.name, &self.opts, self.cache.as_deref())?;
+                prepare_cached(mesh, &e.name, k, &self.opts, self.cache.as_deref())?;
             let seconds = clock.elapsed().as_secs_f64();
             let from_cache = cache == Some("hit");
             if !from_cache {
@@ -543,14 +557,22 @@ impl Session {
 fn prepare_cached(
     mesh: Mesh,
     name: &str,
+    index: usize,
     opts: &MergeOptions,
     cache: Option<&Path>,
 ) -> Result<(Component, Option<&'static str>, Option<f64>)> {
-    let Some(dir) = cache else {
-        let c = Component::prepare(mesh, name, &opts.prepare, opts.backend)?;
-        return Ok((c, None, None));
+    let feature = opts.features.get(index);
+    let prepare = |mesh: Mesh| -> Result<Component> {
+        let mut c = Component::prepare(mesh, name, &opts.prepare, opts.backend)?;
+        if let Some(lines) = feature {
+            c.use_feature_distance(lines, opts.backend)?;
+        }
+        Ok(c)
     };
-    let key = cache_key(&mesh, opts);
+    let Some(dir) = cache else {
+        return Ok((prepare(mesh)?, None, None));
+    };
+    let key = cache_key(&mesh, opts, feature_hash(feature));
     let path = dir.join(format!("{:016x}{:016x}.prep", key[0], key[1]));
     let mut outcome = "miss";
     if let Ok(bytes) = std::fs::read(&path) {
@@ -564,7 +586,7 @@ fn prepare_cached(
         }
     }
     let clock = Instant::now();
-    let c = Component::prepare(mesh, name, &opts.prepare, opts.backend)?;
+    let c = prepare(mesh)?;
     let entry = CacheEntry {
         magic: CACHE_MAGIC,
         format: CACHE_FORMAT,
@@ -583,7 +605,7 @@ fn prepare_cached(
 /// the prepare options, the kernels, overmend's version and the cache layout. Two SipHash
 /// passes with different prefixes (std's hasher is stable for a given toolchain; a new one
 /// only costs a miss).
-fn cache_key(mesh: &Mesh, opts: &MergeOptions) -> [u64; 2] {
+fn cache_key(mesh: &Mesh, opts: &MergeOptions, feature: u64) -> [u64; 2] {
     let mut out = [0u64; 2];
     for (k, o) in out.iter_mut().enumerate() {
         #[allow(deprecated)]
@@ -591,6 +613,7 @@ fn cache_key(mesh: &Mesh, opts: &MergeOptions) -> [u64; 2] {
         CACHE_FORMAT.hash(&mut h);
         env!("CARGO_PKG_VERSION").hash(&mut h);
         format!("{:?}|{:?}", opts.prepare, opts.backend).hash(&mut h);
+        feature.hash(&mut h);
         mesh.dim.hash(&mut h);
         for p in &mesh.points {
             p.to_array().map(f64::to_bits).hash(&mut h);
@@ -610,6 +633,21 @@ fn cache_key(mesh: &Mesh, opts: &MergeOptions) -> [u64; 2] {
         *o = h.finish();
     }
     out
+}
+
+/// A stable hash of a component's feature polylines (0 for none): part of what its prepared
+/// work depends on.
+fn feature_hash(lines: Option<&[Vec<glam::DVec2>]>) -> u64 {
+    let Some(lines) = lines else { return 0 };
+    #[allow(deprecated)]
+    let mut h = std::hash::SipHasher::new_with_keys(0x6665_6174_7572_65, 1);
+    for l in lines {
+        l.len().hash(&mut h);
+        for p in l {
+            p.to_array().map(f64::to_bits).hash(&mut h);
+        }
+    }
+    h.finish() | 1
 }
 
 /// Rewrites the step's `origin` field from the cells' sources: a background cell keeps the
