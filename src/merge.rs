@@ -380,21 +380,7 @@ impl Session {
 
     /// A component by name, or by its 0-based index written as a number (a name wins).
     pub fn find(&self, name_or_index: &str) -> Result<usize> {
-        if let Some(k) = self.entries.iter().position(|e| e.name == name_or_index) {
-            return Ok(k);
-        }
-        match name_or_index.parse::<usize>() {
-            Ok(k) if k < self.entries.len() => Ok(k),
-            _ => Err(Error::BadOption(format!(
-                "no component '{name_or_index}' (the components are {}, or their index 0 to {})",
-                self.names()
-                    .iter()
-                    .map(|n| format!("'{n}'"))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                self.entries.len().saturating_sub(1)
-            ))),
-        }
+        find_component(name_or_index, &self.names())
     }
 
     /// Sets the rigid motion of component `k` (replacing any earlier one: motions are
@@ -549,6 +535,26 @@ impl Session {
             prepare,
             motions,
         })
+    }
+}
+
+/// Resolves a component given on the command line (`--move`, `--feature` ...): its name, or
+/// its 0-based index written as a number (a name wins).
+pub fn find_component(name_or_index: &str, names: &[String]) -> Result<usize> {
+    if let Some(k) = names.iter().position(|n| n == name_or_index) {
+        return Ok(k);
+    }
+    match name_or_index.parse::<usize>() {
+        Ok(k) if k < names.len() => Ok(k),
+        _ => Err(Error::BadOption(format!(
+            "no component '{name_or_index}' (the components are {}, or their index 0 to {})",
+            names
+                .iter()
+                .map(|n| format!("'{n}'"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            names.len().saturating_sub(1)
+        ))),
     }
 }
 

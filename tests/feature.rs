@@ -8,10 +8,10 @@ use std::process::Command;
 
 use glam::DVec2;
 use overmend::distance::feature::{
-    brute_force_polyline_distance, component_index, parse_feature, polyline_distance,
-    read_feature_file, Features,
+    brute_force_polyline_distance, parse_feature, polyline_distance, read_feature_file, Features,
 };
 use overmend::kernels::Backend;
+use overmend::merge::find_component;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -89,13 +89,16 @@ fn bad_feature_files_are_refused_with_file_and_line() {
 #[test]
 fn component_names_and_indices() {
     let names: Vec<String> = ["bg", "patch", "7"].iter().map(|s| s.to_string()).collect();
-    assert_eq!(component_index("patch", &names).unwrap(), 1);
-    assert_eq!(component_index("1", &names).unwrap(), 1);
+    assert_eq!(find_component("patch", &names).unwrap(), 1);
+    assert_eq!(find_component("1", &names).unwrap(), 1);
     // A name wins over an index.
-    assert_eq!(component_index("7", &names).unwrap(), 2);
-    let e = component_index("wing", &names).unwrap_err().to_string();
-    assert!(e.contains("wing") && e.contains("bg, patch, 7"), "{e}");
-    assert!(component_index("3", &names).is_err());
+    assert_eq!(find_component("7", &names).unwrap(), 2);
+    let e = find_component("wing", &names).unwrap_err().to_string();
+    assert!(
+        e.contains("wing") && e.contains("'bg', 'patch', '7'"),
+        "{e}"
+    );
+    assert!(find_component("3", &names).is_err());
     let mut f = Features::default();
     f.0.insert(1, vec![vec![DVec2::ZERO, DVec2::X]]);
     f.check(&names).unwrap();
@@ -212,7 +215,7 @@ fn cli_refuses_bad_features_before_merging() {
                 "wing".into(),
                 s(&outline),
             ],
-            vec!["wing", "shock_background, shock_patch"],
+            vec!["wing", "'shock_background', 'shock_patch'"],
         ),
         (
             vec![

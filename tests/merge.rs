@@ -8,13 +8,14 @@ mod common;
 #[path = "common/merge_checks.rs"]
 mod merge_checks;
 
+use std::collections::BTreeSet;
 use std::path::Path;
 use std::process::Command;
 
 use glam::DVec2;
 use overmend::gapfill::{CellSource, ORIGIN_FILL};
 use overmend::io::{read_mesh, write_mesh};
-use overmend::merge::{merge_many, merge_two, MergeOptions};
+use overmend::merge::{merge_many, merge_two, MergeOptions, MergeReport};
 use overmend::mesh::polysplit::split_polygons;
 use overmend::mesh::{validate, CellKind, Mesh};
 
@@ -634,7 +635,7 @@ fn naca0012_shock_patch_kept_where_the_criterion_says() {
         &shock_opts(Some(SHOCK_CRITERION), false),
     );
     let step = &r.merged.steps[0];
-    let patch = split_polygons(&step.overset.mesh).unwrap().0;
+    let patch = split_polygons(&step.overset).unwrap().0;
     let keep = &step.outcome.blanked.overset.keep;
     let removed: BTreeSet<usize> = step
         .outcome
@@ -645,7 +646,7 @@ fn naca0012_shock_patch_kept_where_the_criterion_says() {
         .map(|x| x.cell)
         .collect();
     let d = &step.cut.region;
-    let wing = step.background.wall_polylines();
+    let wing = step.components[0].wall_polylines();
     let outline = shock_outline();
     let claim = |p: DVec2| {
         let (db, ds) = (
@@ -656,7 +657,7 @@ fn naca0012_shock_patch_kept_where_the_criterion_says() {
     };
     // Aux-grid size: the claim is interpolated bilinearly on it, so D follows the exact
     // claim to within about that.
-    let h = step.overset.grid.outer_spacing;
+    let h = step.overset_component().grid.outer_spacing;
     let (mut kept, mut blanked) = (0, 0);
     for i in 0..patch.cells.len() {
         let v = cell_polygon(&patch, i);
@@ -686,7 +687,7 @@ fn naca0012_shock_patch_kept_where_the_criterion_says() {
     // Cells along the shock line (midway between the outline's two sides) are kept, away
     // from the patch's edges and the wall.
     let fringe = &step.cut.fringe;
-    let patch_outer = step.overset.outer_polylines();
+    let patch_outer = step.overset_component().outer_polylines();
     let mut on_shock = 0;
     for k in 0..outline[0].len() {
         let p = 0.5 * (outline[0][k] + outline[1][k]);
@@ -760,8 +761,8 @@ fn naca0012_shock_patch_the_product_term_shrinks_the_patch_far_from_the_wing() {
     let (expr, diff) = (run(Some(SHOCK_CRITERION)), run(None));
     let ke = &expr.steps[0].outcome.blanked.overset.keep;
     let kd = &diff.steps[0].outcome.blanked.overset.keep;
-    let patch = split_polygons(&expr.steps[0].overset.mesh).unwrap().0;
-    let wing = expr.steps[0].background.wall_polylines();
+    let patch = split_polygons(&expr.steps[0].overset).unwrap().0;
+    let wing = expr.steps[0].components[0].wall_polylines();
     let outline = shock_outline();
     let mut only_diff = 0;
     let mut only_diff_dw = Vec::new();

@@ -229,22 +229,6 @@ impl Features {
     }
 }
 
-/// Resolves a `--feature COMPONENT` argument: a 0-based index or a component name (file
-/// stem).
-pub fn component_index(spec: &str, names: &[String]) -> Result<usize> {
-    if let Some(k) = names.iter().position(|n| n == spec) {
-        return Ok(k);
-    }
-    match spec.parse::<usize>() {
-        Ok(k) if k < names.len() => Ok(k),
-        _ => Err(Error::BadOption(format!(
-            "feature component '{spec}' is neither a component name ({}) nor an index below {}",
-            names.join(", "),
-            names.len()
-        ))),
-    }
-}
-
 impl Component {
     /// Makes this (wall-less) component feature-driven (thesis §3.2): its auxiliary quadtree
     /// is refined along the feature polylines to the outer boundary's cell size, and its
