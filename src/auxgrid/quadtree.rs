@@ -23,6 +23,8 @@ struct Cell {
     iy: u32,
     /// Index of the first of four children, or `NONE` for a leaf.
     child: u32,
+    /// Index of the parent, `NONE` for the root.
+    parent: u32,
 }
 
 /// An axis-aligned square.
@@ -59,7 +61,7 @@ pub struct QuadTree {
     leaf_of_cell: Vec<u32>,
     nodes: Vec<DVec2>,
     node_key: Vec<(u32, u32)>,
-    node_of_key: HashMap<(u32, u32), u32>,
+    node_of_key: HashMap<(u32, u32), u32, foldhash::fast::FixedState>,
     /// Per leaf: its boundary nodes counter-clockwise from its lower-left corner (the four
     /// corners, with the hanging nodes at edge midpoints in between).
     leaf_cycle_start: Vec<u32>,
@@ -79,12 +81,13 @@ impl QuadTree {
                 ix: 0,
                 iy: 0,
                 child: NONE,
+                parent: NONE,
             }],
             leaves: Vec::new(),
             leaf_of_cell: Vec::new(),
             nodes: Vec::new(),
             node_key: Vec::new(),
-            node_of_key: HashMap::new(),
+            node_of_key: HashMap::default(),
             leaf_cycle_start: Vec::new(),
             leaf_cycle: Vec::new(),
             leaf_corner_pos: Vec::new(),
@@ -129,6 +132,7 @@ impl QuadTree {
                 ix: 2 * c.ix + (k & 1),
                 iy: 2 * c.iy + (k >> 1),
                 child: NONE,
+                parent: ci as u32,
             });
         }
         self.cells[ci].child = first;
@@ -197,18 +201,18 @@ impl QuadTree {
             if c.child != NONE || c.level < 2 {
                 continue;
             }
-            let sq = self.square_of(&c);
-            let m = sq.centre();
-            let d = 0.5 * sq.size + 0.25 * self.size_at(c.level);
-            for off in [
-                DVec2::new(d, 0.0),
-                DVec2::new(-d, 0.0),
-                DVec2::new(0.0, d),
-                DVec2::new(0.0, -d),
+            let last = (1u32 << c.level) - 1;
+            // The four edge neighbours at c's level, in the order +x, −x, +y, −y.
+            for (ok, nx, ny) in [
+                (c.ix < last, c.ix.wrapping_add(1), c.iy),
+                (c.ix > 0, c.ix.wrapping_sub(1), c.iy),
+                (c.iy < last, c.ix, c.iy.wrapping_add(1)),
+                (c.iy > 0, c.ix, c.iy.wrapping_sub(1)),
             ] {
-                let Some(ni) = self.locate_cell(m + off) else {
+                if !ok {
                     continue;
-                };
+                }
+                let ni = self.descend(ci, nx, ny, c.level, c.level - 1);
                 if self.cells[ni].level + 1 < c.level {
                     self.split(ni);
                     let first = self.cells[ni].child as usize;
@@ -216,6 +220,37 @@ impl QuadTree {
                     work.push(ci);
                 }
             }
+        }
+    }
+
+    /// The cell on the path from the root to cell (ix, iy) of `level` that is a leaf or at
+    /// `stop` (≤ level), whichever comes first: the cell the point search
+    /// [`QuadTree::locate_cell`] finds from any point strictly inside (ix, iy), cut short at
+    /// `stop`. Climbs from cell `from` to the first ancestor over (ix, iy), then descends by
+    /// the integer coordinates (near neighbours share a close ancestor).
+    fn descend(&self, from: usize, ix: u32, iy: u32, level: u8, stop: u8) -> usize {
+        let mut ci = from;
+        loop {
+            let c = self.cells[ci];
+            if c.level <= level {
+                let sh = level - c.level;
+                if ix >> sh == c.ix && iy >> sh == c.iy {
+                    break;
+                }
+            }
+            if c.parent == NONE {
+                break;
+            }
+            ci = c.parent as usize;
+        }
+        loop {
+            let c = self.cells[ci];
+            if c.child == NONE || c.level >= stop {
+                return ci;
+            }
+            let sh = level - c.level - 1;
+            let k = ((ix >> sh) & 1) + 2 * ((iy >> sh) & 1);
+            ci = (c.child + k) as usize;
         }
     }
 

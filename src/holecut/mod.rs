@@ -31,6 +31,11 @@ use std::collections::HashMap;
 
 use glam::DVec2;
 
+/// Hash maps on integer keys in the hot loops: foldhash with a fixed seed (SipHash was 8 %
+/// of a merge's instructions). Nothing iterates these maps in an order that reaches the
+/// output, and the fixed seed keeps even that order the same from run to run.
+pub(crate) type FastMap<K, V> = HashMap<K, V, foldhash::fast::FixedState>;
+
 use crate::interface::HoleRegion;
 use crate::mesh::{validate, Mesh};
 
@@ -145,9 +150,17 @@ pub(crate) fn key(a: u32, b: u32) -> EdgeKey {
 pub(crate) struct Topo {
     pub pts: Vec<DVec2>,
     /// Edge → the (up to two) cells using it; `u32::MAX` for none.
-    pub edge_cells: HashMap<EdgeKey, [u32; 2]>,
+    pub edge_cells: FastMap<EdgeKey, [u32; 2]>,
     /// Role of every input boundary edge.
-    pub roles: HashMap<EdgeKey, EdgeRole>,
+    pub roles: FastMap<EdgeKey, EdgeRole>,
+    /// Per cell edge (edge k of cell i, from vertex k to k + 1, at `mesh.cells.offsets()[i]
+    /// + k`): [`Topo::across`] that edge, `u32::MAX` for none. The clean-up's sweeps read
+    /// these instead of hashing every edge again.
+    pub nbr: Vec<u32>,
+    /// Per cell edge: the edge is on a wall or far field ([`EdgeRole::stays`]).
+    pub stays: Vec<bool>,
+    /// Start of each cell's entries in `nbr` and `stays` (the mesh's cell offsets).
+    pub off: Vec<usize>,
     /// Boundary loops: (points in order, role).
     pub loops: Vec<(Vec<u32>, EdgeRole)>,
     /// Mean edge length per cell.
@@ -159,7 +172,8 @@ pub(crate) struct Topo {
 impl Topo {
     pub fn new(mesh: &Mesh, background: bool) -> Self {
         let pts = mesh.points_2d();
-        let mut edge_cells: HashMap<EdgeKey, [u32; 2]> = HashMap::new();
+        let mut edge_cells: FastMap<EdgeKey, [u32; 2]> = FastMap::default();
+        edge_cells.reserve(mesh.cells.flat_nodes().len() / 2 + 16);
         let mut h = Vec::with_capacity(mesh.cells.len());
         for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
             let n = nodes.len();
@@ -177,7 +191,7 @@ impl Topo {
             h.push(len / n.max(1) as f64);
         }
         let report = validate(mesh);
-        let mut roles = HashMap::new();
+        let mut roles = FastMap::default();
         let mut loops = Vec::new();
         for l in &report.loops {
             let role = match (l.outer, background) {
@@ -197,30 +211,56 @@ impl Topo {
                 roles.entry(*e).or_insert(EdgeRole::Wall);
             }
         }
+        let off = mesh.cells.offsets().to_vec();
+        let total = off.last().copied().unwrap_or(0);
+        let mut nbr = Vec::with_capacity(total);
+        let mut stays = Vec::with_capacity(total);
         let mut protected = vec![false; mesh.cells.len()];
         for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
             let n = nodes.len();
-            protected[i] = (0..n).any(|k| {
-                roles
-                    .get(&key(nodes[k], nodes[(k + 1) % n]))
-                    .is_some_and(|r| r.stays())
-            });
+            for k in 0..n {
+                let e = key(nodes[k], nodes[(k + 1) % n]);
+                let s = roles.get(&e).is_some_and(|r| r.stays());
+                protected[i] |= s;
+                stays.push(s);
+                let o = edge_cells.get(&e).map_or(u32::MAX, |c| other_cell(c, i));
+                nbr.push(o);
+            }
         }
         Topo {
             pts,
             edge_cells,
             roles,
+            nbr,
+            stays,
+            off,
             loops,
             h,
             protected,
         }
     }
 
+    /// The other cell across edge k of `cell` (see [`Topo::nbr`]).
+    #[inline]
+    pub fn across_edge(&self, cell: usize, k: usize) -> Option<usize> {
+        let o = self.nbr[self.off[cell] + k];
+        (o != u32::MAX).then_some(o as usize)
+    }
+
     /// The other cell across edge (a, b) from `cell`, if any.
     pub fn across(&self, cell: usize, a: u32, b: u32) -> Option<usize> {
-        let c = self.edge_cells.get(&key(a, b))?;
-        let o = if c[0] as usize == cell { c[1] } else { c[0] };
-        (o != u32::MAX && o as usize != cell).then_some(o as usize)
+        let o = other_cell(self.edge_cells.get(&key(a, b))?, cell);
+        (o != u32::MAX).then_some(o as usize)
+    }
+}
+
+/// The cell of an edge's pair that is not `cell`, or `u32::MAX`.
+fn other_cell(c: &[u32; 2], cell: usize) -> u32 {
+    let o = if c[0] as usize == cell { c[1] } else { c[0] };
+    if o as usize == cell {
+        u32::MAX
+    } else {
+        o
     }
 }
 
@@ -249,18 +289,21 @@ pub(crate) fn blank_topo(
     d: &HoleRegion,
     opts: &CleanupOptions,
 ) -> Blanked {
-    let in_d = |m: &Mesh, t: &Topo, i: usize| -> Vec<bool> {
-        m.cells
-            .nodes(i)
-            .iter()
-            .map(|&n| d.contains(t.pts[n as usize]))
-            .collect()
-    };
     let keep_b: Vec<bool> = (0..bg.cells.len())
-        .map(|i| !in_d(bg, tb, i).into_iter().any(|x| x))
+        .map(|i| {
+            !bg.cells
+                .nodes(i)
+                .iter()
+                .any(|&n| d.contains(tb.pts[n as usize]))
+        })
         .collect();
     let keep_o: Vec<bool> = (0..ov.cells.len())
-        .map(|i| in_d(ov, to, i).into_iter().all(|x| x))
+        .map(|i| {
+            ov.cells
+                .nodes(i)
+                .iter()
+                .all(|&n| d.contains(to.pts[n as usize]))
+        })
         .collect();
     let mut cb = ComponentCut {
         cells_in: bg.cells.len(),
@@ -393,7 +436,7 @@ fn conflicts(
     let mut hs: Vec<f64> = ov_cells.iter().map(|&i| to.h[i]).collect();
     hs.sort_by(f64::total_cmp);
     let bucket = (2.0 * hs[hs.len() / 2]).max(f64::MIN_POSITIVE);
-    let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
+    let mut grid: FastMap<(i64, i64), Vec<u32>> = FastMap::default();
     let cell_of = |p: DVec2| ((p.x / bucket).floor() as i64, (p.y / bucket).floor() as i64);
     let (mut glo, mut ghi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
     for (k, (lo, hi)) in boxes.iter().enumerate() {
@@ -475,6 +518,7 @@ fn conflicts(
 fn topology(m: &Mesh, t: &Topo, c: &mut ComponentCut, opts: &CleanupOptions) -> bool {
     let mut changed = false;
     let tip = opts.tip_angle_deg.to_radians();
+    let mut front: Vec<bool> = Vec::new();
     loop {
         let mut round = false;
         // Isolated cells and channels/teeth.
@@ -484,20 +528,15 @@ fn topology(m: &Mesh, t: &Topo, c: &mut ComponentCut, opts: &CleanupOptions) -> 
             }
             let nodes = m.cells.nodes(i);
             let n = nodes.len();
-            let front: Vec<bool> = (0..n)
-                .map(|k| {
-                    let (a, b) = (nodes[k], nodes[(k + 1) % n]);
-                    let kept_nb = t.across(i, a, b).is_some_and(|o| c.keep[o]);
-                    let stays = t.roles.get(&key(a, b)).is_some_and(|r| r.stays());
-                    !kept_nb && !stays
-                })
-                .collect();
-            let nb = (0..n)
-                .filter(|&k| {
-                    t.across(i, nodes[k], nodes[(k + 1) % n])
-                        .is_some_and(|o| c.keep[o])
-                })
-                .count();
+            let base = t.off[i];
+            let mut nb = 0;
+            front.clear();
+            for k in 0..n {
+                let o = t.nbr[base + k];
+                let kept_nb = o != u32::MAX && c.keep[o as usize];
+                nb += kept_nb as usize;
+                front.push(!kept_nb && !t.stays[base + k]);
+            }
             let nf = front.iter().filter(|&&f| f).count();
             let reason = if nb == 0 {
                 Some(Reason::Isolated)
@@ -533,23 +572,38 @@ fn topology(m: &Mesh, t: &Topo, c: &mut ComponentCut, opts: &CleanupOptions) -> 
 /// Removes the cells of every fan but one at each vertex where the kept cells form several
 /// fans (edge-connected groups around the vertex).
 fn pinches(m: &Mesh, t: &Topo, c: &mut ComponentCut) -> bool {
-    let mut around: HashMap<u32, Vec<u32>> = HashMap::new();
+    // The kept cells around each vertex, in cell order (compressed rows by vertex).
+    let nv = t.pts.len();
+    let mut start = vec![0u32; nv + 1];
     for i in 0..m.cells.len() {
         if c.keep[i] {
             for &v in m.cells.nodes(i) {
-                around.entry(v).or_default().push(i as u32);
+                start[v as usize + 1] += 1;
             }
         }
     }
-    let mut verts: Vec<u32> = around.keys().copied().collect();
-    verts.sort_unstable();
+    for v in 0..nv {
+        start[v + 1] += start[v];
+    }
+    let mut fill = start.clone();
+    let mut around = vec![0u32; start[nv] as usize];
+    for i in 0..m.cells.len() {
+        if c.keep[i] {
+            for &v in m.cells.nodes(i) {
+                around[fill[v as usize] as usize] = i as u32;
+                fill[v as usize] += 1;
+            }
+        }
+    }
     let mut changed = false;
-    for v in verts {
-        let cells: Vec<usize> = around[&v]
-            .iter()
-            .map(|&i| i as usize)
-            .filter(|&i| c.keep[i])
-            .collect();
+    let mut cells: Vec<usize> = Vec::new();
+    for v in 0..nv as u32 {
+        let row = &around[start[v as usize] as usize..start[v as usize + 1] as usize];
+        if row.len() < 2 {
+            continue;
+        }
+        cells.clear();
+        cells.extend(row.iter().map(|&i| i as usize).filter(|&i| c.keep[i]));
         if cells.len() < 2 {
             continue;
         }
@@ -572,8 +626,8 @@ fn pinches(m: &Mesh, t: &Topo, c: &mut ComponentCut) -> bool {
             let nodes = m.cells.nodes(ca);
             let n = nodes.len();
             let k = nodes.iter().position(|&x| x == v).unwrap_or(0);
-            for w in [nodes[(k + 1) % n], nodes[(k + n - 1) % n]] {
-                if let Some(o) = t.across(ca, v, w) {
+            for e in [k, (k + n - 1) % n] {
+                if let Some(o) = t.across_edge(ca, e) {
                     if let Some(b) = cells.iter().position(|&x| x == o) {
                         let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
                         parent[ra] = rb;
@@ -749,7 +803,7 @@ struct EdgeGrid<'a> {
     cell: f64,
     nx: i64,
     ny: i64,
-    buckets: HashMap<(i64, i64), Vec<u32>>,
+    buckets: FastMap<(i64, i64), Vec<u32>>,
 }
 
 impl<'a> EdgeGrid<'a> {
@@ -770,7 +824,7 @@ impl<'a> EdgeGrid<'a> {
             cell,
             nx,
             ny,
-            buckets: HashMap::new(),
+            buckets: FastMap::default(),
         };
         for k in 0..n {
             let (a, b) = (poly[k], poly[(k + 1) % n]);

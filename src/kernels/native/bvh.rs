@@ -132,6 +132,9 @@ struct Bvh<P: Primitive> {
     prims: Vec<P>,
     /// Primitive indices in leaf order.
     order: Vec<u32>,
+    /// `prims` in leaf order (`sorted[k] = prims[order[k]]`): a leaf's primitives are
+    /// contiguous in memory.
+    sorted: Vec<P>,
     nodes: Vec<Node>,
     kind: &'static str,
 }
@@ -207,9 +210,11 @@ impl<P: Primitive> Bvh<P> {
                 todo.push((child + 1, s + mid, e));
             }
         }
+        let sorted = order.iter().map(|&i| prims[i as usize]).collect();
         Bvh {
             prims,
             order,
+            sorted,
             nodes,
             kind,
         }
@@ -220,20 +225,26 @@ impl<P: Primitive> Bvh<P> {
         let mut best_id = seed.unwrap_or(self.order[0]);
         let mut best_p = self.prims[best_id as usize].closest(q);
         let mut best = best_p.distance_squared(q);
-        let mut stack: Vec<(u32, f64)> = Vec::with_capacity(64);
-        stack.push((
+        // Median splits keep the depth ≤ 32 for u32 indices, and the stack holds at most one
+        // entry per level plus one.
+        let mut stack = [(0u32, 0.0f64); 64];
+        stack[0] = (
             0,
             box_distance_squared(self.nodes[0].lo, self.nodes[0].hi, q),
-        ));
-        while let Some((n, d)) = stack.pop() {
+        );
+        let mut top = 1usize;
+        while top > 0 {
+            top -= 1;
+            let (n, d) = stack[top];
             if d > best {
                 continue;
             }
             let node = self.nodes[n as usize];
             if node.count > 0 {
                 let s = node.start as usize;
-                for &i in &self.order[s..s + node.count as usize] {
-                    let p = self.prims[i as usize].closest(q);
+                let e = s + node.count as usize;
+                for (prim, &i) in self.sorted[s..e].iter().zip(&self.order[s..e]) {
+                    let p = prim.closest(q);
                     let d2 = p.distance_squared(q);
                     if d2 < best || (d2 == best && i < best_id) {
                         (best, best_id, best_p) = (d2, i, p);
@@ -250,13 +261,19 @@ impl<P: Primitive> Bvh<P> {
                 let c = self.nodes[r as usize];
                 box_distance_squared(c.lo, c.hi, q)
             };
-            // Nearer child on top.
-            if dl <= dr {
-                stack.push((r, dr));
-                stack.push((l, dl));
+            // Nearer child on top; a child farther than the best so far is never needed.
+            let (near, far) = if dl <= dr {
+                ((l, dl), (r, dr))
             } else {
-                stack.push((l, dl));
-                stack.push((r, dr));
+                ((r, dr), (l, dl))
+            };
+            if far.1 <= best {
+                stack[top] = far;
+                top += 1;
+            }
+            if near.1 <= best {
+                stack[top] = near;
+                top += 1;
             }
         }
         Closest {
