@@ -220,7 +220,8 @@ fn main() {
     if cases.is_empty() {
         cases.push(("base".into(), fixtures));
     }
-    let gmsh_cases: BTreeMap<String, String> = env_list("OVERMEND_BENCH_GMSH").into_iter().collect();
+    let gmsh_cases: BTreeMap<String, String> =
+        env_list("OVERMEND_BENCH_GMSH").into_iter().collect();
     let tmp = tempfile::tempdir().expect("temporary directory");
     println!(
         "30P30N merge, 4 components; best of {runs} runs (1 for a merge over 10 s); each merge \
@@ -261,40 +262,49 @@ fn main() {
         };
         row("read 4 inputs (s)", &|r| format!("{:.3}", r.read));
         row("write output .msh 4.1 (s)", &|r| format!("{:.3}", r.write));
-        row("I/O floor = read + write (s)", &|r| format!("{:.3}", floor_of(r)));
+        row("I/O floor = read + write (s)", &|r| {
+            format!("{:.3}", floor_of(r))
+        });
         let mut keys: Vec<&String> = results.iter().flat_map(|(_, r)| r.stages.keys()).collect();
         keys.sort();
         keys.dedup();
         for k in keys {
-            row(k, &|r| r.stages.get(k).map_or("-".into(), |v| format!("{v:.3}")));
+            row(k, &|r| {
+                r.stages.get(k).map_or("-".into(), |v| format!("{v:.3}"))
+            });
         }
-        row("merge total (merge_many, s)", &|r| format!("{:.3}", r.merge));
+        row("merge total (merge_many, s)", &|r| {
+            format!("{:.3}", r.merge)
+        });
         row("merge / I/O floor (goal <= 3)", &|r| {
             format!("{:.2}", r.merge / floor_of(r))
         });
-        row("peak RSS (MiB)", &|r| format!("{:.0}", r.hwm_kb as f64 / 1024.0));
+        row("peak RSS (MiB)", &|r| {
+            format!("{:.0}", r.hwm_kb as f64 / 1024.0)
+        });
         row("peak RSS per 1e6 cells in (MiB)", &|r| {
-            format!("{:.0}", r.hwm_kb as f64 / 1024.0 / (r.cells_in as f64 / 1e6))
+            format!(
+                "{:.0}",
+                r.hwm_kb as f64 / 1024.0 / (r.cells_in as f64 / 1e6)
+            )
         });
         let get = |c: &str| results.iter().find(|(n, _)| n == c).map(|(_, r)| r);
         for k in ["cgal", "native"] {
             if let (Some(a), Some(b)) = (get(&format!("{k} x1")), get(&format!("{k} x2"))) {
-                println!(
-                    "{k}: merge 1 thread / 2 threads: {:.2}",
-                    a.merge / b.merge
-                );
+                println!("{k}: merge 1 thread / 2 threads: {:.2}", a.merge / b.merge);
             }
         }
         if let (Some(c), Some(n)) = (get("cgal x2"), get("native x2")) {
-            println!("native / cgal, whole merge (2 threads): {:.2}", n.merge / c.merge);
+            println!(
+                "native / cgal, whole merge (2 threads): {:.2}",
+                n.merge / c.merge
+            );
         }
         if let Some(spec) = gmsh_cases.get(name) {
             let (scale, geo) = spec.split_once(':').unwrap_or(("1", spec));
             let gout = tmp.path().join(format!("{name}_single.msh"));
             if let Some((g, np, nc)) = gmsh(Path::new(geo), scale, &gout, runs) {
-                println!(
-                    "gmsh, one domain (-clscale {scale}): {g:.3} s, {np} points, {nc} cells"
-                );
+                println!("gmsh, one domain (-clscale {scale}): {g:.3} s, {np} points, {nc} cells");
                 for (c, r) in &results {
                     println!(
                         "  {c}: merge / gmsh {:.3} (goal <= 0.1); (read + merge + write) / gmsh {:.3}",
@@ -317,9 +327,10 @@ fn main() {
                 nb as f64 / na as f64
             );
             for (c, _) in configs.iter().map(|&(k, t)| (format!("{k} x{t}"), ())) {
-                if let (Some(ta), Some(tb)) =
-                    (totals.get(&format!("{a} {c}")), totals.get(&format!("{b} {c}")))
-                {
+                if let (Some(ta), Some(tb)) = (
+                    totals.get(&format!("{a} {c}")),
+                    totals.get(&format!("{b} {c}")),
+                ) {
                     // A power law T ~ n^p through the two points, read at x4 cells.
                     let ratio = nb as f64 / na as f64;
                     let p = (tb / ta).ln() / ratio.ln();

@@ -8,8 +8,8 @@ set -eu
 cd "$(dirname "$0")/.."
 OUT=target/bench-30p30n
 python3 scripts/bench_geo.py "$OUT/geo"
-# clscale 0.4 (N) and 0.2 (4N triangles, about 1.1e6 cells: the fine case).
-for s in 0.4 0.2; do
+# clscale 0.28 (N) and 0.14 (4N triangles, about 1e6 cells: the fine case).
+for s in 0.28 0.14; do
     d="$OUT/s$s"
     mkdir -p "$d"
     for m in background main slat flap; do
@@ -22,8 +22,8 @@ for s in 0.4 0.2; do
 done
 echo "date: $(date -u)"; echo "uptime: $(uptime)"
 lscpu | grep 'Model name'; nproc
-OVERMEND_BENCH_CASES="base=tests/fixtures/30p30n/elements,N=$OUT/s0.4,fine=$OUT/s0.2" \
-OVERMEND_BENCH_GMSH="base=1:$OUT/geo/30p30n_single.geo,fine=0.2:$OUT/geo/30p30n_single.geo" \
+OVERMEND_BENCH_CASES="base=tests/fixtures/30p30n/elements,N=$OUT/s0.28,fine=$OUT/s0.14" \
+OVERMEND_BENCH_GMSH="base=1:$OUT/geo/30p30n_single.geo,fine=0.14:$OUT/geo/30p30n_single.geo" \
 OVERMEND_BENCH_SCALING="N,fine" \
     cargo bench --bench merge
 echo "uptime after: $(uptime)"

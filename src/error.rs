@@ -150,6 +150,10 @@ pub enum KernelError {
     /// TetGen's shim threw something other than TetGen's own error code.
     #[error("TetGen failed in {op}: {msg}")]
     TetGenException { op: &'static str, msg: String },
+    /// The native (spade-based) kernels failed on input that passed their checks: spade
+    /// refused a point or panicked, or refinement did not finish; the message says which.
+    #[error("native kernel failed in {op}: {msg}")]
+    Native { op: &'static str, msg: String },
     /// Constraint segments cross and the policy forbids splitting them.
     #[error("constraint segments {a} and {b} cross")]
     CrossingConstraints { a: usize, b: usize },

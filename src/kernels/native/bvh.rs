@@ -24,27 +24,117 @@ const LEAF: usize = 4;
 /// the thread count (the answers would not change anyway, see the module doc).
 const CHUNK: usize = 1024;
 
+/// The coordinates a tree works in: 2D for segments (half the box arithmetic of 3D at z = 0,
+/// with bit-identical answers: every z term was an exact +0), 3D for triangles.
+trait Coord: Copy + Send + Sync + std::ops::Sub<Output = Self> {
+    const ZERO: Self;
+    fn splat(v: f64) -> Self;
+    fn min(self, o: Self) -> Self;
+    fn max(self, o: Self) -> Self;
+    fn half_sum(self, o: Self) -> Self;
+    fn length_squared(self) -> f64;
+    fn axis(self, i: usize) -> f64;
+    /// The axis of largest extent, ties to the lower axis.
+    fn longest(self) -> usize;
+    /// The query in these coordinates, and what the dropped coordinates add to a squared
+    /// distance (z² for a 2D tree).
+    fn from_query(q: DVec3) -> (Self, f64);
+    fn to_point(self) -> DVec3;
+}
+
+impl Coord for DVec2 {
+    const ZERO: Self = DVec2::ZERO;
+    fn splat(v: f64) -> Self {
+        DVec2::splat(v)
+    }
+    fn min(self, o: Self) -> Self {
+        DVec2::min(self, o)
+    }
+    fn max(self, o: Self) -> Self {
+        DVec2::max(self, o)
+    }
+    fn half_sum(self, o: Self) -> Self {
+        0.5 * (self + o)
+    }
+    fn length_squared(self) -> f64 {
+        DVec2::length_squared(self)
+    }
+    fn axis(self, i: usize) -> f64 {
+        self[i]
+    }
+    fn longest(self) -> usize {
+        // As the 3D rule with a zero z extent.
+        usize::from(self.x < self.y)
+    }
+    fn from_query(q: DVec3) -> (Self, f64) {
+        (q.truncate(), q.z * q.z)
+    }
+    fn to_point(self) -> DVec3 {
+        self.extend(0.0)
+    }
+}
+
+impl Coord for DVec3 {
+    const ZERO: Self = DVec3::ZERO;
+    fn splat(v: f64) -> Self {
+        DVec3::splat(v)
+    }
+    fn min(self, o: Self) -> Self {
+        DVec3::min(self, o)
+    }
+    fn max(self, o: Self) -> Self {
+        DVec3::max(self, o)
+    }
+    fn half_sum(self, o: Self) -> Self {
+        0.5 * (self + o)
+    }
+    fn length_squared(self) -> f64 {
+        DVec3::length_squared(self)
+    }
+    fn axis(self, i: usize) -> f64 {
+        self[i]
+    }
+    fn longest(self) -> usize {
+        if self.x >= self.y && self.x >= self.z {
+            0
+        } else if self.y >= self.z {
+            1
+        } else {
+            2
+        }
+    }
+    fn from_query(q: DVec3) -> (Self, f64) {
+        (q, 0.0)
+    }
+    fn to_point(self) -> DVec3 {
+        self
+    }
+}
+
 trait Primitive: Send + Sync + Copy {
-    fn bounds(&self) -> (DVec3, DVec3);
-    fn closest(&self, q: DVec3) -> DVec3;
+    type V: Coord;
+    fn bounds(&self) -> (Self::V, Self::V);
+    fn closest(&self, q: Self::V) -> Self::V;
 }
 
 #[derive(Debug, Clone, Copy)]
-struct Segment(DVec3, DVec3);
+struct Segment(DVec2, DVec2);
 
 #[derive(Debug, Clone, Copy)]
 struct Triangle(DVec3, DVec3, DVec3);
 
 impl Primitive for Segment {
-    fn bounds(&self) -> (DVec3, DVec3) {
+    type V = DVec2;
+    fn bounds(&self) -> (DVec2, DVec2) {
         (self.0.min(self.1), self.0.max(self.1))
     }
-    fn closest(&self, q: DVec3) -> DVec3 {
-        closest_on_segment(q, self.0, self.1)
+    fn closest(&self, q: DVec2) -> DVec2 {
+        closest_on_segment_2d(q, self.0, self.1)
     }
 }
 
 impl Primitive for Triangle {
+    type V = DVec3;
     fn bounds(&self) -> (DVec3, DVec3) {
         (
             self.0.min(self.1).min(self.2),
@@ -57,6 +147,21 @@ impl Primitive for Triangle {
 }
 
 fn closest_on_segment(p: DVec3, a: DVec3, b: DVec3) -> DVec3 {
+    let ab = b - a;
+    let l2 = ab.length_squared();
+    if l2 == 0.0 {
+        return a;
+    }
+    let t = ((p - a).dot(ab) / l2).clamp(0.0, 1.0);
+    if t == 1.0 {
+        b
+    } else {
+        a + t * ab
+    }
+}
+
+/// [`closest_on_segment`] in the plane: the same operations without the z terms.
+fn closest_on_segment_2d(p: DVec2, a: DVec2, b: DVec2) -> DVec2 {
     let ab = b - a;
     let l2 = ab.length_squared();
     if l2 == 0.0 {
@@ -117,15 +222,15 @@ fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
 /// A node: a leaf holds `order[start..start + count]`, an inner node (`count == 0`) has its
 /// children at `start` and `start + 1`.
 #[derive(Debug, Clone, Copy)]
-struct Node {
-    lo: DVec3,
-    hi: DVec3,
+struct Node<V> {
+    lo: V,
+    hi: V,
     start: u32,
     count: u32,
 }
 
-fn box_distance_squared(lo: DVec3, hi: DVec3, q: DVec3) -> f64 {
-    (lo - q).max(q - hi).max(DVec3::ZERO).length_squared()
+fn box_distance_squared<V: Coord>(lo: V, hi: V, q: V) -> f64 {
+    (lo - q).max(q - hi).max(V::ZERO).length_squared()
 }
 
 struct Bvh<P: Primitive> {
@@ -135,7 +240,7 @@ struct Bvh<P: Primitive> {
     /// `prims` in leaf order (`sorted[k] = prims[order[k]]`): a leaf's primitives are
     /// contiguous in memory.
     sorted: Vec<P>,
-    nodes: Vec<Node>,
+    nodes: Vec<Node<P::V>>,
     kind: &'static str,
 }
 
@@ -151,14 +256,14 @@ impl<P: Primitive> fmt::Debug for Bvh<P> {
 
 impl<P: Primitive> Bvh<P> {
     fn new(prims: Vec<P>, kind: &'static str) -> Self {
-        let bounds: Vec<(DVec3, DVec3)> = prims.iter().map(|p| p.bounds()).collect();
-        let centre: Vec<DVec3> = bounds.iter().map(|(lo, hi)| 0.5 * (*lo + *hi)).collect();
+        let bounds: Vec<(P::V, P::V)> = prims.iter().map(|p| p.bounds()).collect();
+        let centre: Vec<P::V> = bounds.iter().map(|(lo, hi)| lo.half_sum(*hi)).collect();
         let mut order: Vec<u32> = (0..prims.len() as u32).collect();
         let mut nodes = Vec::with_capacity(2 * prims.len() / LEAF + 1);
         if !prims.is_empty() {
             nodes.push(Node {
-                lo: DVec3::ZERO,
-                hi: DVec3::ZERO,
+                lo: P::V::ZERO,
+                hi: P::V::ZERO,
                 start: 0,
                 count: 0,
             });
@@ -167,7 +272,7 @@ impl<P: Primitive> Bvh<P> {
             while let Some((node, s, e)) = todo.pop() {
                 let ids = &mut order[s..e];
                 let (lo, hi) = ids.iter().fold(
-                    (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+                    (P::V::splat(f64::INFINITY), P::V::splat(f64::NEG_INFINITY)),
                     |(lo, hi), &i| (lo.min(bounds[i as usize].0), hi.max(bounds[i as usize].1)),
                 );
                 nodes[node].lo = lo;
@@ -178,28 +283,22 @@ impl<P: Primitive> Bvh<P> {
                     continue;
                 }
                 let (clo, chi) = ids.iter().fold(
-                    (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+                    (P::V::splat(f64::INFINITY), P::V::splat(f64::NEG_INFINITY)),
                     |(lo, hi), &i| (lo.min(centre[i as usize]), hi.max(centre[i as usize])),
                 );
-                let ext = chi - clo;
-                let axis = if ext.x >= ext.y && ext.x >= ext.z {
-                    0
-                } else if ext.y >= ext.z {
-                    1
-                } else {
-                    2
-                };
+                let axis = (chi - clo).longest();
                 let mid = (e - s) / 2;
                 // Ties by index keep the build deterministic.
                 ids.select_nth_unstable_by(mid, |&i, &j| {
-                    centre[i as usize][axis]
-                        .total_cmp(&centre[j as usize][axis])
+                    centre[i as usize]
+                        .axis(axis)
+                        .total_cmp(&centre[j as usize].axis(axis))
                         .then(i.cmp(&j))
                 });
                 let child = nodes.len();
                 let blank = Node {
-                    lo: DVec3::ZERO,
-                    hi: DVec3::ZERO,
+                    lo: P::V::ZERO,
+                    hi: P::V::ZERO,
                     start: 0,
                     count: 0,
                 };
@@ -221,10 +320,14 @@ impl<P: Primitive> Bvh<P> {
     }
 
     /// The lowest-index primitive at the minimum squared distance, seeded with `seed`.
-    fn query(&self, q: DVec3, seed: Option<u32>) -> Closest {
+    fn query(&self, q3: DVec3, seed: Option<u32>) -> Closest {
+        // Squared distances in the tree's coordinates; `extra` (the query's z² for a 2D tree)
+        // is the same for every primitive, so it is added once at the end, in the order the
+        // 3D sum x² + y² + z² would add it.
+        let (q, extra) = P::V::from_query(q3);
         let mut best_id = seed.unwrap_or(self.order[0]);
         let mut best_p = self.prims[best_id as usize].closest(q);
-        let mut best = best_p.distance_squared(q);
+        let mut best = (best_p - q).length_squared();
         // Median splits keep the depth ≤ 32 for u32 indices, and the stack holds at most one
         // entry per level plus one.
         let mut stack = [(0u32, 0.0f64); 64];
@@ -245,7 +348,7 @@ impl<P: Primitive> Bvh<P> {
                 let e = s + node.count as usize;
                 for (prim, &i) in self.sorted[s..e].iter().zip(&self.order[s..e]) {
                     let p = prim.closest(q);
-                    let d2 = p.distance_squared(q);
+                    let d2 = (p - q).length_squared();
                     if d2 < best || (d2 == best && i < best_id) {
                         (best, best_id, best_p) = (d2, i, p);
                     }
@@ -277,9 +380,9 @@ impl<P: Primitive> Bvh<P> {
             }
         }
         Closest {
-            point: best_p,
+            point: best_p.to_point(),
             primitive: best_id,
-            distance: best.sqrt(),
+            distance: (best + extra).sqrt(),
         }
     }
 }
@@ -346,11 +449,8 @@ pub(super) fn segments_2d(
     check_count(segments.len(), "segments")?;
     check_points_2d(points, MAX_COORDINATE)?;
     check_indices(segments, points.len(), "segment")?;
-    let lift = |i: u32| points[i as usize].extend(0.0);
-    let prims = segments
-        .iter()
-        .map(|s| Segment(lift(s[0]), lift(s[1])))
-        .collect();
+    let p = |i: u32| points[i as usize];
+    let prims = segments.iter().map(|s| Segment(p(s[0]), p(s[1]))).collect();
     Ok(Box::new(Bvh::new(prims, "segments 2D")))
 }
 

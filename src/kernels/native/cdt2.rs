@@ -132,10 +132,9 @@ fn crossing_pair(input: &Cdt2Input<'_>, k: usize) -> KernelResult<(usize, usize)
         .find(|&j| proper(j) && !through_point(j))
         .or_else(|| (0..k).find(|&j| proper(j)))
         .map(|j| (j, k))
-        .ok_or_else(|| {
-            KernelError::InvalidInput(format!(
-                "cdt2: spade refused constraint segment {k} but no earlier segment crosses it"
-            ))
+        .ok_or_else(|| KernelError::Native {
+            op: "cdt2",
+            msg: format!("spade refused constraint segment {k} but no earlier segment crosses it"),
         })
 }
 
@@ -224,11 +223,14 @@ fn refine(cdt: &mut Cdt, angle_deg: f64, size: Option<f64>, inside_only: bool) -
         }
         let added = cdt.num_vertices();
         if !cdt.refine(params).refinement_complete {
-            return Err(KernelError::InvalidInput(format!(
-                "cdt2: refinement to {angle_deg}° did not finish within {} Steiner points \
-                 (lower min_angle_deg)",
-                cdt.num_vertices() - added
-            )));
+            return Err(KernelError::Native {
+                op: "cdt2 refinement",
+                msg: format!(
+                    "refinement to {angle_deg}° did not finish within {} Steiner points \
+                     (lower min_angle_deg)",
+                    cdt.num_vertices() - added
+                ),
+            });
         }
         let Some(s) = size else { return Ok(()) };
         let mut seen = HashSet::new();
@@ -247,10 +249,13 @@ fn refine(cdt: &mut Cdt, angle_deg: f64, size: Option<f64>, inside_only: bool) -
             split_if_long(cdt, a, b, s)?;
         }
     }
-    Err(KernelError::InvalidInput(format!(
-        "cdt2: edges longer than {} remain after {MAX_SIZE_ROUNDS} refinement rounds",
-        size.unwrap_or(f64::INFINITY)
-    )))
+    Err(KernelError::Native {
+        op: "cdt2 refinement",
+        msg: format!(
+            "edges longer than {} remain after {MAX_SIZE_ROUNDS} refinement rounds",
+            size.unwrap_or(f64::INFINITY)
+        ),
+    })
 }
 
 /// Splits edge `a`–`b` at its midpoint if it still exists and is longer than `s`. A

@@ -40,11 +40,9 @@ pub(super) fn delaunay(points: &[DVec2]) -> KernelResult<Delaunay2Output> {
             let v = f.vertices().map(|v| v.fix());
             out.triangles.push(v.map(id));
             let [a, b, c] = v.map(pos);
-            centre[f.fix().index()] = circumcentre(a, b, c).ok_or_else(|| {
-                KernelError::InvalidInput(format!(
-                    "delaunay2: spade returned the collinear triangle {:?}",
-                    v.map(id)
-                ))
+            centre[f.fix().index()] = circumcentre(a, b, c).ok_or_else(|| KernelError::Native {
+                op: "delaunay2",
+                msg: format!("spade returned the collinear triangle {:?}", v.map(id)),
             })?;
         }
     }
@@ -83,10 +81,10 @@ pub(super) fn delaunay(points: &[DVec2]) -> KernelResult<Delaunay2Output> {
                 });
             }
             (None, None) => {
-                return Err(KernelError::InvalidInput(
-                    "delaunay2: spade returned an edge without faces in a planar triangulation"
-                        .into(),
-                ))
+                return Err(KernelError::Native {
+                    op: "delaunay2",
+                    msg: "spade returned an edge without faces in a planar triangulation".into(),
+                })
             }
         }
     }

@@ -195,19 +195,23 @@ fn to_spade(p: DVec2) -> spade::Point2<f64> {
 /// Runs a spade-based kernel, turning a panic inside spade (its assertions on inputs we have
 /// not foreseen) into an error instead of unwinding through the caller. Everything it touches
 /// is owned by the call, so nothing is left half-updated.
-fn guard<T>(op: &str, f: impl FnOnce() -> KernelResult<T>) -> KernelResult<T> {
+fn guard<T>(op: &'static str, f: impl FnOnce() -> KernelResult<T>) -> KernelResult<T> {
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|p| {
         let msg = p
             .downcast_ref::<&str>()
             .map(|s| s.to_string())
             .or_else(|| p.downcast_ref::<String>().cloned())
             .unwrap_or_else(|| "unknown panic".into());
-        Err(KernelError::InvalidInput(format!(
-            "{op}: spade failed on this input: {msg}"
-        )))
+        Err(KernelError::Native {
+            op,
+            msg: format!("spade panicked: {msg}"),
+        })
     })
 }
 
-fn spade_error(op: &str, e: spade::InsertionError) -> KernelError {
-    KernelError::InvalidInput(format!("{op}: spade refused a point: {e:?}"))
+fn spade_error(op: &'static str, e: spade::InsertionError) -> KernelError {
+    KernelError::Native {
+        op,
+        msg: format!("spade refused a point: {e:?}"),
+    }
 }
