@@ -110,7 +110,13 @@ def main():
     files["30p30n_background.geo"] = make_geo.background()
     files["30p30n_single.geo"] = single()
     for name, text in files.items():
-        with open(os.path.join(out_dir, name), "w") as f:
+        path = os.path.join(out_dir, name)
+        # Rewrite only a changed file: bench.sh remeshes a .geo newer than its .msh.
+        if os.path.exists(path):
+            with open(path) as f:
+                if f.read() == text:
+                    continue
+        with open(path, "w") as f:
             f.write(text)
 
 
