@@ -153,9 +153,9 @@ pub(crate) struct Topo {
     pub edge_cells: FastMap<EdgeKey, [u32; 2]>,
     /// Role of every input boundary edge.
     pub roles: FastMap<EdgeKey, EdgeRole>,
-    /// Per cell edge (edge k of cell i, from vertex k to k + 1, at `mesh.cells.offsets()[i]
-    /// + k`): [`Topo::across`] that edge, `u32::MAX` for none. The clean-up's sweeps read
-    /// these instead of hashing every edge again.
+    /// Per cell edge (edge k of cell i, from vertex k to k + 1, at index `off[i] + k`):
+    /// [`Topo::across`] that edge, `u32::MAX` for none. The clean-up's sweeps read these
+    /// instead of hashing every edge again.
     pub nbr: Vec<u32>,
     /// Per cell edge: the edge is on a wall or far field ([`EdgeRole::stays`]).
     pub stays: Vec<bool>,
