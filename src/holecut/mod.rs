@@ -31,7 +31,7 @@ use std::collections::HashMap;
 
 use glam::DVec2;
 
-/// Hash maps on integer keys in the hot loops: foldhash with a fixed seed (SipHash was 8 %
+/// Hash maps on integer keys in the hot loops: foldhash with a fixed seed (SipHash was 21 %
 /// of a merge's instructions). Nothing iterates these maps in an order that reaches the
 /// output, and the fixed seed keeps even that order the same from run to run.
 pub(crate) type FastMap<K, V> = HashMap<K, V, foldhash::fast::FixedState>;
