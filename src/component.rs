@@ -109,6 +109,13 @@ impl Component {
                 return Err(bad(format!("{what}: {}", f.message)));
             }
         }
+        // The fill refuses any finding; refusing the rest here names the component.
+        if let Some(f) = report.findings.first() {
+            return Err(bad(format!(
+                "is not a valid mesh ({:?}): {}",
+                f.kind, f.message
+            )));
+        }
         let pts = mesh.points_2d();
         let mut walls = Vec::new();
         let mut outer = Vec::new();

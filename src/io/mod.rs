@@ -58,6 +58,20 @@ pub fn read_mesh(path: &Path) -> Result<Mesh> {
     Ok(mesh)
 }
 
+/// Reads a mesh already in memory, format by the extension of `path`, which only names the
+/// file in errors (fuzzing and tests). Same checks as [`read_mesh`].
+pub fn read_mesh_bytes(bytes: &[u8], path: &Path) -> Result<Mesh> {
+    let mesh = match Format::from_path(path)? {
+        Format::Gmsh41 | Format::Gmsh22 => gmsh::read_bytes(bytes, path)?,
+        Format::VtkLegacy => vtk::read_legacy_bytes(bytes, path)?,
+        Format::Vtu => vtk::read_vtu_bytes(bytes, path)?,
+        Format::Su2 => su2::read_bytes(bytes, path)?,
+    };
+    mesh.check_consistency()
+        .map_err(|msg| Error::parse(path, None, msg))?;
+    Ok(mesh)
+}
+
 /// Writes a mesh, format by extension (`.msh` as gmsh 4.1), atomically.
 pub fn write_mesh(mesh: &Mesh, path: &Path) -> Result<()> {
     write_mesh_as(mesh, path, Format::from_path(path)?)

@@ -130,6 +130,11 @@ pub fn read(path: &Path) -> Result<Mesh> {
     parse(path, &bytes)
 }
 
+/// Reads an SU2 file already in memory; `path` only names it in errors.
+pub fn read_bytes(bytes: &[u8], path: &Path) -> Result<Mesh> {
+    parse(path, bytes)
+}
+
 fn parse(path: &Path, b: &[u8]) -> Result<Mesh> {
     let mut ls = Lines { b, pos: 0, line: 0 };
     let perr = |line: usize, msg: String| Error::parse(path, Some(line), msg);

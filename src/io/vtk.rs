@@ -68,7 +68,12 @@ pub const GMSH_ENTITY_ARRAY: &str = "CellEntityIds";
 /// Reads a legacy `.vtk` unstructured grid.
 pub fn read_legacy(path: &Path) -> Result<Mesh> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let grid = legacy::parse(&bytes).map_err(|e| e.into_error(path))?;
+    read_legacy_bytes(&bytes, path)
+}
+
+/// Reads a legacy `.vtk` already in memory; `path` only names it in errors.
+pub fn read_legacy_bytes(bytes: &[u8], path: &Path) -> Result<Mesh> {
+    let grid = legacy::parse(bytes).map_err(|e| e.into_error(path))?;
     grid.into_mesh()
         .map_err(|msg| Error::parse(path, None, msg))
 }
@@ -76,7 +81,12 @@ pub fn read_legacy(path: &Path) -> Result<Mesh> {
 /// Reads an XML `.vtu` unstructured grid.
 pub fn read_vtu(path: &Path) -> Result<Mesh> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let grid = xml::parse(&bytes).map_err(|e| e.into_error(path))?;
+    read_vtu_bytes(&bytes, path)
+}
+
+/// Reads an XML `.vtu` already in memory; `path` only names it in errors.
+pub fn read_vtu_bytes(bytes: &[u8], path: &Path) -> Result<Mesh> {
+    let grid = xml::parse(bytes).map_err(|e| e.into_error(path))?;
     grid.into_mesh()
         .map_err(|msg| Error::parse(path, None, msg))
 }

@@ -70,6 +70,11 @@ pub fn read(path: &Path) -> Result<Mesh> {
     read::Reader::new(scan::Scanner::new(reader, path, len)).run()
 }
 
+/// Reads a gmsh file already in memory; `path` only names it in errors (fuzzing, tests).
+pub fn read_bytes(bytes: &[u8], path: &Path) -> Result<Mesh> {
+    read::Reader::new(scan::Scanner::new(bytes, path, bytes.len() as u64)).run()
+}
+
 /// Writes `mesh` as ASCII gmsh `version`. Fails with `InvalidInput` for what gmsh cannot
 /// hold: polygon cells, marker tags ≤ 0, two markers with the same (dimension, tag), names
 /// with `"` or line breaks, a marker labelling elements of a dimension other than its own.
