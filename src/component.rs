@@ -152,6 +152,7 @@ impl Component {
         let outer_pts: Vec<Vec<DVec2>> = outer.iter().map(|w| w.points.clone()).collect();
         let named = |e: Error| match e {
             Error::Component { .. } => e,
+            Error::Kernel(_) => e.in_stage(name, "medial-axis Delaunay"),
             other => Error::Component {
                 component: name.to_string(),
                 msg: other.to_string(),
@@ -165,9 +166,10 @@ impl Component {
         let (grid, pierce) =
             auxgrid::build(&outer_pts, &wall_pts, &opts.grid, dt.as_deref()).map_err(named)?;
         let cp = backend.closest_primitive()?;
-        let distance = signed_distance(&wall_pts, grid.tree.nodes(), Inside::Negative, &*cp)?;
-        let outer_distance =
-            signed_distance(&outer_pts, grid.tree.nodes(), Inside::Positive, &*cp)?;
+        let distance = signed_distance(&wall_pts, grid.tree.nodes(), Inside::Negative, &*cp)
+            .map_err(|e| e.in_stage(name, "wall distance (closest primitive)"))?;
+        let outer_distance = signed_distance(&outer_pts, grid.tree.nodes(), Inside::Positive, &*cp)
+            .map_err(|e| e.in_stage(name, "outer-boundary distance (closest primitive)"))?;
         Ok(Component {
             name: name.to_string(),
             mesh,

@@ -42,6 +42,14 @@ pub enum Error {
     InvalidMesh(String),
     #[error(transparent)]
     Kernel(#[from] KernelError),
+    /// A kernel failed inside a merge: the component and the pipeline stage it was in.
+    #[error("component '{component}', stage {stage}: {source}")]
+    KernelStage {
+        component: String,
+        stage: &'static str,
+        #[source]
+        source: KernelError,
+    },
     /// A component mesh cannot take part in an overset merge; `component` names it.
     #[error("component '{component}': {msg}")]
     Component { component: String, msg: String },
@@ -77,6 +85,18 @@ impl Error {
         }
     }
 
+    /// Names the component and stage of a kernel failure (other errors pass unchanged).
+    pub fn in_stage(self, component: &str, stage: &'static str) -> Self {
+        match self {
+            Error::Kernel(source) => Error::KernelStage {
+                component: component.to_string(),
+                stage,
+                source,
+            },
+            other => other,
+        }
+    }
+
     /// The exit code the CLI uses for this error.
     pub fn exit_code(&self) -> i32 {
         match self {
@@ -87,9 +107,10 @@ impl Error {
             | Error::Components { .. }
             | Error::BadOption(_) => exit_code::BAD_INPUT,
             Error::InvalidMesh(_) => exit_code::INVALID_MESH,
-            Error::Unsupported(_) | Error::Kernel(_) | Error::ToolUnavailable { .. } => {
-                exit_code::FAILED
-            }
+            Error::Unsupported(_)
+            | Error::Kernel(_)
+            | Error::KernelStage { .. }
+            | Error::ToolUnavailable { .. } => exit_code::FAILED,
         }
     }
 }

@@ -139,6 +139,10 @@ enum Command {
         /// Output format when the extension is not enough (`msh22` writes gmsh 2.2).
         #[arg(long, value_enum)]
         format: Option<OutFormat>,
+        /// Multiply every coordinate by this factor (e.g. 0.001 for a mesh written in
+        /// millimetres that is merged with one in metres).
+        #[arg(long, allow_hyphen_values = true)]
+        scale: Option<f64>,
     },
 }
 
@@ -287,8 +291,17 @@ fn run(cli: Cli) -> Result<i32, Error> {
             input,
             output,
             format,
+            scale,
         } => {
-            let m = io::read_mesh(&input)?;
+            let mut m = io::read_mesh(&input)?;
+            if let Some(f) = scale {
+                if !(f.is_finite() && f > 0.0) {
+                    return Err(Error::BadOption(format!(
+                        "--scale {f}: the factor must be a positive number"
+                    )));
+                }
+                m.points.iter_mut().for_each(|p| *p *= f);
+            }
             let format = match format {
                 Some(f) => f.into(),
                 None => Format::from_path(&output)?,

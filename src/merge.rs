@@ -76,6 +76,7 @@ pub fn merge_two(
         });
         clock = Instant::now();
     };
+    crate::mesh::validate::units::check_units(&background, names[0], &overset, names[1])?;
     let bg = Component::prepare(background, names[0], &opts.prepare, opts.backend)?;
     lap("prepare background");
     let ov = Component::prepare(overset, names[1], &opts.prepare, opts.backend)?;
@@ -84,7 +85,8 @@ pub fn merge_two(
     let cut = hole_region(&bg, &ov, &opts.cut)?;
     check_inside(&bg, &ov)?;
     lap("hole cutting");
-    let outcome = merge_pair(&bg.mesh, &ov.mesh, &cut.region, &opts.fill, opts.backend)?;
+    let outcome = merge_pair(&bg.mesh, &ov.mesh, &cut.region, &opts.fill, opts.backend)
+        .map_err(|e| e.in_stage(names[1], "gap fill (constrained Delaunay)"))?;
     lap("blank and fill");
     Ok(Merged {
         background: bg,

@@ -394,3 +394,38 @@ fn merge_of_mutated_meshes_never_panics() {
     }
     assert!(failures > 0, "some mutations must be refused");
 }
+
+// ------------------------------------------------------------ crashes the fuzz targets found
+
+/// gmsh_v22_bin, gmsh_v41_bin (timeouts) and vtk_legacy (out of memory): mutated 3D meshes
+/// with a few points near 1e300. The checker's spatial grid (Grid::from_boxes) multiplied the
+/// cell counts of a box's three axes in u128 without saturating; the product overflowed
+/// (a panic in debug builds, which these tests are), wrapped in release, and the grid then
+/// bucketed one box into billions of cells. Fixed by saturating arithmetic.
+#[test]
+fn validate_grid_count_overflow() {
+    for name in ["gmsh22_bin.msh", "gmsh41_bin.msh", "legacy.vtk"] {
+        let path = fixture(&format!("fuzz/validate_grid_count_overflow/{name}"));
+        let mesh = read_mesh(&path).unwrap();
+        let far = mesh
+            .points
+            .iter()
+            .map(|p| p.abs().max_element())
+            .fold(0.0, f64::max);
+        assert!(
+            far > 1e100,
+            "{name}: the input keeps its far-away point ({far})"
+        );
+        let report = catch_unwind(AssertUnwindSafe(|| validate(&mesh)))
+            .unwrap_or_else(|_| panic!("{name}: validate panicked"));
+        // The mutations folded cells over: the checker must say so, not merely survive.
+        assert!(
+            report
+                .findings
+                .iter()
+                .any(|f| f.kind == overmend::mesh::FindingKind::Inverted),
+            "{name}: {:?}",
+            report.findings.iter().map(|f| f.kind).collect::<Vec<_>>()
+        );
+    }
+}

@@ -42,6 +42,9 @@
 //!    in [`ValidationReport::pinch_points`]. A loop is outer when no larger outer loop of its
 //!    region contains it; the others are inner (walls).
 //!
+//! 9. 2D: boundary edges of the loops that cross each other (`CrossingBoundary`, one finding
+//!    per crossing pair, naming the cells on both edges), found with a sweep over x.
+//!
 //! Findings are sorted by kind, then in cell / facet-key / point order: the output is
 //! deterministic. Cost is a few sorts of the facet list, O(n log n).
 
@@ -54,6 +57,7 @@ use rayon::prelude::*;
 use super::{solid_signed_volume, tet_signed_volume, CellKind, Mesh, NO_MARKER};
 
 mod spatial;
+pub mod units;
 use spatial::{Dsu, Grid};
 
 /// A cell is degenerate when |measure| ≤ `MEASURE_RTOL` · L^dim (L: its bounding-box
@@ -99,6 +103,9 @@ pub enum FindingKind {
     BoundaryMismatch,
     /// The boundary edges do not form closed loops (2D).
     OpenBoundary,
+    /// 2D: two boundary edges cross (a wall or the outer boundary crosses itself or another
+    /// loop): the mesh folds over itself even where every cell is positively oriented.
+    CrossingBoundary,
 }
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -204,6 +211,7 @@ pub fn validate(mesh: &Mesh) -> ValidationReport {
         let topo = topology(mesh, &cell_ok, key2, &mut findings);
         finish(mesh, &topo, &point_ok, tol, &mut findings, &mut report);
         loops_2d(mesh, &topo, &mut findings, &mut report);
+        crossing_boundary(mesh, &report.loops, &mut findings);
     } else {
         let topo = topology(mesh, &cell_ok, key3, &mut findings);
         finish(mesh, &topo, &point_ok, tol, &mut findings, &mut report);
@@ -1464,5 +1472,85 @@ impl PartialOrd for OrdF64 {
 impl Ord for OrdF64 {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         self.0.total_cmp(&other.0)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Crossing boundary edges (2D)
+
+/// How many crossing pairs are reported one by one (all are counted in the last message).
+const MAX_CROSSINGS: usize = 20;
+
+fn crossing_boundary(mesh: &Mesh, loops: &[BoundaryLoop], findings: &mut Vec<Finding>) {
+    let p2 = |i: usize| mesh.points[i].truncate();
+    let mut edges: Vec<(usize, usize)> = loops
+        .iter()
+        .flat_map(|l| {
+            let n = l.points.len();
+            (0..n).map(move |k| (l.points[k], l.points[(k + 1) % n]))
+        })
+        .filter(|&(a, b)| p2(a).is_finite() && p2(b).is_finite())
+        .collect();
+    let xmin = |e: &(usize, usize)| p2(e.0).x.min(p2(e.1).x);
+    let xmax = |e: &(usize, usize)| p2(e.0).x.max(p2(e.1).x);
+    edges.sort_by(|a, b| xmin(a).total_cmp(&xmin(b)));
+    // Sweep: `active` holds the edges whose x-range still reaches the current edge's start.
+    let mut active: Vec<usize> = Vec::new();
+    let mut pairs: Vec<(usize, usize)> = Vec::new();
+    let mut count = 0usize;
+    for j in 0..edges.len() {
+        let (c, d) = edges[j];
+        let x0 = xmin(&edges[j]);
+        active.retain(|&i| xmax(&edges[i]) >= x0);
+        for &i in &active {
+            let (a, b) = edges[i];
+            if a == c || a == d || b == c || b == d {
+                continue;
+            }
+            let (pa, pb, pc, pd) = (p2(a), p2(b), p2(c), p2(d));
+            let (ylo1, yhi1) = (pa.y.min(pb.y), pa.y.max(pb.y));
+            if ylo1 > pc.y.max(pd.y) || yhi1 < pc.y.min(pd.y) {
+                continue;
+            }
+            if segments_cross(pa, pb, pc, pd) {
+                count += 1;
+                if pairs.len() < MAX_CROSSINGS {
+                    pairs.push((i, j));
+                }
+            }
+        }
+        active.push(j);
+    }
+    if pairs.is_empty() {
+        return;
+    }
+    // The cell on a boundary edge: the one that has both its points.
+    let cell_of = |a: usize, b: usize| {
+        (0..mesh.cells.len()).find(|&c| {
+            let n = mesh.cells.nodes(c);
+            n.contains(&(a as u32)) && n.contains(&(b as u32))
+        })
+    };
+    for (k, (i, j)) in pairs.into_iter().enumerate() {
+        let ((a, b), (c, d)) = (edges[i], edges[j]);
+        let cells: Vec<usize> = [cell_of(a, b), cell_of(c, d)]
+            .into_iter()
+            .flatten()
+            .collect();
+        let more = if k + 1 == MAX_CROSSINGS && count > MAX_CROSSINGS {
+            format!(" ({} crossing pairs in all)", count)
+        } else {
+            String::new()
+        };
+        findings.push(Finding::new(
+            FindingKind::CrossingBoundary,
+            cells.clone(),
+            vec![a, b, c, d],
+            format!(
+                "boundary edges ({a}, {b}) and ({c}, {d}) cross (cells {}): the mesh folds \
+                 over itself{more}",
+                list_ids(&cells)
+            ),
+        ));
     }
 }

@@ -222,3 +222,24 @@ pub(super) fn triangles_3d(
         kind: "triangles 3D",
     }))
 }
+
+/// One query on a segment tree built without the checks, its outputs sized for `outputs`
+/// answers (tests provoke the shim's and CGAL's own exceptions with it: an empty tree, a
+/// mismatched output). Indices are still checked: the shim trusts them.
+pub(super) fn unchecked_closest(
+    points: &[DVec2],
+    segments: &[[u32; 2]],
+    query: DVec2,
+    outputs: usize,
+) -> KernelResult<()> {
+    check_indices(segments, points.len(), "segment")?;
+    let xy: Vec<f64> = points.iter().flat_map(|p| [p.x, p.y]).collect();
+    let idx: Vec<u32> = segments.iter().flatten().copied().collect();
+    let tree = ffi::segment_tree_new(&xy, &idx).map_err(decode("AABB tree of segments"))?;
+    non_null(&tree, "AABB tree of segments")?;
+    let mut p = vec![0.0; 3 * outputs];
+    let mut prim = vec![0u32; outputs];
+    let mut d = vec![0.0; outputs];
+    tree.closest(&[query.x, query.y, 0.0], &mut p, &mut prim, &mut d)
+        .map_err(decode("closest segment"))
+}

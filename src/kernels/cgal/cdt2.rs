@@ -124,3 +124,20 @@ fn refinement_bounds(
     let s = min_angle_deg.to_radians().sin();
     Ok((s * s, size))
 }
+
+/// [`triangulate`] without the point checks, no refinement (tests provoke CGAL's own
+/// exceptions with it). Indices are still checked: the shim trusts them.
+pub(super) fn unchecked(points: &[DVec2], segments: &[[u32; 2]]) -> KernelResult<usize> {
+    check_indices(segments, points.len(), "constraint segment")?;
+    let params = ffi::Cdt2Params {
+        split_crossings: false,
+        inside_only: false,
+        refine: false,
+        shape_bound: 0.0,
+        size_bound: 0.0,
+    };
+    let xy: Vec<f64> = points.iter().flat_map(|p| [p.x, p.y]).collect();
+    let flat: Vec<u32> = segments.iter().flatten().copied().collect();
+    let res = ffi::cdt2_triangulate(&xy, &flat, &params).map_err(decode("cdt2"))?;
+    Ok(res.triangles.len() / 3)
+}

@@ -69,3 +69,10 @@ pub(super) fn delaunay(points: &[DVec2]) -> KernelResult<Delaunay2Output> {
         vertex_of: res.vertex_of,
     })
 }
+
+/// [`delaunay`] without the input checks (tests provoke CGAL's own exceptions with it).
+pub(super) fn unchecked(points: &[DVec2]) -> KernelResult<usize> {
+    let xy: Vec<f64> = points.iter().flat_map(|p| [p.x, p.y]).collect();
+    let res = ffi::delaunay2(&xy).map_err(decode("delaunay2"))?;
+    Ok(res.triangles.len() / 3)
+}

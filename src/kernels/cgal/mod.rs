@@ -109,3 +109,35 @@ fn check_indices<const N: usize>(items: &[[u32; N]], n: usize, what: &str) -> Ke
     }
     Ok(())
 }
+
+/// The shims without the Rust-side checks, so that tests can provoke what CGAL itself throws
+/// (the checked entry points refuse such input before the call: through the public API these
+/// exceptions cannot happen). Not for use outside tests.
+#[doc(hidden)]
+pub mod unchecked {
+    use glam::DVec2;
+
+    use super::{aabb, cdt2, delaunay2};
+    use crate::kernels::KernelResult;
+
+    /// Delaunay of unvalidated points (NaN, huge): the triangle count.
+    pub fn delaunay2(points: &[DVec2]) -> KernelResult<usize> {
+        delaunay2::unchecked(points)
+    }
+
+    /// Constrained Delaunay of unvalidated points, no refinement: the triangle count.
+    pub fn cdt2(points: &[DVec2], segments: &[[u32; 2]]) -> KernelResult<usize> {
+        cdt2::unchecked(points, segments)
+    }
+
+    /// A closest-point query on a segment tree of `segments` (possibly none), with output
+    /// slices sized for `outputs` answers.
+    pub fn closest_segment(
+        points: &[DVec2],
+        segments: &[[u32; 2]],
+        query: DVec2,
+        outputs: usize,
+    ) -> KernelResult<()> {
+        aabb::unchecked_closest(points, segments, query, outputs)
+    }
+}

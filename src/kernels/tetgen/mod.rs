@@ -362,6 +362,53 @@ fn count(n: usize, what: &str) -> KernelResult<i32> {
 }
 
 /// Validates the PLC (TetGen trusts its input) and flattens it.
+/// TetGen 1.5's exactinit() asserts (aborting the process) that the points' bounding box
+/// has a positive extent along x, y and z; a coplanar PLC in a tilted plane fails TetGen's own
+/// way (an error code). Both are refused here, before the call.
+fn flat_check(points: &[DVec3]) -> KernelResult<()> {
+    let (lo, hi) = points
+        .iter()
+        .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &p| {
+            (lo.min(p), hi.max(p))
+        });
+    let ext = hi - lo;
+    if let Some(axis) = (0..3).find(|&k| !(ext[k] > 0.0)) {
+        return Err(invalid(format!(
+            "the PLC is flat: every point has {} = {:e}, it encloses no volume",
+            ["x", "y", "z"][axis],
+            lo[axis]
+        )));
+    }
+    let p0 = points[0];
+    let far = |q: &DVec3| (*q - p0).length_squared();
+    let p1 = *points
+        .iter()
+        .max_by(|a, b| far(a).total_cmp(&far(b)))
+        .unwrap_or(&p0);
+    let line = |q: &DVec3| (*q - p0).cross(p1 - p0).length_squared();
+    let p2 = *points
+        .iter()
+        .max_by(|a, b| line(a).total_cmp(&line(b)))
+        .unwrap_or(&p0);
+    let coplanar = points
+        .iter()
+        .all(|&q| robust::orient3d(coord(p0), coord(p1), coord(p2), coord(q)) == 0.0);
+    if coplanar {
+        return Err(invalid(
+            "the PLC is flat: all its points lie in one plane, it encloses no volume".into(),
+        ));
+    }
+    Ok(())
+}
+
+fn coord(p: DVec3) -> robust::Coord3D<f64> {
+    robust::Coord3D {
+        x: p.x,
+        y: p.y,
+        z: p.z,
+    }
+}
+
 fn flatten(plc: &Plc) -> KernelResult<FlatPlc> {
     let n = plc.points.len();
     count(n, "points")?;
@@ -430,6 +477,8 @@ fn flatten(plc: &Plc) -> KernelResult<FlatPlc> {
         f.regions
             .extend_from_slice(&[r.attribute, volume_limit(r.max_volume)]);
     }
+    // After the finite checks: NaN would read as a zero extent.
+    flat_check(&plc.points)?;
     Ok(f)
 }
 

@@ -94,17 +94,19 @@ impl Grid {
     pub fn from_boxes(origin: DVec3, h0: f64, boxes: &[(DVec3, DVec3)]) -> Grid {
         let budget = 8 * boxes.len() as u128 + 4096;
         let mut h = h0;
+        // Saturating throughout: a box spanning 2^63 cells per axis (coordinates of 1e300
+        // next to cells of 1e-3, found by fuzzing) overflowed the product, and the wrapped
+        // count let the loop below bucket it into billions of cells.
         let count = |h: f64| -> u128 {
-            boxes
-                .iter()
-                .map(|&(lo, hi)| {
-                    let a = Self::key(origin, h, lo);
-                    let b = Self::key(origin, h, hi);
-                    (0..3)
-                        .map(|k| (b[k].saturating_sub(a[k]) as u128).saturating_add(1))
-                        .product::<u128>()
-                })
-                .sum()
+            boxes.iter().fold(0u128, |sum, &(lo, hi)| {
+                let a = Self::key(origin, h, lo);
+                let b = Self::key(origin, h, hi);
+                let cells = (0..3).fold(1u128, |prod, k| {
+                    let span = b[k].saturating_sub(a[k]).max(0) as u128 + 1;
+                    prod.saturating_mul(span)
+                });
+                sum.saturating_add(cells)
+            })
         };
         while count(h) > budget && h.is_finite() {
             h *= 2.0;
