@@ -74,8 +74,11 @@ fn assert_has(text: &str, needles: &[&str]) {
     }
 }
 
-/// `overmend check --json`: (exit code, findings as (kind, cells, points)).
-fn check(path: &Path) -> (i32, Vec<(String, Vec<usize>, Vec<usize>)>) {
+/// A finding as `check --json` prints it: (kind, cells, points).
+type Found = (String, Vec<usize>, Vec<usize>);
+
+/// `overmend check --json`: (exit code, findings).
+fn check(path: &Path) -> (i32, Vec<Found>) {
     let (code, stdout, _) = overmend(&["check".as_ref(), "--json".as_ref(), path.as_os_str()]);
     let doc: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     let ids = |v: &serde_json::Value| -> Vec<usize> {

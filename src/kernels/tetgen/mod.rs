@@ -372,7 +372,8 @@ fn flat_check(points: &[DVec3]) -> KernelResult<()> {
             (lo.min(p), hi.max(p))
         });
     let ext = hi - lo;
-    if let Some(axis) = (0..3).find(|&k| !(ext[k] > 0.0)) {
+    // The points are finite here (checked before), so the extents are numbers.
+    if let Some(axis) = (0..3).find(|&k| ext[k] <= 0.0) {
         return Err(invalid(format!(
             "the PLC is flat: every point has {} = {:e}, it encloses no volume",
             ["x", "y", "z"][axis],
