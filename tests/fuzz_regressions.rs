@@ -133,11 +133,12 @@ fn gmsh41_binary_huge_node_count() {
 fn vtk_legacy_huge_point_and_cell_counts() {
     let head = "# vtk DataFile Version 4.2\nt\nASCII\nDATASET UNSTRUCTURED_GRID\n";
     let points = format!("{head}POINTS {HUGE} double\n0 0 0\n");
-    assert_refused_count(points.as_bytes(), "huge.vtk", Some(5), "2999999999997");
+    // The error names the line where the claimed data should start.
+    assert_refused_count(points.as_bytes(), "huge.vtk", Some(6), "2999999999997");
     let cells = format!("{head}POINTS 3 double\n0 0 0 1 0 0 0 1 0\nCELLS {HUGE} 4\n3 0 1 2\n");
     assert_refused_count(cells.as_bytes(), "huge.vtk", Some(7), "CELLS");
     let size = format!("{head}POINTS 3 double\n0 0 0 1 0 0 0 1 0\nCELLS 1 {HUGE}\n3 0 1 2\n");
-    assert_refused_count(size.as_bytes(), "huge.vtk", Some(7), "999999999999");
+    assert_refused_count(size.as_bytes(), "huge.vtk", Some(8), "999999999999");
     let mut bin = b"# vtk DataFile Version 4.2\nt\nBINARY\nDATASET UNSTRUCTURED_GRID\n".to_vec();
     bin.extend_from_slice(format!("POINTS {HUGE} double\n").as_bytes());
     bin.extend_from_slice(&[0u8; 24]);

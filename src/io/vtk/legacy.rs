@@ -149,9 +149,8 @@ impl<'a> Cursor<'a> {
         if fits {
             Ok(())
         } else {
-            // Blame the header line that claimed the count (the data starts after it).
             Err(self.err(
-                self.pos.saturating_sub(1),
+                self.pos,
                 format!("{what}: {n} values claimed, but only {left} bytes remain in the file"),
             ))
         }
