@@ -379,3 +379,66 @@ fn convert_scale_must_be_positive() {
         assert!(!out.exists());
     }
 }
+
+/// The sweep that finds crossing boundary edges against a brute-force check of every pair,
+/// on seeded random pushes of wall points of the real overset.
+#[test]
+fn crossing_boundary_matches_brute_force() {
+    use rand::{Rng, SeedableRng};
+    let base = base("overset");
+    let wall = base.markers.iter().position(|m| m.name == "wall").unwrap() as u32;
+    let wall_pts: Vec<usize> = base
+        .boundary
+        .iter()
+        .zip(&base.boundary_marker)
+        .filter(|(_, &m)| m == wall)
+        .map(|((_, n), _)| n[0] as usize)
+        .collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let mut crossed = 0;
+    for _ in 0..30 {
+        let mut m = base.clone();
+        for _ in 0..rng.gen_range(1..=3) {
+            let v = wall_pts[rng.gen_range(0..wall_pts.len())];
+            m.points[v] *= -rng.gen_range(0.2..1.3);
+        }
+        let r = overmend::mesh::validate(&m);
+        let p = |i: usize| m.points[i].truncate();
+        let edges: Vec<(usize, usize)> = r
+            .loops
+            .iter()
+            .flat_map(|l| {
+                let n = l.points.len();
+                (0..n).map(move |k| (l.points[k], l.points[(k + 1) % n]))
+            })
+            .collect();
+        let key = |a: usize, b: usize, c: usize, d: usize| {
+            let (e, f) = ((a.min(b), a.max(b)), (c.min(d), c.max(d)));
+            (e.min(f), e.max(f))
+        };
+        let mut brute = std::collections::BTreeSet::new();
+        for i in 0..edges.len() {
+            for j in i + 1..edges.len() {
+                let ((a, b), (c, d)) = (edges[i], edges[j]);
+                if a == c || a == d || b == c || b == d {
+                    continue;
+                }
+                let o = |x: glam::DVec2, y: glam::DVec2, z: glam::DVec2| (y - x).perp_dot(z - x);
+                let (pa, pb, pc, pd) = (p(a), p(b), p(c), p(d));
+                if o(pa, pb, pc) * o(pa, pb, pd) < 0.0 && o(pc, pd, pa) * o(pc, pd, pb) < 0.0 {
+                    brute.insert(key(a, b, c, d));
+                }
+            }
+        }
+        let found: std::collections::BTreeSet<_> = r
+            .findings
+            .iter()
+            .filter(|f| f.kind == overmend::mesh::FindingKind::CrossingBoundary)
+            .map(|f| key(f.points[0], f.points[1], f.points[2], f.points[3]))
+            .collect();
+        assert!(brute.len() <= 20, "more than the listed maximum");
+        assert_eq!(found, brute);
+        crossed += !brute.is_empty() as usize;
+    }
+    assert!(crossed >= 5, "only {crossed} of 30 cases crossed");
+}

@@ -43,7 +43,8 @@
 //!    region contains it; the others are inner (walls).
 //!
 //! 9. 2D: boundary edges of the loops that cross each other (`CrossingBoundary`, one finding
-//!    per crossing pair, naming the cells on both edges), found with a sweep over x.
+//!    per crossing pair, naming the cells on both edges), found with a sweep over x; a
+//!    crossing within the point tolerance of an endpoint is a near-duplicate point instead.
 //!
 //! Findings are sorted by kind, then in cell / facet-key / point order: the output is
 //! deterministic. Cost is a few sorts of the facet list, O(n log n).
@@ -211,7 +212,7 @@ pub fn validate(mesh: &Mesh) -> ValidationReport {
         let topo = topology(mesh, &cell_ok, key2, &mut findings);
         finish(mesh, &topo, &point_ok, tol, &mut findings, &mut report);
         loops_2d(mesh, &topo, &mut findings, &mut report);
-        crossing_boundary(mesh, &report.loops, &mut findings);
+        crossing_boundary(mesh, &report.loops, tol, &mut findings);
     } else {
         let topo = topology(mesh, &cell_ok, key3, &mut findings);
         finish(mesh, &topo, &point_ok, tol, &mut findings, &mut report);
@@ -1481,7 +1482,20 @@ impl Ord for OrdF64 {
 /// How many crossing pairs are reported one by one (all are counted in the last message).
 const MAX_CROSSINGS: usize = 20;
 
-fn crossing_boundary(mesh: &Mesh, loops: &[BoundaryLoop], findings: &mut Vec<Finding>) {
+/// Distance from `p` to the segment [a, b].
+fn segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
+    let ab = b - a;
+    let t = if ab.length_squared() > 0.0 {
+        ((p - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (a + t * ab).distance(p)
+}
+
+/// Crossings closer than `tol` to an endpoint are left out: they are near-duplicate points
+/// (reported as `DuplicatePoint`), not a fold.
+fn crossing_boundary(mesh: &Mesh, loops: &[BoundaryLoop], tol: f64, findings: &mut Vec<Finding>) {
     let p2 = |i: usize| mesh.points[i].truncate();
     let mut edges: Vec<(usize, usize)> = loops
         .iter()
@@ -1512,7 +1526,12 @@ fn crossing_boundary(mesh: &Mesh, loops: &[BoundaryLoop], findings: &mut Vec<Fin
             if ylo1 > pc.y.max(pd.y) || yhi1 < pc.y.min(pd.y) {
                 continue;
             }
-            if segments_cross(pa, pb, pc, pd) {
+            let near = segment_distance(pa, pc, pd)
+                .min(segment_distance(pb, pc, pd))
+                .min(segment_distance(pc, pa, pb))
+                .min(segment_distance(pd, pa, pb))
+                <= tol;
+            if !near && segments_cross(pa, pb, pc, pd) {
                 count += 1;
                 if pairs.len() < MAX_CROSSINGS {
                     pairs.push((i, j));
