@@ -157,18 +157,25 @@ fn merge_step(
     };
     let views: Vec<Placed> = placed.iter().map(|(c, r)| Placed::new(c, *r)).collect();
     let (ov, parts) = views.split_last().expect("a step has two components");
+    let overset = ov.mesh();
+    crate::mesh::validate::units::check_units(
+        &background_mesh,
+        &parts_name(parts),
+        &overset,
+        ov.name(),
+    )?;
     // The hole cutting reports components that do not overlap and walls that cross.
     let cut = hole_region_placed(parts, ov, cut_opts)?;
     check_inside(&parts[0], ov)?;
     lap("hole cutting");
-    let overset = ov.mesh();
     let outcome = merge_pair(
         &background_mesh,
         &overset,
         &cut.region,
         &opts.fill,
         opts.backend,
-    )?;
+    )
+    .map_err(|e| e.in_stage(ov.name(), "gap fill (constrained Delaunay)"))?;
     lap("blank and fill");
     let (components, placements) = placed.into_iter().unzip();
     Ok(Merged {
@@ -536,6 +543,11 @@ impl Session {
             motions,
         })
     }
+}
+
+/// The name of a step's background: its components joined by `+`.
+fn parts_name(parts: &[Placed]) -> String {
+    parts.iter().map(|p| p.name()).collect::<Vec<_>>().join("+")
 }
 
 /// Resolves a component given on the command line (`--move`, `--feature` ...): its name, or
