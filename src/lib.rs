@@ -19,6 +19,8 @@ pub mod merge;
 pub mod mesh;
 pub mod picture;
 pub mod quality;
+pub mod resources;
+pub mod signals;
 
 pub use error::{Error, KernelError, Result};
 pub use mesh::{CellKind, Cells, Field, Marker, Mesh};

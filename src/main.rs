@@ -30,6 +30,14 @@ Exit codes: 0 success, 1 invalid mesh, 2 bad input file or arguments, 3 a kernel
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Worker threads (default: all cores, or RAYON_NUM_THREADS). The output does not depend
+    /// on it.
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    threads: Option<u16>,
+    /// Refuse a merge whose memory, estimated up front from the components' boundaries, would
+    /// exceed SIZE (e.g. 500M, 8G; K/M/G/T are powers of 1024), instead of being OOM-killed.
+    #[arg(long, global = true, value_name = "SIZE", value_parser = overmend::resources::parse_size)]
+    max_memory: Option<u64>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -179,7 +187,32 @@ impl From<OutFormat> for Format {
 }
 
 fn main() -> ExitCode {
+    // Packaging (scripts/deb-smoke.sh): man pages and completions from this very definition.
+    // Not a clap subcommand, so it stays out of --help and the man page.
+    let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    if args.len() == 3 && args[1] == "__assets" {
+        return match write_assets(std::path::Path::new(&args[2])) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("overmend: error: {e}");
+                ExitCode::from(exit_code::FAILED as u8)
+            }
+        };
+    }
     let cli = Cli::parse();
+    if let Err(e) = overmend::signals::install() {
+        eprintln!("overmend: error: cannot install the signal handler: {e}");
+        return ExitCode::from(exit_code::FAILED as u8);
+    }
+    if let Some(n) = cli.threads {
+        if let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n.into())
+            .build_global()
+        {
+            eprintln!("overmend: error: cannot start {n} threads: {e}");
+            return ExitCode::from(exit_code::FAILED as u8);
+        }
+    }
     match run(cli) {
         Ok(code) => ExitCode::from(code as u8),
         Err(e) => {
@@ -189,7 +222,32 @@ fn main() -> ExitCode {
     }
 }
 
+/// Writes `man/overmend*.1` and `completions/{overmend.bash,_overmend,overmend.fish}` into
+/// `dir`.
+fn write_assets(dir: &std::path::Path) -> std::io::Result<()> {
+    use clap::CommandFactory;
+    use clap_complete::Shell;
+    let man = dir.join("man");
+    let comp = dir.join("completions");
+    std::fs::create_dir_all(&man)?;
+    std::fs::create_dir_all(&comp)?;
+    clap_mangen::generate_to(Cli::command(), &man)?;
+    for shell in [Shell::Bash, Shell::Zsh, Shell::Fish] {
+        clap_complete::generate_to(shell, &mut Cli::command(), "overmend", &comp)?;
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<i32, Error> {
+    // All outputs of a command appear together or not at all (io::OutputBatch).
+    let batch = io::OutputBatch::begin();
+    let code = run_command(cli)?;
+    batch.commit()?;
+    Ok(code)
+}
+
+fn run_command(cli: Cli) -> Result<i32, Error> {
+    let max_memory = cli.max_memory;
     match cli.command {
         Command::Check {
             mesh,
@@ -242,6 +300,9 @@ fn run(cli: Cli) -> Result<i32, Error> {
                 components.push((stem(p), io::read_mesh(p)?));
             }
             let read_time = clock.elapsed().as_secs_f64();
+            if let Some(limit) = max_memory {
+                overmend::resources::check_memory(&components, &opts, limit)?;
+            }
             let merged = merge_many(components, &opts)?;
             let clock = Instant::now();
             if let Some(dir) = &debug_dir {

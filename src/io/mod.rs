@@ -1,13 +1,17 @@
 //! Mesh formats: gmsh `.msh` (2.2 and 4.1), VTK legacy `.vtk` and XML `.vtu`, SU2 `.su2`.
 //! Formats are picked by extension. Writes go to a temporary file in the target folder that
-//! is renamed on success, so a failed run never leaves a half-written mesh.
+//! is renamed on success, so a failed run never leaves a half-written mesh; an
+//! [`OutputBatch`] makes several outputs all-or-nothing, and [`crate::signals`] removes the
+//! temporary files of a run interrupted by SIGINT/SIGTERM.
 
-use std::fs::File;
+use std::cell::RefCell;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
+use crate::signals;
 
 pub mod gmsh;
 pub mod su2;
@@ -75,36 +79,107 @@ pub fn write_mesh_as(mesh: &Mesh, path: &Path, format: Format) -> Result<()> {
     }
 }
 
-/// Writes through `body` into `path.<pid>.tmp` beside `path`, then renames it over `path`.
-/// On any error the temporary file is removed and `path` is untouched.
+/// Writes through `body` into a temporary file `.NAME.PID.K.tmp` beside `path`, then renames
+/// it over `path` (rename is atomic in one folder: readers see the old file or the whole new
+/// one). On any error the temporary file is removed and `path` is untouched. The temporary
+/// file is registered with [`crate::signals`], so SIGINT/SIGTERM removes it. Inside an
+/// [`OutputBatch`] on this thread the rename waits for [`OutputBatch::commit`].
 pub fn atomic_write(
     path: &Path,
     body: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<()> {
     let tmp = temp_path(path);
     let result = (|| {
-        let file = File::create(&tmp)?;
+        let file = signals::create_temp(&tmp)?;
         let mut w = BufWriter::new(file);
         body(&mut w)?;
         let file = w.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        std::fs::rename(&tmp, path)
+        file.sync_all()
     })();
-    result.map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
+    if let Err(e) = result {
+        signals::discard(std::slice::from_ref(&tmp));
         // Writers report a mesh the format cannot hold (polygons in gmsh, ...) as InvalidInput.
-        if e.kind() == std::io::ErrorKind::InvalidInput {
+        return Err(if e.kind() == std::io::ErrorKind::InvalidInput {
             Error::Unsupported(format!("{}: {e}", path.display()))
         } else {
             Error::io(path, e)
+        });
+    }
+    let pair = (tmp, path.to_path_buf());
+    let deferred = BATCH.with(|b| match b.borrow_mut().as_mut() {
+        Some(pending) => {
+            pending.push(pair.clone());
+            true
         }
-    })
+        None => false,
+    });
+    if deferred {
+        return Ok(());
+    }
+    signals::commit(std::slice::from_ref(&pair)).map_err(|(file, e)| Error::io(file, e))
+}
+
+thread_local! {
+    /// The renames an open [`OutputBatch`] on this thread waits to make.
+    static BATCH: RefCell<Option<Vec<(PathBuf, PathBuf)>>> = const { RefCell::new(None) };
+}
+
+/// All-or-nothing outputs: while a batch is open, [`atomic_write`] on this thread writes its
+/// temporary file but defers the rename; [`OutputBatch::commit`] renames them all under the
+/// signal handler's lock, so an interrupted run leaves every output or none. Dropping the
+/// batch without committing (an error on the way, `?`) removes its temporary files, so a run
+/// that fails after writing the mesh but before its picture leaves neither. A batch begun
+/// while another is open on the thread joins it (the outer one commits).
+#[derive(Debug)]
+pub struct OutputBatch {
+    owner: bool,
+    /// Not Send: the pending list is this thread's.
+    _thread: std::marker::PhantomData<*const ()>,
+}
+
+impl OutputBatch {
+    pub fn begin() -> OutputBatch {
+        let owner = BATCH.with(|b| {
+            let mut b = b.borrow_mut();
+            let fresh = b.is_none();
+            if fresh {
+                *b = Some(Vec::new());
+            }
+            fresh
+        });
+        OutputBatch {
+            owner,
+            _thread: std::marker::PhantomData,
+        }
+    }
+
+    /// Renames every output written since [`OutputBatch::begin`] into place, in write order.
+    pub fn commit(mut self) -> Result<()> {
+        if !self.owner {
+            return Ok(());
+        }
+        self.owner = false;
+        let pending = BATCH.with(|b| b.borrow_mut().take()).unwrap_or_default();
+        signals::commit(&pending).map_err(|(file, e)| Error::io(file, e))
+    }
+}
+
+impl Drop for OutputBatch {
+    fn drop(&mut self) {
+        if self.owner {
+            let pending = BATCH.with(|b| b.borrow_mut().take()).unwrap_or_default();
+            let tmps: Vec<PathBuf> = pending.into_iter().map(|(t, _)| t).collect();
+            signals::discard(&tmps);
+        }
+    }
 }
 
 fn temp_path(path: &Path) -> PathBuf {
+    static COUNTER: AtomicUsize = AtomicUsize::new(0);
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+    let k = COUNTER.fetch_add(1, Ordering::Relaxed);
+    path.with_file_name(format!(".{name}.{}.{k}.tmp", std::process::id()))
 }
