@@ -5,11 +5,17 @@
 //! What dominates is the auxiliary quadtree of each component of each step (thesis
 //! §2.1.1.1): it is refined to the pierce spacing h along every wall and 2:1 balanced, so
 //! its leaves form a band along the walls whose width grows geometrically away from them:
-//! about [`LEAVES_PER_WALL_CELL`] leaves per h of wall perimeter, bounded by the area of the
-//! root box over h² (a fully refined box). The medial-axis refinement adds about as many again
-//! along the camber lines of thin bodies. An N-component merge keeps every step's grids (the
-//! report and the debug dump use them), so the steps add up; the background of step k is
+//! about [`LEAVES_PER_WALL_CELL`] leaves per h of wall perimeter, bounded by the root box's
+//! area over h². The medial-axis refinement (at the finest wall level) adds the camber lines
+//! inside the bodies ([`MEDIAL_FRACTION`] of the walls' leaves) and, what can be far larger,
+//! the Voronoi rays that leave a cove or the gap between two bodies and run to the root box;
+//! those are found from the walls' convex hull. An N-component merge keeps every step's grids
+//! (the report and the debug dump use them), so the steps add up; the background of step k is
 //! the result so far and carries the walls of every component merged before it.
+//!
+//! Calibration on the fixtures (30P30N four components, NACA0012, cylinder, two rotors, with
+//! and without the medial axis): estimated/actual leaves 0.56–2.1 per grid; estimated/peak
+//! resident memory 1.2–1.4 on 30P30N (tests/limits.rs).
 
 use glam::DVec2;
 
@@ -19,15 +25,16 @@ use crate::merge::MergeOptions;
 use crate::mesh::Mesh;
 use crate::{Error, Result};
 
-/// Leaves of a 2:1 balanced quadtree per finest cell along a refined curve (measured on the
-/// fixtures: 30P30N, NACA0012, cylinder, rotors; see tests/limits.rs).
+/// Leaves of a 2:1 balanced quadtree per finest cell along a refined curve (0.9–1.3 of the
+/// actual count on the fixtures without medial refinement).
 pub const LEAVES_PER_WALL_CELL: f64 = 4.4;
 /// Leaves of the medial-axis refinement inside the bodies (camber lines), as a fraction of
 /// the walls' leaves.
 pub const MEDIAL_FRACTION: f64 = 0.25;
 /// Bytes per auxiliary leaf over the whole merge: the tree (arena, leaves, nodes with their
 /// key map, leaf cycles), the per-node fields (inside, wall and outer distance, the
-/// transferred distances and the criterion of the hole cutting) and the build's scratch.
+/// transferred distances and the criterion of the hole cutting) and the build's scratch;
+/// fitted to the peak resident memory of 30P30N merges at several wall spacings.
 pub const BYTES_PER_LEAF: f64 = 180.0;
 /// Bytes per mesh point and per cell (coordinates, CSR connectivity, fields, the topology
 /// maps of validation and gap fill), and the process's own footprint.
