@@ -34,6 +34,14 @@ Exit codes: 0 success, 1 invalid mesh, 2 bad input file or arguments, 3 a kernel
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Worker threads (default: all cores, or RAYON_NUM_THREADS). The output does not depend
+    /// on it.
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    threads: Option<u16>,
+    /// Refuse a merge whose memory, estimated up front from the components' boundaries, would
+    /// exceed SIZE (e.g. 500M, 8G; K/M/G/T are powers of 1024), instead of being OOM-killed.
+    #[arg(long, global = true, value_name = "SIZE", value_parser = overmend::resources::parse_size)]
+    max_memory: Option<u64>,
 }
 
 // Parsed once per run: the size of the merge variant does not matter.
@@ -220,7 +228,32 @@ impl From<OutFormat> for Format {
 }
 
 fn main() -> ExitCode {
+    // Packaging (scripts/deb-smoke.sh): man pages and completions from this very definition.
+    // Not a clap subcommand, so it stays out of --help and the man page.
+    let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    if args.len() == 3 && args[1] == "__assets" {
+        return match write_assets(std::path::Path::new(&args[2])) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("overmend: error: {e}");
+                ExitCode::from(exit_code::FAILED as u8)
+            }
+        };
+    }
     let cli = Cli::parse();
+    if let Err(e) = overmend::signals::install() {
+        eprintln!("overmend: error: cannot install the signal handler: {e}");
+        return ExitCode::from(exit_code::FAILED as u8);
+    }
+    if let Some(n) = cli.threads {
+        if let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n.into())
+            .build_global()
+        {
+            eprintln!("overmend: error: cannot start {n} threads: {e}");
+            return ExitCode::from(exit_code::FAILED as u8);
+        }
+    }
     match run(cli) {
         Ok(code) => ExitCode::from(code as u8),
         Err(e) => {
@@ -230,7 +263,32 @@ fn main() -> ExitCode {
     }
 }
 
+/// Writes `man/overmend*.1` and `completions/{overmend.bash,_overmend,overmend.fish}` into
+/// `dir`.
+fn write_assets(dir: &std::path::Path) -> std::io::Result<()> {
+    use clap::CommandFactory;
+    use clap_complete::Shell;
+    let man = dir.join("man");
+    let comp = dir.join("completions");
+    std::fs::create_dir_all(&man)?;
+    std::fs::create_dir_all(&comp)?;
+    clap_mangen::generate_to(Cli::command(), &man)?;
+    for shell in [Shell::Bash, Shell::Zsh, Shell::Fish] {
+        clap_complete::generate_to(shell, &mut Cli::command(), "overmend", &comp)?;
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<i32, Error> {
+    // All outputs of a command appear together or not at all (io::OutputBatch).
+    let batch = io::OutputBatch::begin();
+    let code = run_command(cli)?;
+    batch.commit()?;
+    Ok(code)
+}
+
+fn run_command(cli: Cli) -> Result<i32, Error> {
+    let max_memory = cli.max_memory;
     match cli.command {
         Command::Check {
             mesh,
@@ -283,6 +341,7 @@ fn run(cli: Cli) -> Result<i32, Error> {
             quiet,
             feature,
             smooth_transition,
+            max_memory,
         }),
         Command::Convert {
             input,
@@ -339,6 +398,7 @@ struct MergeArgs {
     quiet: bool,
     feature: Vec<String>,
     smooth_transition: bool,
+    max_memory: Option<u64>,
 }
 
 fn number(what: &str, s: &str) -> Result<f64, Error> {
@@ -445,6 +505,9 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
         let mut motion = session.motion(k);
         motion.pivot = Some([number(&what, &p[1])?, number(&what, &p[2])?]);
         session.set_motion(k, motion);
+    }
+    if let Some(limit) = a.max_memory {
+        overmend::resources::check_memory(&session.inputs(), session.options(), limit)?;
     }
     let bar = (!a.quiet && std::io::stderr().is_terminal()).then(progress_bar);
     // The bar shows up only once the merge has run for a second.

@@ -390,6 +390,21 @@ impl Session {
         find_component(name_or_index, &self.names())
     }
 
+    /// The components' input meshes (in their own coordinates), in merge order.
+    pub fn inputs(&self) -> Vec<(&str, &Mesh)> {
+        self.entries
+            .iter()
+            .map(|e| {
+                let mesh = match (&e.mesh, &e.prepared) {
+                    (Some(m), _) => m,
+                    (None, Some((c, _))) => &c.mesh,
+                    (None, None) => unreachable!("an entry has a mesh or a component"),
+                };
+                (e.name.as_str(), mesh)
+            })
+            .collect()
+    }
+
     /// Sets the rigid motion of component `k` (replacing any earlier one: motions are
     /// relative to the component's own mesh, not cumulative).
     pub fn set_motion(&mut self, k: usize, motion: Motion) {
