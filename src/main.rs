@@ -84,106 +84,7 @@ enum Command {
     /// Boundaries come from the meshes themselves: a component's outermost loop is its far
     /// field (background) or fringe (overset), inner loops are walls. Every overset must lie
     /// inside the background's far field.
-    Merge {
-        /// The background mesh (far field; may have walls, or be meshed across the bodies).
-        /// Not with --case.
-        #[arg(required_unless_present = "case")]
-        background: Option<PathBuf>,
-        /// The overset (near-body, patch) meshes laid over it, merged in this order.
-        #[arg(num_args = 0..)]
-        oversets: Vec<PathBuf>,
-        /// A case file (TOML) naming the components (mesh, name, priority, criterion, offset,
-        /// fringe, motion) and global options; flags given here override its global options.
-        /// Merge order: ascending priority (stable); the lowest is the background.
-        #[arg(long, conflicts_with = "background")]
-        case: Option<PathBuf>,
-        /// The merged mesh (.msh, .vtk, .vtu, .su2); written only if the merge succeeds.
-        /// Required unless the case file gives `output`.
-        #[arg(short, long)]
-        output: Option<PathBuf>,
-        /// Offset added to the distance difference: the overset wins where
-        /// d_overset - d_background + OFFSET < 0. A positive offset shrinks the overset's
-        /// region D and widens the gap on its side (thesis §2.1.3); negative enlarges it.
-        /// Default 0.
-        #[arg(long, allow_hyphen_values = true)]
-        offset: Option<f64>,
-        /// A criterion expression of d_bg and d_ov instead of the distance difference: the
-        /// overset wins where it is positive, e.g. '(d_bg - d_ov) - 2.5*d_bg*d_ov' (the
-        /// thesis's NACA0012 case). Distances are signed: negative inside a body.
-        #[arg(long, conflicts_with = "offset")]
-        criterion: Option<String>,
-        /// Margin kept between region D and the overset's outer boundary (fringe), in mesh
-        /// units. Default: one median edge of the overset's outer boundary.
-        #[arg(long)]
-        fringe: Option<f64>,
-        /// Wall piercing spacing in mesh units (default: each wall's median edge length).
-        #[arg(long)]
-        wall_spacing: Option<f64>,
-        /// Medial-axis filter: a Voronoi edge refines the auxiliary grid when the angles between
-        /// its Delaunay edge and the walls at both ends lie in [A·π, (1-A)·π]. Default 0.05.
-        #[arg(long)]
-        alpha: Option<f64>,
-        /// Skip the medial-axis refinement of the auxiliary grids.
-        #[arg(long)]
-        no_medial: bool,
-        /// Target smallest angle of fill triangles, degrees. Default 25.
-        #[arg(long)]
-        min_angle: Option<f64>,
-        /// Growth of fill triangle size with distance from the kept cells (0.3: 30 % of the
-        /// distance is added to the neighbouring cell size). Default 0.3.
-        #[arg(long)]
-        grading: Option<f64>,
-        /// Geometric kernels: cgal (CGAL triangulations and AABB trees) or native (spade and a
-        /// Rust BVH; the whole 2D merge runs without C++). Default: cgal when built in.
-        #[arg(long, value_enum)]
-        kernel: Option<KernelChoice>,
-        /// Move a component rigidly before merging: rotate it by ANGLE degrees
-        /// (counter-clockwise) about its pivot, then translate it by (DX, DY). COMPONENT is
-        /// its name as in the report (the file stem, or the case file's name) or its 0-based
-        /// index. Repeatable. The pivot defaults to the centroid of the component's bodies
-        /// (of its domain if it has no walls); see --pivot.
-        #[arg(long = "move", num_args = 4, value_names = ["COMPONENT", "DX", "DY", "ANGLE"],
-              allow_hyphen_values = true, action = clap::ArgAction::Append)]
-        moves: Vec<String>,
-        /// The pivot of COMPONENT's rotation, in its own (mesh file) coordinates. Repeatable.
-        #[arg(long, num_args = 3, value_names = ["COMPONENT", "X", "Y"],
-              allow_hyphen_values = true, action = clap::ArgAction::Append)]
-        pivot: Vec<String>,
-        /// Keep each component's prepared work (pierce points, auxiliary quadtree, wall
-        /// distance) in this folder, keyed by a hash of its mesh content, the prepare options,
-        /// the kernels and overmend's version; a later run with the same inputs (e.g. the next
-        /// step of a moving-body loop, with another --move) skips the prepare. An unreadable or
-        /// mismatching entry is recomputed and overwritten (the report says "stale").
-        #[arg(long)]
-        cache: Option<PathBuf>,
-        /// Write auxiliary quadtrees (distance, criterion), region D and the blanked inputs
-        /// as .vtu files into this folder, for ParaView.
-        #[arg(long)]
-        debug_dir: Option<PathBuf>,
-        /// Draw the merged mesh, and a zoom on the gap fill, into this PNG file.
-        #[arg(long)]
-        picture: Option<PathBuf>,
-        /// Write the merge report as JSON: per component cells in, kept, blanked by region D
-        /// and removed by the clean-up (by reason), how its prepare was obtained (reused or
-        /// not) and its motion; per step the fill; the fill's angles; the area identity; time
-        /// per stage and the time saved by reuse.
-        #[arg(long)]
-        report: Option<PathBuf>,
-        /// Do not print the summary or progress bars on stderr.
-        #[arg(short, long)]
-        quiet: bool,
-        /// Feature-driven patch (thesis §3.2): COMPONENT (file stem or 0-based index of a
-        /// wall-less overset) takes its distance d_ov from the polylines in FILE (`x y` per
-        /// line, `#` comments, a blank line between polylines; the component's own
-        /// coordinates), e.g. a shock outline; use with
-        /// --criterion '(d_bg - d_ov) - 2.5*d_bg*d_ov'. Repeatable.
-        #[arg(long, num_args = 2, value_names = ["COMPONENT", "FILE"])]
-        feature: Vec<String>,
-        /// Grade the gap fill from one mesh's cell size to the other's across the gap
-        /// (thesis fig. 3.6) instead of following the finer side.
-        #[arg(long)]
-        smooth_transition: bool,
-    },
+    Merge(MergeArgs),
     /// Convert a mesh between formats (by extension), keeping markers and fields.
     Convert {
         /// Input mesh.
@@ -295,54 +196,10 @@ fn run_command(cli: Cli) -> Result<i32, Error> {
             json,
             max_findings,
         } => check(&mesh, json, max_findings),
-        Command::Merge {
-            background,
-            oversets,
-            case,
-            output,
-            offset,
-            criterion,
-            fringe,
-            wall_spacing,
-            alpha,
-            no_medial,
-            min_angle,
-            grading,
-            kernel,
-            moves,
-            pivot,
-            cache,
-            debug_dir,
-            picture,
-            report,
-            quiet,
-            feature,
-            smooth_transition,
-        } => merge(MergeArgs {
-            background,
-            oversets,
-            case,
-            output,
-            offset,
-            criterion,
-            fringe,
-            wall_spacing,
-            alpha,
-            no_medial,
-            min_angle,
-            grading,
-            kernel,
-            moves,
-            pivot,
-            cache,
-            debug_dir,
-            picture,
-            report,
-            quiet,
-            feature,
-            smooth_transition,
-            max_memory,
-        }),
+        Command::Merge(mut args) => {
+            args.max_memory = max_memory;
+            merge(args)
+        }
         Command::Convert {
             input,
             output,
@@ -375,29 +232,109 @@ fn run_command(cli: Cli) -> Result<i32, Error> {
     }
 }
 
+/// The options of `overmend merge`.
+#[derive(Debug, clap::Args)]
 struct MergeArgs {
+    /// The background mesh (far field; may have walls, or be meshed across the bodies).
+    /// Not with --case.
+    #[arg(required_unless_present = "case")]
     background: Option<PathBuf>,
+    /// The overset (near-body, patch) meshes laid over it, merged in this order.
+    #[arg(num_args = 0..)]
     oversets: Vec<PathBuf>,
+    /// A case file (TOML) naming the components (mesh, name, priority, criterion, offset,
+    /// fringe, motion) and global options; flags given here override its global options.
+    /// Merge order: ascending priority (stable); the lowest is the background.
+    #[arg(long, conflicts_with = "background")]
     case: Option<PathBuf>,
+    /// The merged mesh (.msh, .vtk, .vtu, .su2); written only if the merge succeeds.
+    /// Required unless the case file gives `output`.
+    #[arg(short, long)]
     output: Option<PathBuf>,
+    /// Offset added to the distance difference: the overset wins where
+    /// d_overset - d_background + OFFSET < 0. A positive offset shrinks the overset's
+    /// region D and widens the gap on its side (thesis §2.1.3); negative enlarges it.
+    /// Default 0.
+    #[arg(long, allow_hyphen_values = true)]
     offset: Option<f64>,
+    /// A criterion expression of d_bg and d_ov instead of the distance difference: the
+    /// overset wins where it is positive, e.g. '(d_bg - d_ov) - 2.5*d_bg*d_ov' (the
+    /// thesis's NACA0012 case). Distances are signed: negative inside a body.
+    #[arg(long, conflicts_with = "offset")]
     criterion: Option<String>,
+    /// Margin kept between region D and the overset's outer boundary (fringe), in mesh
+    /// units. Default: one median edge of the overset's outer boundary.
+    #[arg(long)]
     fringe: Option<f64>,
+    /// Wall piercing spacing in mesh units (default: each wall's median edge length).
+    #[arg(long)]
     wall_spacing: Option<f64>,
+    /// Medial-axis filter: a Voronoi edge refines the auxiliary grid when the angles between
+    /// its Delaunay edge and the walls at both ends lie in [A·π, (1-A)·π]. Default 0.05.
+    #[arg(long)]
     alpha: Option<f64>,
+    /// Skip the medial-axis refinement of the auxiliary grids.
+    #[arg(long)]
     no_medial: bool,
+    /// Target smallest angle of fill triangles, degrees. Default 25.
+    #[arg(long)]
     min_angle: Option<f64>,
+    /// Growth of fill triangle size with distance from the kept cells (0.3: 30 % of the
+    /// distance is added to the neighbouring cell size). Default 0.3.
+    #[arg(long)]
     grading: Option<f64>,
+    /// Geometric kernels: cgal (CGAL triangulations and AABB trees) or native (spade and a
+    /// Rust BVH; the whole 2D merge runs without C++). Default: cgal when built in.
+    #[arg(long, value_enum)]
     kernel: Option<KernelChoice>,
+    /// Move a component rigidly before merging: rotate it by ANGLE degrees
+    /// (counter-clockwise) about its pivot, then translate it by (DX, DY). COMPONENT is
+    /// its name as in the report (the file stem, or the case file's name) or its 0-based
+    /// index. Repeatable. The pivot defaults to the centroid of the component's bodies
+    /// (of its domain if it has no walls); see --pivot.
+    #[arg(long = "move", num_args = 4, value_names = ["COMPONENT", "DX", "DY", "ANGLE"],
+          allow_hyphen_values = true, action = clap::ArgAction::Append)]
     moves: Vec<String>,
+    /// The pivot of COMPONENT's rotation, in its own (mesh file) coordinates. Repeatable.
+    #[arg(long, num_args = 3, value_names = ["COMPONENT", "X", "Y"],
+          allow_hyphen_values = true, action = clap::ArgAction::Append)]
     pivot: Vec<String>,
+    /// Keep each component's prepared work (pierce points, auxiliary quadtree, wall
+    /// distance) in this folder, keyed by a hash of its mesh content, the prepare options,
+    /// the kernels and overmend's version; a later run with the same inputs (e.g. the next
+    /// step of a moving-body loop, with another --move) skips the prepare. An unreadable or
+    /// mismatching entry is recomputed and overwritten (the report says "stale").
+    #[arg(long)]
     cache: Option<PathBuf>,
+    /// Write auxiliary quadtrees (distance, criterion), region D and the blanked inputs
+    /// as .vtu files into this folder, for ParaView.
+    #[arg(long)]
     debug_dir: Option<PathBuf>,
+    /// Draw the merged mesh, and a zoom on the gap fill, into this PNG file.
+    #[arg(long)]
     picture: Option<PathBuf>,
+    /// Write the merge report as JSON: per component cells in, kept, blanked by region D
+    /// and removed by the clean-up (by reason), how its prepare was obtained (reused or
+    /// not) and its motion; per step the fill; the fill's angles; the area identity; time
+    /// per stage and the time saved by reuse.
+    #[arg(long)]
     report: Option<PathBuf>,
+    /// Do not print the summary or progress bars on stderr.
+    #[arg(short, long)]
     quiet: bool,
+    /// Feature-driven patch (thesis §3.2): COMPONENT (file stem or 0-based index of a
+    /// wall-less overset) takes its distance d_ov from the polylines in FILE (`x y` per
+    /// line, `#` comments, a blank line between polylines; the component's own
+    /// coordinates), e.g. a shock outline; use with
+    /// --criterion '(d_bg - d_ov) - 2.5*d_bg*d_ov'. Repeatable.
+    #[arg(long, num_args = 2, value_names = ["COMPONENT", "FILE"])]
     feature: Vec<String>,
+    /// Grade the gap fill from one mesh's cell size to the other's across the gap
+    /// (thesis fig. 3.6) instead of following the finer side.
+    #[arg(long)]
     smooth_transition: bool,
+    /// Copied from the global --max-memory.
+    #[arg(skip)]
     max_memory: Option<u64>,
 }
 

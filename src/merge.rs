@@ -673,7 +673,7 @@ fn cache_key(mesh: &Mesh, opts: &MergeOptions, feature: u64) -> [u64; 2] {
 fn feature_hash(lines: Option<&[Vec<glam::DVec2>]>) -> u64 {
     let Some(lines) = lines else { return 0 };
     #[allow(deprecated)]
-    let mut h = std::hash::SipHasher::new_with_keys(0x6665_6174_7572_65, 1);
+    let mut h = std::hash::SipHasher::new_with_keys(0x0066_6561_7475_7265, 1);
     for l in lines {
         l.len().hash(&mut h);
         for p in l {

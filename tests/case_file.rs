@@ -19,15 +19,9 @@ use common::{assert_valid, fixture};
 use merge_checks::{assert_boundary_layers_kept, check_merged};
 
 fn cli(args: &[&std::ffi::OsStr]) -> (Option<i32>, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_overmend"))
-        .arg("merge")
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        o.status.code(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
+    let (code, _, stderr) =
+        common::run_overmend(std::iter::once("merge".as_ref()).chain(args.iter().copied()));
+    (code, stderr)
 }
 
 #[test]

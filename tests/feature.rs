@@ -4,7 +4,6 @@
 mod common;
 
 use std::path::Path;
-use std::process::Command;
 
 use glam::DVec2;
 use overmend::distance::feature::{
@@ -171,15 +170,9 @@ fn an_open_polyline_is_not_closed() {
 }
 
 fn merge_cli(args: &[&str]) -> (Option<i32>, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_overmend"))
-        .arg("merge")
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        o.status.code(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
+    let (code, _, stderr) =
+        common::run_overmend(std::iter::once("merge").chain(args.iter().copied()));
+    (code, stderr)
 }
 
 #[test]

@@ -12,7 +12,6 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use common::fixture;
 use glam::DVec3;
@@ -28,15 +27,10 @@ fn base(which: &str) -> Mesh {
 
 /// Runs overmend; returns (exit code, stdout, stderr).
 fn overmend(args: &[&std::ffi::OsStr]) -> (i32, String, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_overmend"))
-        .args(args)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(!stderr.contains("panicked"), "{stderr}");
+    let (code, stdout, stderr) = common::run_overmend(args);
     (
-        o.status.code().expect("overmend exits, it is not killed"),
-        String::from_utf8_lossy(&o.stdout).into_owned(),
+        code.expect("overmend exits, it is not killed"),
+        stdout,
         stderr,
     )
 }

@@ -23,16 +23,12 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use glam::{DVec2, DVec3};
-use rayon::prelude::*;
+use glam::DVec2;
 
 use crate::component::Component;
 use crate::distance::{signed_distance, Inside};
-use crate::kernels::{Backend, Closest, ClosestPrimitiveBuilder};
+use crate::kernels::{Backend, ClosestPrimitiveBuilder};
 use crate::{Error, Result};
-
-/// Queries per closest-primitive batch.
-const BATCH: usize = 4096;
 
 /// Largest feature file read (a polyline of a million points is far beyond any outline).
 const MAX_BYTES: u64 = 64 << 20;
@@ -163,23 +159,8 @@ pub fn polyline_distance(
         return Ok(vec![f64::INFINITY; points.len()]);
     }
     let index = builder.segments_2d(&pts, &segs)?;
-    let chunks: Vec<Vec<f64>> = points
-        .par_chunks(BATCH)
-        .map(|chunk| -> Result<Vec<f64>> {
-            let q: Vec<DVec3> = chunk.iter().map(|p| p.extend(0.0)).collect();
-            let mut out = vec![
-                Closest {
-                    point: DVec3::ZERO,
-                    primitive: 0,
-                    distance: 0.0
-                };
-                q.len()
-            ];
-            index.closest(&q, &mut out)?;
-            Ok(out.iter().map(|c| c.distance).collect())
-        })
-        .collect::<Result<_>>()?;
-    Ok(chunks.concat())
+    let closest = crate::distance::closest_batched(&*index, points)?;
+    Ok(closest.iter().map(|c| c.distance).collect())
 }
 
 /// Which components take a feature, by component index in the merge (0 is the background).

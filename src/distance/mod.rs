@@ -11,7 +11,7 @@ use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 
 use crate::auxgrid::{quadtree::QuadTree, LoopSet};
-use crate::kernels::{Closest, ClosestPrimitiveBuilder};
+use crate::kernels::{Closest, ClosestPrimitiveBuilder, ClosestPrimitiveIndex};
 use crate::Result;
 
 /// Queries per closest-primitive batch (one kernel call, one rayon task).
@@ -60,9 +60,43 @@ pub fn signed_distance(
         Inside::Negative => -1.0,
         Inside::Positive => 1.0,
     };
-    let chunks: Vec<Vec<f64>> = points
+    let closest = closest_batched(&*index, points)?;
+    Ok(points
+        .par_iter()
+        .zip(&closest)
+        .map(|(&p, c)| {
+            let d = c.distance;
+            if d == 0.0 {
+                return 0.0;
+            }
+            let [ia, ib] = segs[c.primitive as usize];
+            let (a, b) = (pts[ia as usize], pts[ib as usize]);
+            let e = b - a;
+            let t = (c.point.truncate() - a).dot(e) / e.length_squared();
+            let side = e.perp_dot(p - a);
+            let fluid = if t > 1e-9 && t < 1.0 - 1e-9 && side != 0.0 {
+                side > 0.0
+            } else {
+                (in_sign > 0.0) == set.contains(p)
+            };
+            if fluid {
+                d
+            } else {
+                -d
+            }
+        })
+        .collect())
+}
+
+/// The closest primitive of `index` to each of `points` (z = 0), in batches over the thread
+/// pool; fixed batches, so the result does not depend on the thread count.
+pub(crate) fn closest_batched(
+    index: &dyn ClosestPrimitiveIndex,
+    points: &[DVec2],
+) -> Result<Vec<Closest>> {
+    let chunks: Vec<Vec<Closest>> = points
         .par_chunks(BATCH)
-        .map(|chunk| -> Result<Vec<f64>> {
+        .map(|chunk| -> Result<Vec<Closest>> {
             let q: Vec<DVec3> = chunk.iter().map(|p| p.extend(0.0)).collect();
             let mut out = vec![
                 Closest {
@@ -73,31 +107,7 @@ pub fn signed_distance(
                 q.len()
             ];
             index.closest(&q, &mut out)?;
-            Ok(chunk
-                .iter()
-                .zip(&out)
-                .map(|(&p, c)| {
-                    let d = c.distance;
-                    if d == 0.0 {
-                        return 0.0;
-                    }
-                    let [ia, ib] = segs[c.primitive as usize];
-                    let (a, b) = (pts[ia as usize], pts[ib as usize]);
-                    let e = b - a;
-                    let t = (c.point.truncate() - a).dot(e) / e.length_squared();
-                    let side = e.perp_dot(p - a);
-                    let fluid = if t > 1e-9 && t < 1.0 - 1e-9 && side != 0.0 {
-                        side > 0.0
-                    } else {
-                        (in_sign > 0.0) == set.contains(p)
-                    };
-                    if fluid {
-                        d
-                    } else {
-                        -d
-                    }
-                })
-                .collect())
+            Ok(out)
         })
         .collect::<Result<_>>()?;
     Ok(chunks.concat())

@@ -6,6 +6,24 @@ use std::process::Command;
 
 use overmend::mesh::{validate, Mesh};
 
+/// Runs the `overmend` binary with `args`: (exit code, None if killed by a signal; stdout;
+/// stderr). A panic message on stderr fails the test: bad input must get an error, not a panic.
+pub fn run_overmend<S: AsRef<std::ffi::OsStr>>(
+    args: impl IntoIterator<Item = S>,
+) -> (Option<i32>, String, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_overmend"))
+        .args(args)
+        .output()
+        .expect("overmend runs");
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        stderr,
+    )
+}
+
 pub fn fixture(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/fixtures")
