@@ -65,11 +65,15 @@ trap cleanup EXIT
 version=$(/usr/bin/overmend --version)
 want="overmend $(awk -F'"' '/^version = /{print $2; exit}' Cargo.toml)"
 [ "$version" = "$want" ] || { echo "deb-smoke: --version says '$version', want '$want'" >&2; exit 1; }
-for page in overmend overmend-merge overmend-check overmend-convert; do
+for page in overmend overmend-merge overmend-check overmend-convert overmend-selftest; do
   [ "$(zcat "/usr/share/man/man1/$page.1.gz" | grep -c '^\.SH OPTIONS')" = 1 ] \
     || { echo "deb-smoke: man page $page.1.gz missing or empty" >&2; exit 1; }
 done
 grep -q -- '--max-memory' /usr/share/bash-completion/completions/overmend
+# Every kernel (CGAL, TetGen, native) from the installed binary and its shared libraries.
+/usr/bin/overmend selftest
+dpkg-query -W -f='${Depends}\n' overmend | grep -q 'libtet1.5' \
+  || { echo "deb-smoke: Depends does not name libtet1.5" >&2; exit 1; }
 f=tests/fixtures/naca0012
 /usr/bin/overmend merge "$f/naca0012_background.msh" "$f/naca0012_nearbody.msh" \
   -o "$tmp/merged.vtu" --report "$tmp/report.json" --threads 2 --max-memory 1G --quiet

@@ -21,6 +21,7 @@ pub mod mesh;
 pub mod picture;
 pub mod quality;
 pub mod resources;
+pub mod selftest;
 pub mod signals;
 
 pub use error::{Error, KernelError, Result};

@@ -85,6 +85,10 @@ enum Command {
     /// field (background) or fringe (overset), inner loops are walls. Every overset must lie
     /// inside the background's far field.
     Merge(MergeArgs),
+    /// Run every kernel built into this binary (CGAL, TetGen, native) on a small problem with
+    /// a known answer: checks an installation (shared libraries, CPU) before a job depends on
+    /// it. Exits with 3 if a kernel fails.
+    Selftest,
     /// Convert a mesh between formats (by extension), keeping markers and fields.
     Convert {
         /// Input mesh.
@@ -199,6 +203,26 @@ fn run_command(cli: Cli) -> Result<i32, Error> {
         Command::Merge(mut args) => {
             args.max_memory = max_memory;
             merge(args)
+        }
+        Command::Selftest => {
+            let checks = overmend::selftest::self_test();
+            let mut failed = 0;
+            for c in &checks {
+                match &c.result {
+                    Ok(what) => println!("ok      {:<8} {}: {what}", c.backend, c.kernel),
+                    Err(e) => {
+                        failed += 1;
+                        println!("FAILED  {:<8} {}: {e}", c.backend, c.kernel);
+                    }
+                }
+            }
+            println!(
+                "overmend {}: {} of {} kernel checks passed",
+                env!("CARGO_PKG_VERSION"),
+                checks.len() - failed,
+                checks.len()
+            );
+            Ok(if failed == 0 { 0 } else { 3 })
         }
         Command::Convert {
             input,

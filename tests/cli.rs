@@ -178,3 +178,25 @@ fn convert_keeps_markers_and_a_failed_convert_leaves_nothing() {
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }
+
+#[test]
+fn selftest_runs_every_compiled_kernel_and_passes() {
+    let o = overmend(&["selftest".as_ref()]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{out}");
+    let lines: Vec<&str> = out.lines().filter(|l| l.starts_with("ok")).collect();
+    // Three 2D kernels per backend, plus TetGen when it is compiled in.
+    let backends = if cfg!(feature = "cgal") { 2 } else { 1 };
+    let tetgen = usize::from(cfg!(feature = "tetgen"));
+    assert_eq!(lines.len(), 3 * backends + tetgen, "{out}");
+    assert!(!out.contains("FAILED"), "{out}");
+    for l in &lines {
+        assert!(
+            l.contains("area 1")
+                || l.contains("exact")
+                || l.contains("4 triangles")
+                || l.contains("volume 1"),
+            "{l}"
+        );
+    }
+}
