@@ -30,6 +30,7 @@
 //! the hull itself (the angles between hull segments and the gap width), which is why the
 //! clean-up widens narrow gaps.
 
+use std::borrow::Cow;
 use std::collections::{HashMap, HashSet, VecDeque};
 
 use glam::{DVec2, DVec3};
@@ -41,6 +42,7 @@ use crate::holecut::{
 use crate::interface::HoleRegion;
 use crate::kernels::{Backend, Cdt2Input, CrossingPolicy};
 use crate::mesh::polysplit::{min_angle, split_polygons_with_stats};
+use crate::mesh::validate::BoundaryLoop;
 use crate::mesh::{validate, CellKind, Field, Marker, Mesh, NO_MARKER};
 
 /// Value of the `origin` cell field for fill triangles. Kept cells carry their component's
@@ -867,15 +869,25 @@ pub fn merge_pair(
                 m.cells.kind(i).name()
             )));
         }
-        let (s, n) =
-            split_polygons_with_stats(m).map_err(|e| Error::InvalidMesh(format!("{name}: {e}")))?;
-        split[k] = n.polygons;
-        added[k] = n.steiner_points;
-        meshes.push(s);
+        if m.cells.kinds().contains(&CellKind::Polygon) {
+            let (s, n) = split_polygons_with_stats(m)
+                .map_err(|e| Error::InvalidMesh(format!("{name}: {e}")))?;
+            split[k] = n.polygons;
+            added[k] = n.steiner_points;
+            meshes.push((Cow::Owned(s), None));
+        } else {
+            // Nothing to split: the mesh is used as it is, and so is its report's loops.
+            meshes.push((Cow::Borrowed(m), Some(report.loops)));
+        }
     }
-    let (bg, ov) = (&meshes[0], &meshes[1]);
-    let tb = Topo::new(bg, true);
-    let to = Topo::new(ov, false);
+    let [(bg, lb), (ov, lo)] = <[_; 2]>::try_from(meshes).expect("two components");
+    let topo = |m: &Mesh, loops: Option<Vec<BoundaryLoop>>, is_bg: bool| match loops {
+        Some(l) => Topo::with_loops(m, is_bg, &l),
+        None => Topo::new(m, is_bg),
+    };
+    let (bg, ov) = (bg.as_ref(), ov.as_ref());
+    let tb = topo(bg, lb, true);
+    let to = topo(ov, lo, false);
     let blanked = blank_topo(bg, ov, &tb, &to, d, &opts.cleanup);
     if blanked.overset.kept() == 0 {
         return Err(Error::InvalidMesh(

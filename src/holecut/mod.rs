@@ -37,6 +37,7 @@ use glam::DVec2;
 pub(crate) type FastMap<K, V> = HashMap<K, V, foldhash::fast::FixedState>;
 
 use crate::interface::HoleRegion;
+use crate::mesh::validate::BoundaryLoop;
 use crate::mesh::{validate, Mesh};
 
 /// Clean-up parameters.
@@ -171,6 +172,12 @@ pub(crate) struct Topo {
 
 impl Topo {
     pub fn new(mesh: &Mesh, background: bool) -> Self {
+        Topo::with_loops(mesh, background, &validate(mesh).loops)
+    }
+
+    /// [`Topo::new`] with the boundary loops of `mesh` already known (from its
+    /// [`validate`] report), so the mesh is not validated again.
+    pub fn with_loops(mesh: &Mesh, background: bool, boundary_loops: &[BoundaryLoop]) -> Self {
         let pts = mesh.points_2d();
         let mut edge_cells: FastMap<EdgeKey, [u32; 2]> = FastMap::default();
         edge_cells.reserve(mesh.cells.flat_nodes().len() / 2 + 16);
@@ -190,10 +197,9 @@ impl Topo {
             }
             h.push(len / n.max(1) as f64);
         }
-        let report = validate(mesh);
         let mut roles = FastMap::default();
         let mut loops = Vec::new();
-        for l in &report.loops {
+        for l in boundary_loops {
             let role = match (l.outer, background) {
                 (false, _) => EdgeRole::Wall,
                 (true, true) => EdgeRole::FarField,
