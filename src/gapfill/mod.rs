@@ -31,14 +31,17 @@
 //! clean-up widens narrow gaps.
 
 use std::borrow::Cow;
-use std::collections::{HashMap, HashSet, VecDeque};
+use std::collections::{HashSet, VecDeque};
 
 use glam::{DVec2, DVec3};
 
 use crate::error::{Error, Result};
 use crate::holecut::{
-    bbox, blank_topo, key, point_segment_distance, Blanked, CleanupOptions, EdgeKey, Topo,
+    bbox, blank_topo, key, point_segment_distance, Blanked, CleanupOptions, EdgeKey, FastMap, Topo,
 };
+
+/// Hash set of the hot loops, with [`FastMap`]'s fixed-seed hasher.
+type FastSet<K> = HashSet<K, foldhash::fast::FixedState>;
 use crate::interface::HoleRegion;
 use crate::kernels::{Backend, Cdt2Input, CrossingPolicy};
 use crate::mesh::polysplit::{min_angle, split_polygons_with_stats};
@@ -177,7 +180,7 @@ fn hull_topo(bg: &Mesh, ov: &Mesh, tb: &Topo, to: &Topo, blanked: &Blanked) -> H
     }
     let boundary_segments = boundary_segs.len();
     segs.extend(boundary_segs);
-    let mut local: HashMap<u32, u32> = HashMap::new();
+    let mut local: FastMap<u32, u32> = FastMap::default();
     let mut global = Vec::new();
     let mut points = Vec::new();
     let pt = |g: u32| {
@@ -226,7 +229,7 @@ pub fn fill(hull: &Hull, opts: &FillOptions, backend: Backend) -> Result<Fill> {
     }
     check_distinct(&hull.points)?;
     let cdt = backend.constrained_triangulator()?;
-    let constrained: HashSet<EdgeKey> = hull.segments.iter().map(|s| key(s[0], s[1])).collect();
+    let constrained: FastSet<EdgeKey> = hull.segments.iter().map(|s| key(s[0], s[1])).collect();
     let triangulate = |points: &[DVec2]| -> Result<Vec<[u32; 3]>> {
         let out = cdt.triangulate(&Cdt2Input {
             points,
@@ -363,9 +366,10 @@ fn check_distinct(points: &[DVec2]) -> Result<()> {
 fn select(
     tris: &[[u32; 3]],
     segments: &[[u32; 2]],
-    constrained: &HashSet<EdgeKey>,
+    constrained: &FastSet<EdgeKey>,
 ) -> Result<Vec<[u32; 3]>> {
-    let mut dir: HashMap<(u32, u32), usize> = HashMap::with_capacity(3 * tris.len());
+    let mut dir: FastMap<(u32, u32), usize> = FastMap::default();
+    dir.reserve(3 * tris.len());
     for (k, t) in tris.iter().enumerate() {
         for i in 0..3 {
             dir.insert((t[i], t[(i + 1) % 3]), k);
@@ -434,7 +438,7 @@ fn circumcentre(a: DVec2, b: DVec2, c: DVec2) -> Option<DVec2> {
 /// Points bucketed on a uniform grid (cell: the median hull segment length).
 struct PointGrid {
     cell: f64,
-    buckets: HashMap<(i64, i64), Vec<u32>>,
+    buckets: FastMap<(i64, i64), Vec<u32>>,
 }
 
 impl PointGrid {
@@ -447,7 +451,7 @@ impl PointGrid {
         let cell = lens.get(lens.len() / 2).copied().unwrap_or(1.0).max(1e-300);
         let mut g = PointGrid {
             cell,
-            buckets: HashMap::new(),
+            buckets: FastMap::default(),
         };
         for (i, p) in points.iter().enumerate() {
             g.insert(*p, i as u32);
@@ -530,7 +534,6 @@ impl Sizing {
         let mut h = [f64::INFINITY; 2];
         let mut d = [f64::INFINITY; 2];
         let (ci, cj) = self.grid.ij(p);
-        let mut seen = HashSet::new();
         for r in 0i64.. {
             let far = ((r - 1).max(0) as f64) * self.grid.cell;
             let lower = self.min_len + self.g * far;
@@ -538,26 +541,13 @@ impl Sizing {
             if done || r > self.grid.span() {
                 break;
             }
-            for i in ci - r..=ci + r {
-                for j in cj - r..=cj + r {
-                    if (i - ci).abs() != r && (j - cj).abs() != r {
-                        continue;
-                    }
-                    let Some(items) = self.grid.buckets.get(&(i, j)) else {
-                        continue;
-                    };
-                    for &k in items {
-                        if !seen.insert(k) {
-                            continue;
-                        }
-                        let (a, b, l) = self.segs[k as usize];
-                        let s = usize::from(sides[k as usize]);
-                        let dist = point_segment_distance(p, a, b);
-                        h[s] = h[s].min(l + self.g * dist);
-                        d[s] = d[s].min(dist);
-                    }
-                }
-            }
+            self.grid.ring(ci, cj, r, |k| {
+                let (a, b, l) = self.segs[k as usize];
+                let s = usize::from(sides[k as usize]);
+                let dist = point_segment_distance(p, a, b);
+                h[s] = h[s].min(l + self.g * dist);
+                d[s] = d[s].min(dist);
+            });
         }
         let w = d[0] + d[1];
         if !(w.is_finite() && w > 0.0) {
@@ -569,30 +559,16 @@ impl Sizing {
     fn at_min(&self, p: DVec2) -> f64 {
         let mut best = f64::INFINITY;
         let (ci, cj) = self.grid.ij(p);
-        let mut seen = HashSet::new();
         for r in 0i64.. {
             // Anything first met in ring r is at least (r - 1) buckets away.
             let lower = self.min_len + self.g * ((r - 1).max(0) as f64) * self.grid.cell;
             if lower >= best || r > self.grid.span() {
                 break;
             }
-            for i in ci - r..=ci + r {
-                for j in cj - r..=cj + r {
-                    if (i - ci).abs() != r && (j - cj).abs() != r {
-                        continue;
-                    }
-                    let Some(items) = self.grid.buckets.get(&(i, j)) else {
-                        continue;
-                    };
-                    for &k in items {
-                        if !seen.insert(k) {
-                            continue;
-                        }
-                        let (a, b, l) = self.segs[k as usize];
-                        best = best.min(l + self.g * point_segment_distance(p, a, b));
-                    }
-                }
-            }
+            self.grid.ring(ci, cj, r, |k| {
+                let (a, b, l) = self.segs[k as usize];
+                best = best.min(l + self.g * point_segment_distance(p, a, b));
+            });
         }
         best
     }
@@ -604,7 +580,7 @@ struct EdgeGrid {
     cell: f64,
     nx: i64,
     ny: i64,
-    buckets: HashMap<(i64, i64), Vec<u32>>,
+    buckets: FastMap<(i64, i64), Vec<u32>>,
     /// For encroachment: (centre, radius²) of each segment's diametral circle.
     circles: Vec<(DVec2, f64)>,
 }
@@ -623,7 +599,7 @@ impl EdgeGrid {
             cell,
             nx: ((hi.x - lo.x) / cell).floor() as i64,
             ny: ((hi.y - lo.y) / cell).floor() as i64,
-            buckets: HashMap::new(),
+            buckets: FastMap::default(),
             circles: Vec::new(),
         };
         for (k, b) in boxes.iter().enumerate() {
@@ -664,6 +640,34 @@ impl EdgeGrid {
 
     fn span(&self) -> i64 {
         self.nx.max(self.ny) + 2
+    }
+
+    /// Calls `f` for every item in the buckets on the square ring at Chebyshev distance `r`
+    /// from bucket (ci, cj). An item in several buckets is met more than once; the callers
+    /// only take minima, which repeats do not change.
+    fn ring(&self, ci: i64, cj: i64, r: i64, mut f: impl FnMut(u32)) {
+        // Buckets exist only for indices in [-1, n + 1] ([`EdgeGrid::ij`] clamps there).
+        let (i0, i1) = ((ci - r).max(-1), (ci + r).min(self.nx + 1));
+        let (j0, j1) = ((cj - r).max(-1), (cj + r).min(self.ny + 1));
+        let mut visit = |i: i64, j: i64| {
+            if let Some(items) = self.buckets.get(&(i, j)) {
+                items.iter().for_each(|&k| f(k));
+            }
+        };
+        if r == 0 {
+            visit(ci, cj);
+            return;
+        }
+        for j in [cj - r, cj + r] {
+            if (j0..=j1).contains(&j) {
+                (i0..=i1).for_each(|i| visit(i, j));
+            }
+        }
+        for i in [ci - r, ci + r] {
+            if (i0..=i1).contains(&i) {
+                ((cj - r + 1).max(j0)..=(cj + r - 1).min(j1)).for_each(|j| visit(i, j));
+            }
+        }
     }
 
     /// True when `p` lies strictly inside some segment's diametral circle.

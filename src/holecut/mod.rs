@@ -168,6 +168,13 @@ pub(crate) struct Topo {
     pub h: Vec<f64>,
     /// Cell has an edge on a wall or far field of its own mesh.
     pub protected: Vec<bool>,
+    /// The cells around each vertex in cell order, as compressed rows: vertex v's are
+    /// `star_cells[star_start[v]..star_start[v + 1]]` (a cell once per time it lists v).
+    pub star_start: Vec<u32>,
+    pub star_cells: Vec<u32>,
+    /// Per vertex: all its cells form at most one fan (edge-connected around it), so the
+    /// pinch pass has nothing to do there while they are all kept.
+    pub one_fan: Vec<bool>,
 }
 
 impl Topo {
@@ -233,7 +240,23 @@ impl Topo {
                 nbr.push(o);
             }
         }
-        Topo {
+        let nv = pts.len();
+        let mut star_start = vec![0u32; nv + 1];
+        for &v in mesh.cells.flat_nodes() {
+            star_start[v as usize + 1] += 1;
+        }
+        for v in 0..nv {
+            star_start[v + 1] += star_start[v];
+        }
+        let mut fill = star_start.clone();
+        let mut star_cells = vec![0u32; star_start[nv] as usize];
+        for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
+            for &v in nodes {
+                star_cells[fill[v as usize] as usize] = i as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        let mut t = Topo {
             pts,
             edge_cells,
             roles,
@@ -243,7 +266,27 @@ impl Topo {
             loops,
             h,
             protected,
-        }
+            star_start,
+            star_cells,
+            one_fan: Vec::new(),
+        };
+        let mut fans = Fans::default();
+        let mut cells = Vec::new();
+        t.one_fan = (0..nv as u32)
+            .map(|v| {
+                cells.clear();
+                cells.extend(t.star(v).iter().map(|&i| i as usize));
+                cells.len() < 2 || fans.count(mesh, &t, v, &cells) < 2
+            })
+            .collect();
+        t
+    }
+
+    /// The cells around vertex v (see [`Topo::star_cells`]).
+    #[inline]
+    pub fn star(&self, v: u32) -> &[u32] {
+        let v = v as usize;
+        &self.star_cells[self.star_start[v] as usize..self.star_start[v + 1] as usize]
     }
 
     /// The other cell across edge k of `cell` (see [`Topo::nbr`]).
@@ -344,12 +387,17 @@ pub(crate) fn blank_topo(
     }
 }
 
+#[cfg(test)]
 fn cell_pts(m: &Mesh, t: &Topo, i: usize) -> Vec<DVec2> {
-    m.cells
-        .nodes(i)
-        .iter()
-        .map(|&n| t.pts[n as usize])
-        .collect()
+    let mut p = Vec::new();
+    cell_pts_into(m, t, i, &mut p);
+    p
+}
+
+/// [`cell_pts`] into a reused buffer.
+fn cell_pts_into(m: &Mesh, t: &Topo, i: usize, p: &mut Vec<DVec2>) {
+    p.clear();
+    p.extend(m.cells.nodes(i).iter().map(|&n| t.pts[n as usize]));
 }
 
 fn remove(c: &mut ComponentCut, cell: usize, reason: Reason) {
@@ -374,35 +422,36 @@ fn forbidden(m: &Mesh, t: &Topo, c: &mut ComponentCut, other: &Topo, m_is_bg: bo
             _ => {}
         }
     }
-    let far: Vec<&Vec<DVec2>> = polys
+    let far: Vec<SlabIndex> = polys
         .iter()
         .filter(|(_, r)| *r == Reason::OutsideDomain)
-        .map(|(p, _)| p)
+        .map(|(p, _)| SlabIndex::new(p))
         .collect();
+    let mut p: Vec<DVec2> = Vec::new();
     for (poly, reason) in &polys {
         if poly.len() < 3 {
             continue;
         }
         let (lo, hi) = bbox(poly);
         let grid = EdgeGrid::new(poly);
+        let inside = SlabIndex::new(poly);
         for i in 0..m.cells.len() {
             if !c.keep[i] {
                 continue;
             }
-            let p = cell_pts(m, t, i);
+            cell_pts_into(m, t, i, &mut p);
             let (clo, chi) = bbox(&p);
             let hit = match reason {
                 Reason::InsideBody => {
                     boxes_overlap(lo, hi, clo, chi)
                         && (grid.touches_polygon(&p)
-                            || p.iter().any(|&q| point_in_polygon(q, poly))
+                            || p.iter().any(|&q| inside.contains(q))
                             || point_in_closed_polygon(poly[0], &p))
                 }
                 _ => {
                     // Outside the far field: a vertex outside every far-field loop, or an
                     // edge touching one.
-                    p.iter()
-                        .any(|&q| !far.iter().any(|f| point_in_polygon(q, f)))
+                    p.iter().any(|&q| !far.iter().any(|f| f.contains(q)))
                         || (boxes_overlap(lo, hi, clo, chi) && grid.touches_polygon(&p))
                 }
             };
@@ -431,10 +480,13 @@ fn conflicts(
     if ov_cells.is_empty() {
         return false;
     }
+    let mut p: Vec<DVec2> = Vec::new();
+    let mut q: Vec<DVec2> = Vec::new();
     let boxes: Vec<(DVec2, DVec2)> = ov_cells
         .iter()
         .map(|&i| {
-            let (lo, hi) = bbox(&cell_pts(ov, to, i));
+            cell_pts_into(ov, to, i, &mut p);
+            let (lo, hi) = bbox(&p);
             let r = DVec2::splat(kappa * to.h[i]);
             (lo - r, hi + r)
         })
@@ -461,7 +513,7 @@ fn conflicts(
         if !cb.keep[i] {
             continue;
         }
-        let p = cell_pts(bg, tb, i);
+        cell_pts_into(bg, tb, i, &mut p);
         let (lo, hi) = bbox(&p);
         let r = DVec2::splat(kappa * tb.h[i]);
         let (lo, hi) = (lo - r, hi + r);
@@ -486,7 +538,7 @@ fn conflicts(
                     }
                     let j = ov_cells[k];
                     let limit = kappa * tb.h[i].max(to.h[j]);
-                    let q = cell_pts(ov, to, j);
+                    cell_pts_into(ov, to, j, &mut q);
                     let g = polygon_gap(&p, &q, limit);
                     if g < limit || g == 0.0 {
                         pairs.push((g, i, j));
@@ -578,33 +630,12 @@ fn topology(m: &Mesh, t: &Topo, c: &mut ComponentCut, opts: &CleanupOptions) -> 
 /// Removes the cells of every fan but one at each vertex where the kept cells form several
 /// fans (edge-connected groups around the vertex).
 fn pinches(m: &Mesh, t: &Topo, c: &mut ComponentCut) -> bool {
-    // The kept cells around each vertex, in cell order (compressed rows by vertex).
-    let nv = t.pts.len();
-    let mut start = vec![0u32; nv + 1];
-    for i in 0..m.cells.len() {
-        if c.keep[i] {
-            for &v in m.cells.nodes(i) {
-                start[v as usize + 1] += 1;
-            }
-        }
-    }
-    for v in 0..nv {
-        start[v + 1] += start[v];
-    }
-    let mut fill = start.clone();
-    let mut around = vec![0u32; start[nv] as usize];
-    for i in 0..m.cells.len() {
-        if c.keep[i] {
-            for &v in m.cells.nodes(i) {
-                around[fill[v as usize] as usize] = i as u32;
-                fill[v as usize] += 1;
-            }
-        }
-    }
     let mut changed = false;
     let mut cells: Vec<usize> = Vec::new();
-    for v in 0..nv as u32 {
-        let row = &around[start[v as usize] as usize..start[v as usize + 1] as usize];
+    let mut fans = Fans::default();
+    for v in 0..t.pts.len() as u32 {
+        // The kept cells around v, in cell order.
+        let row = t.star(v);
         if row.len() < 2 {
             continue;
         }
@@ -613,41 +644,14 @@ fn pinches(m: &Mesh, t: &Topo, c: &mut ComponentCut) -> bool {
         if cells.len() < 2 {
             continue;
         }
-        // Union-find over the cells at v through edges containing v.
-        let mut parent: Vec<usize> = (0..cells.len()).collect();
-        fn find(p: &mut [usize], x: usize) -> usize {
-            let mut r = x;
-            while p[r] != r {
-                r = p[r];
-            }
-            let mut y = x;
-            while p[y] != r {
-                let n = p[y];
-                p[y] = r;
-                y = n;
-            }
-            r
-        }
-        for (a, &ca) in cells.iter().enumerate() {
-            let nodes = m.cells.nodes(ca);
-            let n = nodes.len();
-            let k = nodes.iter().position(|&x| x == v).unwrap_or(0);
-            for e in [k, (k + n - 1) % n] {
-                if let Some(o) = t.across_edge(ca, e) {
-                    if let Some(b) = cells.iter().position(|&x| x == o) {
-                        let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
-                        parent[ra] = rb;
-                    }
-                }
-            }
-        }
-        let roots: Vec<usize> = (0..cells.len()).map(|a| find(&mut parent, a)).collect();
-        let mut fans: Vec<usize> = roots.clone();
-        fans.sort_unstable();
-        fans.dedup();
-        if fans.len() < 2 {
+        // Every cell at v kept: the fans are the whole star's, counted in `Topo::new`.
+        if cells.len() == row.len() && t.one_fan[v as usize] {
             continue;
         }
+        if fans.count(m, t, v, &cells) < 2 {
+            continue;
+        }
+        let (roots, fans) = (&fans.roots, &fans.fans);
         // Keep the fan with protected cells, else the largest (lowest root on a tie).
         let score = |r: usize| {
             let members = (0..cells.len()).filter(|&a| roots[a] == r);
@@ -667,6 +671,62 @@ fn pinches(m: &Mesh, t: &Topo, c: &mut ComponentCut) -> bool {
         }
     }
     changed
+}
+
+/// Scratch space for grouping the cells at a vertex into fans.
+#[derive(Default)]
+struct Fans {
+    parent: Vec<usize>,
+    /// Per cell of the last [`Fans::count`]: its fan's root.
+    roots: Vec<usize>,
+    /// The distinct roots, ascending.
+    fans: Vec<usize>,
+}
+
+impl Fans {
+    /// Union-find over `cells` (all at vertex v) through their edges containing v; returns
+    /// the number of fans.
+    fn count(&mut self, m: &Mesh, t: &Topo, v: u32, cells: &[usize]) -> usize {
+        fn find(p: &mut [usize], x: usize) -> usize {
+            let mut r = x;
+            while p[r] != r {
+                r = p[r];
+            }
+            let mut y = x;
+            while p[y] != r {
+                let n = p[y];
+                p[y] = r;
+                y = n;
+            }
+            r
+        }
+        let parent = &mut self.parent;
+        parent.clear();
+        parent.extend(0..cells.len());
+        for (a, &ca) in cells.iter().enumerate() {
+            let nodes = m.cells.nodes(ca);
+            let n = nodes.len();
+            let k = nodes.iter().position(|&x| x == v).unwrap_or(0);
+            for e in [k, (k + n - 1) % n] {
+                if let Some(o) = t.across_edge(ca, e) {
+                    if let Some(b) = cells.iter().position(|&x| x == o) {
+                        let (ra, rb) = (find(parent, a), find(parent, b));
+                        parent[ra] = rb;
+                    }
+                }
+            }
+        }
+        self.roots.clear();
+        for a in 0..cells.len() {
+            let r = find(parent, a);
+            self.roots.push(r);
+        }
+        self.fans.clear();
+        self.fans.extend_from_slice(&self.roots);
+        self.fans.sort_unstable();
+        self.fans.dedup();
+        self.fans.len()
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -725,15 +785,106 @@ pub(crate) fn point_in_polygon(p: DVec2, poly: &[DVec2]) -> bool {
     let n = poly.len();
     let mut inside = false;
     for k in 0..n {
-        let (a, b) = (poly[k], poly[(k + 1) % n]);
-        if (a.y > p.y) != (b.y > p.y) {
-            let x = a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x);
-            if p.x < x {
-                inside = !inside;
-            }
-        }
+        inside ^= crosses(p, poly[k], poly[(k + 1) % n]);
     }
     inside
+}
+
+/// Edge ab of a polygon toggles [`point_in_polygon`] for `p`.
+#[inline]
+fn crosses(p: DVec2, a: DVec2, b: DVec2) -> bool {
+    (a.y > p.y) != (b.y > p.y) && p.x < a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x)
+}
+
+/// [`point_in_polygon`] for many points against one polygon: its edges bucketed by horizontal
+/// slabs. An edge toggles the parity only for p.y in [min y, max y) of the edge, so only the
+/// edges of p's slab are tested, by the same predicate, and the parity is the same.
+struct SlabIndex<'a> {
+    poly: &'a [DVec2],
+    lo: f64,
+    /// Slab height; 0 for one slab.
+    h: f64,
+    last: usize,
+    /// Edges (index k: poly[k] → poly[k + 1]) of slab s: `edges[start[s]..start[s + 1]]`.
+    start: Vec<u32>,
+    edges: Vec<u32>,
+}
+
+impl<'a> SlabIndex<'a> {
+    fn new(poly: &'a [DVec2]) -> Self {
+        let n = poly.len();
+        let (lo, hi) = bbox(poly);
+        let finite = poly.iter().all(|q| q.is_finite());
+        Self::with_slabs(poly, if finite && hi.y > lo.y { n.max(1) } else { 1 })
+    }
+
+    fn with_slabs(poly: &'a [DVec2], slabs: usize) -> Self {
+        let n = poly.len();
+        let (lo, hi) = bbox(poly);
+        let h = if slabs > 1 {
+            (hi.y - lo.y) / slabs as f64
+        } else {
+            0.0
+        };
+        let mut idx = SlabIndex {
+            poly,
+            lo: lo.y,
+            h,
+            last: slabs - 1,
+            start: vec![0; slabs + 1],
+            edges: Vec::new(),
+        };
+        let range = |idx: &Self, k: usize| {
+            let (a, b) = (poly[k], poly[(k + 1) % n]);
+            (idx.slab(a.y.min(b.y)), idx.slab(a.y.max(b.y)))
+        };
+        for k in 0..n {
+            let (s0, s1) = range(&idx, k);
+            for s in s0..=s1 {
+                idx.start[s + 1] += 1;
+            }
+        }
+        for s in 0..slabs {
+            idx.start[s + 1] += idx.start[s];
+        }
+        // Edges spanning many slabs (a comb of tall teeth) would make the index quadratic:
+        // one slab is the plain scan.
+        if slabs > 1 && idx.start[slabs] as usize > 16 * n + 64 {
+            return Self::with_slabs(poly, 1);
+        }
+        let mut fill = idx.start.clone();
+        idx.edges = vec![0; idx.start[slabs] as usize];
+        for k in 0..n {
+            let (s0, s1) = range(&idx, k);
+            for s in s0..=s1 {
+                idx.edges[fill[s] as usize] = k as u32;
+                fill[s] += 1;
+            }
+        }
+        idx
+    }
+
+    /// Monotone in y, so an edge's slabs [slab(min y), slab(max y)] hold every p.y it can
+    /// toggle for.
+    fn slab(&self, y: f64) -> usize {
+        if self.h > 0.0 {
+            (((y - self.lo) / self.h).floor().max(0.0) as usize).min(self.last)
+        } else {
+            0
+        }
+    }
+
+    /// Equal to `point_in_polygon(p, poly)`.
+    fn contains(&self, p: DVec2) -> bool {
+        let n = self.poly.len();
+        let s = self.slab(p.y);
+        let mut inside = false;
+        for &k in &self.edges[self.start[s] as usize..self.start[s + 1] as usize] {
+            let k = k as usize;
+            inside ^= crosses(p, self.poly[k], self.poly[(k + 1) % n]);
+        }
+        inside
+    }
 }
 
 /// Point in a counter-clockwise cell polygon or on its boundary (undecidable counts as in).
@@ -982,6 +1133,64 @@ mod tests {
             pinched += seen.iter().any(|s| !s) as usize;
         }
         pinched
+    }
+
+    #[test]
+    fn slab_index_agrees_with_the_plain_crossing_test() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut polys: Vec<Vec<DVec2>> = Vec::new();
+        for n in [3usize, 5, 17, 200] {
+            // Star-shaped with random radii, some vertices sharing a y (grid-snapped).
+            polys.push(
+                (0..n)
+                    .map(|k| {
+                        let a = std::f64::consts::TAU * k as f64 / n as f64;
+                        let r = rng.gen_range(0.3..1.0);
+                        let p = r * DVec2::new(a.cos(), a.sin());
+                        (p * 16.0).round() / 16.0
+                    })
+                    .collect(),
+            );
+        }
+        // A comb of tall teeth (edges spanning every slab: the one-slab fallback).
+        let mut comb = Vec::new();
+        for k in 0..60 {
+            comb.push(DVec2::new(k as f64, 0.0));
+            comb.push(DVec2::new(k as f64 + 0.5, 10.0));
+        }
+        comb.push(DVec2::new(60.0, -1.0));
+        comb.push(DVec2::new(0.0, -1.0));
+        polys.push(comb);
+        // Degenerate: all on one horizontal line.
+        polys.push(vec![DVec2::ZERO, DVec2::X, DVec2::new(2.0, 0.0)]);
+        let mut tested = 0;
+        let mut inside = 0;
+        for poly in &polys {
+            let idx = SlabIndex::new(poly);
+            let (lo, hi) = bbox(poly);
+            let pad = DVec2::splat(0.5);
+            for k in 0..4000 {
+                let p = if k % 4 == 0 {
+                    // Exactly at a vertex's y (the half-open slab bounds).
+                    let v = poly[rng.gen_range(0..poly.len())];
+                    DVec2::new(rng.gen_range(lo.x - 0.5..hi.x + 0.5), v.y)
+                } else {
+                    DVec2::new(
+                        rng.gen_range(lo.x - pad.x..hi.x + pad.x),
+                        rng.gen_range(lo.y - pad.y..hi.y + pad.y),
+                    )
+                };
+                let want = point_in_polygon(p, poly);
+                assert_eq!(idx.contains(p), want, "{p:?}");
+                tested += 1;
+                inside += want as usize;
+            }
+        }
+        // Both answers occur (the test is not all-outside).
+        assert!(
+            inside > tested / 10 && inside < tested,
+            "{inside} of {tested}"
+        );
     }
 
     #[test]
