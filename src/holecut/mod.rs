@@ -338,20 +338,31 @@ pub(crate) fn blank_topo(
     d: &HoleRegion,
     opts: &CleanupOptions,
 ) -> Blanked {
+    // D's point test, at most once per vertex (the cells sharing it ask again).
+    fn in_d(d: &HoleRegion, pts: &[DVec2], known: &mut [u8], n: u32) -> bool {
+        let k = &mut known[n as usize];
+        if *k == 0 {
+            *k = if d.contains(pts[n as usize]) { 1 } else { 2 };
+        }
+        *k == 1
+    }
+    let mut known = vec![0u8; tb.pts.len()];
+    // D's point test at most once per vertex (the cells sharing it would ask again).
     let keep_b: Vec<bool> = (0..bg.cells.len())
         .map(|i| {
             !bg.cells
                 .nodes(i)
                 .iter()
-                .any(|&n| d.contains(tb.pts[n as usize]))
+                .any(|&n| in_d(d, &tb.pts, &mut known, n))
         })
         .collect();
+    let mut known = vec![0u8; to.pts.len()];
     let keep_o: Vec<bool> = (0..ov.cells.len())
         .map(|i| {
             ov.cells
                 .nodes(i)
                 .iter()
-                .all(|&n| d.contains(to.pts[n as usize]))
+                .all(|&n| in_d(d, &to.pts, &mut known, n))
         })
         .collect();
     let mut cb = ComponentCut {
@@ -681,11 +692,16 @@ struct Fans {
     roots: Vec<usize>,
     /// The distinct roots, ascending.
     fans: Vec<usize>,
+    /// Per mesh cell: `epoch` when it is in the current `cells`, and then `pos` is its first
+    /// index there (what `cells.iter().position` would return, without the search).
+    stamp: Vec<u32>,
+    pos: Vec<u32>,
+    epoch: u32,
 }
 
 impl Fans {
     /// Union-find over `cells` (all at vertex v) through their edges containing v; returns
-    /// the number of fans.
+    /// the number of fans, and when there are several, fills `roots` and `fans`.
     fn count(&mut self, m: &Mesh, t: &Topo, v: u32, cells: &[usize]) -> usize {
         fn find(p: &mut [usize], x: usize) -> usize {
             let mut r = x;
@@ -700,6 +716,18 @@ impl Fans {
             }
             r
         }
+        if self.stamp.len() < m.cells.len() || self.epoch == u32::MAX {
+            self.stamp.clear();
+            self.stamp.resize(m.cells.len(), 0);
+            self.pos.resize(m.cells.len(), 0);
+            self.epoch = 0;
+        }
+        self.epoch += 1;
+        let epoch = self.epoch;
+        for (a, &ca) in cells.iter().enumerate().rev() {
+            self.stamp[ca] = epoch;
+            self.pos[ca] = a as u32;
+        }
         let parent = &mut self.parent;
         parent.clear();
         parent.extend(0..cells.len());
@@ -709,23 +737,28 @@ impl Fans {
             let k = nodes.iter().position(|&x| x == v).unwrap_or(0);
             for e in [k, (k + n - 1) % n] {
                 if let Some(o) = t.across_edge(ca, e) {
-                    if let Some(b) = cells.iter().position(|&x| x == o) {
+                    if self.stamp[o] == epoch {
+                        let b = self.pos[o] as usize;
                         let (ra, rb) = (find(parent, a), find(parent, b));
                         parent[ra] = rb;
                     }
                 }
             }
         }
-        self.roots.clear();
-        for a in 0..cells.len() {
-            let r = find(parent, a);
-            self.roots.push(r);
+        // The roots are the cells that are their own parent.
+        let count = (0..cells.len()).filter(|&a| parent[a] == a).count();
+        if count >= 2 {
+            self.roots.clear();
+            for a in 0..cells.len() {
+                let r = find(parent, a);
+                self.roots.push(r);
+            }
+            self.fans.clear();
+            self.fans.extend_from_slice(&self.roots);
+            self.fans.sort_unstable();
+            self.fans.dedup();
         }
-        self.fans.clear();
-        self.fans.extend_from_slice(&self.roots);
-        self.fans.sort_unstable();
-        self.fans.dedup();
-        self.fans.len()
+        count
     }
 }
 
