@@ -166,8 +166,8 @@ fn hull_topo(bg: &Mesh, ov: &Mesh, tb: &Topo, to: &Topo, blanked: &Blanked) -> H
             let n = nodes.len();
             for k in 0..n {
                 let (a, b) = (nodes[k], nodes[(k + 1) % n]);
-                let stays = t.roles.get(&key(a, b)).is_some_and(|r| r.stays());
-                let nb_kept = t.across(i, a, b).is_some_and(|o| keep[o]);
+                let stays = t.stays[t.off[i] + k];
+                let nb_kept = t.across_edge(i, k).is_some_and(|o| keep[o]);
                 if keep[i] {
                     if !nb_kept && !stays {
                         segs.push([a + off, b + off]);

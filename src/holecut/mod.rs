@@ -150,8 +150,6 @@ pub(crate) fn key(a: u32, b: u32) -> EdgeKey {
 #[derive(Debug)]
 pub(crate) struct Topo {
     pub pts: Vec<DVec2>,
-    /// Edge → the (up to two) cells using it; `u32::MAX` for none.
-    pub edge_cells: FastMap<EdgeKey, [u32; 2]>,
     /// Role of every input boundary edge.
     pub roles: FastMap<EdgeKey, EdgeRole>,
     /// Per cell edge (edge k of cell i, from vertex k to k + 1, at index `off[i] + k`):
@@ -168,6 +166,8 @@ pub(crate) struct Topo {
     pub h: Vec<f64>,
     /// Cell has an edge on a wall or far field of its own mesh.
     pub protected: Vec<bool>,
+    /// Bounding box (lo, hi) per cell.
+    pub bbox: Vec<(DVec2, DVec2)>,
     /// The cells around each vertex in cell order, as compressed rows: vertex v's are
     /// `star_cells[star_start[v]..star_start[v + 1]]` (a cell once per time it lists v).
     pub star_start: Vec<u32>,
@@ -256,9 +256,16 @@ impl Topo {
                 fill[v as usize] += 1;
             }
         }
+        let mut corners = Vec::new();
+        let bbox = (0..mesh.cells.len())
+            .map(|i| {
+                corners.clear();
+                corners.extend(mesh.cells.nodes(i).iter().map(|&n| pts[n as usize]));
+                bbox(&corners)
+            })
+            .collect();
         let mut t = Topo {
             pts,
-            edge_cells,
             roles,
             nbr,
             stays,
@@ -266,6 +273,7 @@ impl Topo {
             loops,
             h,
             protected,
+            bbox,
             star_start,
             star_cells,
             one_fan: Vec::new(),
@@ -276,7 +284,9 @@ impl Topo {
             .map(|v| {
                 cells.clear();
                 cells.extend(t.star(v).iter().map(|&i| i as usize));
-                cells.len() < 2 || fans.count(mesh, &t, v, &cells) < 2
+                cells.len() < 2
+                    || fans.walk_covers(mesh, &t, v, &cells)
+                    || fans.count(mesh, &t, v, &cells) < 2
             })
             .collect();
         t
@@ -293,12 +303,6 @@ impl Topo {
     #[inline]
     pub fn across_edge(&self, cell: usize, k: usize) -> Option<usize> {
         let o = self.nbr[self.off[cell] + k];
-        (o != u32::MAX).then_some(o as usize)
-    }
-
-    /// The other cell across edge (a, b) from `cell`, if any.
-    pub fn across(&self, cell: usize, a: u32, b: u32) -> Option<usize> {
-        let o = other_cell(self.edge_cells.get(&key(a, b))?, cell);
         (o != u32::MAX).then_some(o as usize)
     }
 }
@@ -450,14 +454,19 @@ fn forbidden(m: &Mesh, t: &Topo, c: &mut ComponentCut, other: &Topo, m_is_bg: bo
             if !c.keep[i] {
                 continue;
             }
-            cell_pts_into(m, t, i, &mut p);
-            let (clo, chi) = bbox(&p);
+            let (clo, chi) = t.bbox[i];
+            if *reason != Reason::InsideBody {
+                cell_pts_into(m, t, i, &mut p);
+            }
             let hit = match reason {
                 Reason::InsideBody => {
-                    boxes_overlap(lo, hi, clo, chi)
-                        && (grid.touches_polygon(&p)
+                    // The cell's points only for the cells near the body.
+                    boxes_overlap(lo, hi, clo, chi) && {
+                        cell_pts_into(m, t, i, &mut p);
+                        grid.touches_polygon(&p)
                             || p.iter().any(|&q| inside.contains(q))
-                            || point_in_closed_polygon(poly[0], &p))
+                            || point_in_closed_polygon(poly[0], &p)
+                    }
                 }
                 _ => {
                     // Outside the far field: a vertex outside every far-field loop, or an
@@ -496,8 +505,7 @@ fn conflicts(
     let boxes: Vec<(DVec2, DVec2)> = ov_cells
         .iter()
         .map(|&i| {
-            cell_pts_into(ov, to, i, &mut p);
-            let (lo, hi) = bbox(&p);
+            let (lo, hi) = to.bbox[i];
             let r = DVec2::splat(kappa * to.h[i]);
             (lo - r, hi + r)
         })
@@ -524,13 +532,13 @@ fn conflicts(
         if !cb.keep[i] {
             continue;
         }
-        cell_pts_into(bg, tb, i, &mut p);
-        let (lo, hi) = bbox(&p);
+        let (lo, hi) = tb.bbox[i];
         let r = DVec2::splat(kappa * tb.h[i]);
         let (lo, hi) = (lo - r, hi + r);
         if !boxes_overlap(lo, hi, glo, ghi) {
             continue;
         }
+        cell_pts_into(bg, tb, i, &mut p);
         let (a, b) = (cell_of(lo.max(glo)), cell_of(hi.min(ghi)));
         for x in a.0..=b.0 {
             for y in a.1..=b.1 {
@@ -696,10 +704,62 @@ struct Fans {
     /// index there (what `cells.iter().position` would return, without the search).
     stamp: Vec<u32>,
     pos: Vec<u32>,
+    /// Per mesh cell: `epoch` when [`Fans::walk_covers`] reached it.
+    seen: Vec<u32>,
     epoch: u32,
 }
 
 impl Fans {
+    /// Starts a new `cells` set: marks its cells (`stamp`, `pos`).
+    fn mark(&mut self, ncells: usize, cells: &[usize]) -> u32 {
+        if self.stamp.len() < ncells || self.epoch == u32::MAX {
+            self.stamp.clear();
+            self.stamp.resize(ncells, 0);
+            self.seen.clear();
+            self.seen.resize(ncells, 0);
+            self.pos.resize(ncells, 0);
+            self.epoch = 0;
+        }
+        self.epoch += 1;
+        for (a, &ca) in cells.iter().enumerate().rev() {
+            self.stamp[ca] = self.epoch;
+            self.pos[ca] = a as u32;
+        }
+        self.epoch
+    }
+
+    /// A quick sufficient test for one fan: walking from the first cell across its edges at
+    /// v, forward then backward, reaches every cell of `cells` (distinct cells, all at v).
+    /// Each step is a link [`Fans::count`] would also join, so `true` means one fan; on
+    /// `false` the caller counts.
+    fn walk_covers(&mut self, m: &Mesh, t: &Topo, v: u32, cells: &[usize]) -> bool {
+        let epoch = self.mark(m.cells.len(), cells);
+        let start = cells[0];
+        self.seen[start] = epoch;
+        let mut reached = 1;
+        for forward in [true, false] {
+            let mut cur = start;
+            loop {
+                let nodes = m.cells.nodes(cur);
+                let n = nodes.len();
+                let Some(k) = nodes.iter().position(|&x| x == v) else {
+                    break;
+                };
+                let e = if forward { k } else { (k + n - 1) % n };
+                let Some(o) = t.across_edge(cur, e) else {
+                    break;
+                };
+                if self.stamp[o] != epoch || self.seen[o] == epoch {
+                    break;
+                }
+                self.seen[o] = epoch;
+                reached += 1;
+                cur = o;
+            }
+        }
+        reached == cells.len()
+    }
+
     /// Union-find over `cells` (all at vertex v) through their edges containing v; returns
     /// the number of fans, and when there are several, fills `roots` and `fans`.
     fn count(&mut self, m: &Mesh, t: &Topo, v: u32, cells: &[usize]) -> usize {
@@ -716,18 +776,7 @@ impl Fans {
             }
             r
         }
-        if self.stamp.len() < m.cells.len() || self.epoch == u32::MAX {
-            self.stamp.clear();
-            self.stamp.resize(m.cells.len(), 0);
-            self.pos.resize(m.cells.len(), 0);
-            self.epoch = 0;
-        }
-        self.epoch += 1;
-        let epoch = self.epoch;
-        for (a, &ca) in cells.iter().enumerate().rev() {
-            self.stamp[ca] = epoch;
-            self.pos[ca] = a as u32;
-        }
+        let epoch = self.mark(m.cells.len(), cells);
         let parent = &mut self.parent;
         parent.clear();
         parent.extend(0..cells.len());
