@@ -186,8 +186,12 @@ impl Topo {
     /// [`validate`] report), so the mesh is not validated again.
     pub fn with_loops(mesh: &Mesh, background: bool, boundary_loops: &[BoundaryLoop]) -> Self {
         let pts = mesh.points_2d();
-        let mut edge_cells: FastMap<EdgeKey, [u32; 2]> = FastMap::default();
-        edge_cells.reserve(mesh.cells.flat_nodes().len() / 2 + 16);
+        let off = mesh.cells.offsets().to_vec();
+        let total = off.last().copied().unwrap_or(0);
+        // Edge → the first and last cell using it (`cells`, `u32::MAX` for none), the cell
+        // edges (index `off[i] + k`) of those two uses, and the number of uses.
+        let mut edge_cells: FastMap<EdgeKey, EdgeUse> = FastMap::default();
+        edge_cells.reserve(total / 2 + 16);
         let mut h = Vec::with_capacity(mesh.cells.len());
         for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
             let n = nodes.len();
@@ -195,12 +199,15 @@ impl Topo {
             for k in 0..n {
                 let (a, b) = (nodes[k], nodes[(k + 1) % n]);
                 len += (pts[a as usize] - pts[b as usize]).length();
-                let e = edge_cells.entry(key(a, b)).or_insert([u32::MAX; 2]);
-                if e[0] == u32::MAX {
-                    e[0] = i as u32;
-                } else {
-                    e[1] = i as u32;
-                }
+                let e = edge_cells.entry(key(a, b)).or_insert(EdgeUse {
+                    cells: [u32::MAX; 2],
+                    slots: [u32::MAX; 2],
+                    uses: 0,
+                });
+                let u = usize::from(e.cells[0] != u32::MAX);
+                e.cells[u] = i as u32;
+                e.slots[u] = (off[i] + k) as u32;
+                e.uses += 1;
             }
             h.push(len / n.max(1) as f64);
         }
@@ -220,26 +227,47 @@ impl Topo {
         }
         // Boundary edges the loops missed (an invalid input) stay boundary: the safe side.
         for (e, c) in &edge_cells {
-            if c[1] == u32::MAX {
+            if c.cells[1] == u32::MAX {
                 roles.entry(*e).or_insert(EdgeRole::Wall);
             }
         }
-        let off = mesh.cells.offsets().to_vec();
-        let total = off.last().copied().unwrap_or(0);
-        let mut nbr = Vec::with_capacity(total);
-        let mut stays = Vec::with_capacity(total);
-        let mut protected = vec![false; mesh.cells.len()];
-        for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
-            let n = nodes.len();
-            for k in 0..n {
-                let e = key(nodes[k], nodes[(k + 1) % n]);
-                let s = roles.get(&e).is_some_and(|r| r.stays());
-                protected[i] |= s;
-                stays.push(s);
-                let o = edge_cells.get(&e).map_or(u32::MAX, |c| other_cell(c, i));
-                nbr.push(o);
+        // Per cell edge: the cell across it and whether it stays boundary. With at most two
+        // uses per edge, both come from the edge's own entry (each cell edge is set once, so
+        // the maps' order does not matter); an edge of three or more cells takes the general
+        // rule ([`other_cell`] of the first and last user) for every cell edge.
+        let mut nbr = vec![u32::MAX; total];
+        let mut stays = vec![false; total];
+        let manifold = edge_cells.values().all(|u| u.uses <= 2);
+        if manifold {
+            for u in edge_cells.values() {
+                let [c0, c1] = u.cells;
+                if u.uses == 2 && c0 != c1 {
+                    nbr[u.slots[0] as usize] = c1;
+                    nbr[u.slots[1] as usize] = c0;
+                }
+            }
+            for (e, r) in &roles {
+                if let Some(u) = edge_cells.get(e).filter(|_| r.stays()) {
+                    for s in u.slots.into_iter().filter(|&s| s != u32::MAX) {
+                        stays[s as usize] = true;
+                    }
+                }
+            }
+        } else {
+            for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
+                let n = nodes.len();
+                for k in 0..n {
+                    let e = key(nodes[k], nodes[(k + 1) % n]);
+                    stays[off[i] + k] = roles.get(&e).is_some_and(|r| r.stays());
+                    nbr[off[i] + k] = edge_cells
+                        .get(&e)
+                        .map_or(u32::MAX, |c| other_cell(&c.cells, i));
+                }
             }
         }
+        let protected: Vec<bool> = (0..mesh.cells.len())
+            .map(|i| stays[off[i]..off[i + 1]].iter().any(|&s| s))
+            .collect();
         let nv = pts.len();
         let mut star_start = vec![0u32; nv + 1];
         for &v in mesh.cells.flat_nodes() {
@@ -305,6 +333,14 @@ impl Topo {
         let o = self.nbr[self.off[cell] + k];
         (o != u32::MAX).then_some(o as usize)
     }
+}
+
+/// How the cells use one edge (see [`Topo::with_loops`]).
+#[derive(Clone, Copy)]
+struct EdgeUse {
+    cells: [u32; 2],
+    slots: [u32; 2],
+    uses: u32,
 }
 
 /// The cell of an edge's pair that is not `cell`, or `u32::MAX`.
@@ -1215,6 +1251,52 @@ mod tests {
             pinched += seen.iter().any(|s| !s) as usize;
         }
         pinched
+    }
+
+    /// Topo's per-edge arrays against the rule written out: the users of each edge in cell
+    /// order, the other cell being the last user for the first and the first for the rest.
+    #[test]
+    fn topo_edge_arrays_follow_the_first_and_last_user_rule() {
+        let mut meshes = vec![grid(0.0, 1.0, 5), ogrid(DVec2::ZERO, 0.3, 1.0, 3, 12, 0.2)];
+        // Three triangles on edge 0-1 (non-manifold: the general rule), and a fourth cell.
+        let mut m = Mesh::new(2);
+        for p in [(0.0, 0.0), (1.0, 0.0), (0.5, 1.0), (0.5, -1.0), (1.5, 0.5)] {
+            m.points.push(DVec3::new(p.0, p.1, 0.0));
+        }
+        for t in [[0u32, 1, 2], [1, 0, 3], [0, 1, 4], [1, 4, 2]] {
+            m.push_cell(CellKind::Triangle, &t, crate::mesh::NO_MARKER);
+        }
+        meshes.push(m);
+        for m in &meshes {
+            for background in [true, false] {
+                let t = Topo::new(m, background);
+                let mut users: HashMap<EdgeKey, Vec<usize>> = HashMap::new();
+                for (i, (_, nodes)) in m.cells.iter().enumerate() {
+                    for k in 0..nodes.len() {
+                        let e = key(nodes[k], nodes[(k + 1) % nodes.len()]);
+                        users.entry(e).or_default().push(i);
+                    }
+                }
+                for (i, (_, nodes)) in m.cells.iter().enumerate() {
+                    let n = nodes.len();
+                    for k in 0..n {
+                        let e = key(nodes[k], nodes[(k + 1) % n]);
+                        let u = &users[&e];
+                        let (first, last) = (u[0], *u.last().unwrap());
+                        let last = if u.len() > 1 { last } else { usize::MAX };
+                        let o = if first == i { last } else { first };
+                        let want = (o != i && o != usize::MAX).then_some(o);
+                        assert_eq!(t.across_edge(i, k), want, "cell {i} edge {k}");
+                        let stays = t.roles.get(&e).is_some_and(|r| r.stays());
+                        assert_eq!(t.stays[t.off[i] + k], stays);
+                        // Edges of one cell are boundary edges and have a role.
+                        assert!(u.len() > 1 || t.roles.contains_key(&e));
+                    }
+                    let prot = (0..n).any(|k| t.stays[t.off[i] + k]);
+                    assert_eq!(t.protected[i], prot);
+                }
+            }
+        }
     }
 
     #[test]
