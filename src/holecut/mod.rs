@@ -153,7 +153,7 @@ pub(crate) struct Topo {
     /// Role of every input boundary edge.
     pub roles: FastMap<EdgeKey, EdgeRole>,
     /// Per cell edge (edge k of cell i, from vertex k to k + 1, at index `off[i] + k`):
-    /// [`Topo::across`] that edge, `u32::MAX` for none. The clean-up's sweeps read these
+    /// the other cell on that edge, `u32::MAX` for none. The clean-up's sweeps read these
     /// instead of hashing every edge again.
     pub nbr: Vec<u32>,
     /// Per cell edge: the edge is on a wall or far field ([`EdgeRole::stays`]).
