@@ -37,6 +37,7 @@ use glam::DVec2;
 pub(crate) type FastMap<K, V> = HashMap<K, V, foldhash::fast::FixedState>;
 
 use crate::interface::HoleRegion;
+use crate::mesh::validate::BoundaryLoop;
 use crate::mesh::{validate, Mesh};
 
 /// Clean-up parameters.
@@ -149,12 +150,10 @@ pub(crate) fn key(a: u32, b: u32) -> EdgeKey {
 #[derive(Debug)]
 pub(crate) struct Topo {
     pub pts: Vec<DVec2>,
-    /// Edge → the (up to two) cells using it; `u32::MAX` for none.
-    pub edge_cells: FastMap<EdgeKey, [u32; 2]>,
     /// Role of every input boundary edge.
     pub roles: FastMap<EdgeKey, EdgeRole>,
     /// Per cell edge (edge k of cell i, from vertex k to k + 1, at index `off[i] + k`):
-    /// [`Topo::across`] that edge, `u32::MAX` for none. The clean-up's sweeps read these
+    /// the other cell on that edge, `u32::MAX` for none. The clean-up's sweeps read these
     /// instead of hashing every edge again.
     pub nbr: Vec<u32>,
     /// Per cell edge: the edge is on a wall or far field ([`EdgeRole::stays`]).
@@ -167,13 +166,32 @@ pub(crate) struct Topo {
     pub h: Vec<f64>,
     /// Cell has an edge on a wall or far field of its own mesh.
     pub protected: Vec<bool>,
+    /// Bounding box (lo, hi) per cell.
+    pub bbox: Vec<(DVec2, DVec2)>,
+    /// The cells around each vertex in cell order, as compressed rows: vertex v's are
+    /// `star_cells[star_start[v]..star_start[v + 1]]` (a cell once per time it lists v).
+    pub star_start: Vec<u32>,
+    pub star_cells: Vec<u32>,
+    /// Per vertex: all its cells form at most one fan (edge-connected around it), so the
+    /// pinch pass has nothing to do there while they are all kept.
+    pub one_fan: Vec<bool>,
 }
 
 impl Topo {
     pub fn new(mesh: &Mesh, background: bool) -> Self {
+        Topo::with_loops(mesh, background, &validate(mesh).loops)
+    }
+
+    /// [`Topo::new`] with the boundary loops of `mesh` already known (from its
+    /// [`validate`] report), so the mesh is not validated again.
+    pub fn with_loops(mesh: &Mesh, background: bool, boundary_loops: &[BoundaryLoop]) -> Self {
         let pts = mesh.points_2d();
-        let mut edge_cells: FastMap<EdgeKey, [u32; 2]> = FastMap::default();
-        edge_cells.reserve(mesh.cells.flat_nodes().len() / 2 + 16);
+        let off = mesh.cells.offsets().to_vec();
+        let total = off.last().copied().unwrap_or(0);
+        // Edge → the first and last cell using it (`cells`, `u32::MAX` for none), the cell
+        // edges (index `off[i] + k`) of those two uses, and the number of uses.
+        let mut edge_cells: FastMap<EdgeKey, EdgeUse> = FastMap::default();
+        edge_cells.reserve(total / 2 + 16);
         let mut h = Vec::with_capacity(mesh.cells.len());
         for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
             let n = nodes.len();
@@ -181,19 +199,21 @@ impl Topo {
             for k in 0..n {
                 let (a, b) = (nodes[k], nodes[(k + 1) % n]);
                 len += (pts[a as usize] - pts[b as usize]).length();
-                let e = edge_cells.entry(key(a, b)).or_insert([u32::MAX; 2]);
-                if e[0] == u32::MAX {
-                    e[0] = i as u32;
-                } else {
-                    e[1] = i as u32;
-                }
+                let e = edge_cells.entry(key(a, b)).or_insert(EdgeUse {
+                    cells: [u32::MAX; 2],
+                    slots: [u32::MAX; 2],
+                    uses: 0,
+                });
+                let u = usize::from(e.cells[0] != u32::MAX);
+                e.cells[u] = i as u32;
+                e.slots[u] = (off[i] + k) as u32;
+                e.uses += 1;
             }
             h.push(len / n.max(1) as f64);
         }
-        let report = validate(mesh);
         let mut roles = FastMap::default();
         let mut loops = Vec::new();
-        for l in &report.loops {
+        for l in boundary_loops {
             let role = match (l.outer, background) {
                 (false, _) => EdgeRole::Wall,
                 (true, true) => EdgeRole::FarField,
@@ -207,29 +227,73 @@ impl Topo {
         }
         // Boundary edges the loops missed (an invalid input) stay boundary: the safe side.
         for (e, c) in &edge_cells {
-            if c[1] == u32::MAX {
+            if c.cells[1] == u32::MAX {
                 roles.entry(*e).or_insert(EdgeRole::Wall);
             }
         }
-        let off = mesh.cells.offsets().to_vec();
-        let total = off.last().copied().unwrap_or(0);
-        let mut nbr = Vec::with_capacity(total);
-        let mut stays = Vec::with_capacity(total);
-        let mut protected = vec![false; mesh.cells.len()];
-        for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
-            let n = nodes.len();
-            for k in 0..n {
-                let e = key(nodes[k], nodes[(k + 1) % n]);
-                let s = roles.get(&e).is_some_and(|r| r.stays());
-                protected[i] |= s;
-                stays.push(s);
-                let o = edge_cells.get(&e).map_or(u32::MAX, |c| other_cell(c, i));
-                nbr.push(o);
+        // Per cell edge: the cell across it and whether it stays boundary. With at most two
+        // uses per edge, both come from the edge's own entry (each cell edge is set once, so
+        // the maps' order does not matter); an edge of three or more cells takes the general
+        // rule ([`other_cell`] of the first and last user) for every cell edge.
+        let mut nbr = vec![u32::MAX; total];
+        let mut stays = vec![false; total];
+        let manifold = edge_cells.values().all(|u| u.uses <= 2);
+        if manifold {
+            for u in edge_cells.values() {
+                let [c0, c1] = u.cells;
+                if u.uses == 2 && c0 != c1 {
+                    nbr[u.slots[0] as usize] = c1;
+                    nbr[u.slots[1] as usize] = c0;
+                }
+            }
+            for (e, r) in &roles {
+                if let Some(u) = edge_cells.get(e).filter(|_| r.stays()) {
+                    for s in u.slots.into_iter().filter(|&s| s != u32::MAX) {
+                        stays[s as usize] = true;
+                    }
+                }
+            }
+        } else {
+            for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
+                let n = nodes.len();
+                for k in 0..n {
+                    let e = key(nodes[k], nodes[(k + 1) % n]);
+                    stays[off[i] + k] = roles.get(&e).is_some_and(|r| r.stays());
+                    nbr[off[i] + k] = edge_cells
+                        .get(&e)
+                        .map_or(u32::MAX, |c| other_cell(&c.cells, i));
+                }
             }
         }
-        Topo {
+        let protected: Vec<bool> = (0..mesh.cells.len())
+            .map(|i| stays[off[i]..off[i + 1]].iter().any(|&s| s))
+            .collect();
+        let nv = pts.len();
+        let mut star_start = vec![0u32; nv + 1];
+        for &v in mesh.cells.flat_nodes() {
+            star_start[v as usize + 1] += 1;
+        }
+        for v in 0..nv {
+            star_start[v + 1] += star_start[v];
+        }
+        let mut fill = star_start.clone();
+        let mut star_cells = vec![0u32; star_start[nv] as usize];
+        for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
+            for &v in nodes {
+                star_cells[fill[v as usize] as usize] = i as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        let mut corners = Vec::new();
+        let bbox = (0..mesh.cells.len())
+            .map(|i| {
+                corners.clear();
+                corners.extend(mesh.cells.nodes(i).iter().map(|&n| pts[n as usize]));
+                bbox(&corners)
+            })
+            .collect();
+        let mut t = Topo {
             pts,
-            edge_cells,
             roles,
             nbr,
             stays,
@@ -237,7 +301,30 @@ impl Topo {
             loops,
             h,
             protected,
-        }
+            bbox,
+            star_start,
+            star_cells,
+            one_fan: Vec::new(),
+        };
+        let mut fans = Fans::default();
+        let mut cells = Vec::new();
+        t.one_fan = (0..nv as u32)
+            .map(|v| {
+                cells.clear();
+                cells.extend(t.star(v).iter().map(|&i| i as usize));
+                cells.len() < 2
+                    || fans.walk_covers(mesh, &t, v, &cells)
+                    || fans.count(mesh, &t, v, &cells) < 2
+            })
+            .collect();
+        t
+    }
+
+    /// The cells around vertex v (see [`Topo::star_cells`]).
+    #[inline]
+    pub fn star(&self, v: u32) -> &[u32] {
+        let v = v as usize;
+        &self.star_cells[self.star_start[v] as usize..self.star_start[v + 1] as usize]
     }
 
     /// The other cell across edge k of `cell` (see [`Topo::nbr`]).
@@ -246,12 +333,14 @@ impl Topo {
         let o = self.nbr[self.off[cell] + k];
         (o != u32::MAX).then_some(o as usize)
     }
+}
 
-    /// The other cell across edge (a, b) from `cell`, if any.
-    pub fn across(&self, cell: usize, a: u32, b: u32) -> Option<usize> {
-        let o = other_cell(self.edge_cells.get(&key(a, b))?, cell);
-        (o != u32::MAX).then_some(o as usize)
-    }
+/// How the cells use one edge (see [`Topo::with_loops`]).
+#[derive(Clone, Copy)]
+struct EdgeUse {
+    cells: [u32; 2],
+    slots: [u32; 2],
+    uses: u32,
 }
 
 /// The cell of an edge's pair that is not `cell`, or `u32::MAX`.
@@ -289,20 +378,31 @@ pub(crate) fn blank_topo(
     d: &HoleRegion,
     opts: &CleanupOptions,
 ) -> Blanked {
+    // D's point test, at most once per vertex (the cells sharing it ask again).
+    fn in_d(d: &HoleRegion, pts: &[DVec2], known: &mut [u8], n: u32) -> bool {
+        let k = &mut known[n as usize];
+        if *k == 0 {
+            *k = if d.contains(pts[n as usize]) { 1 } else { 2 };
+        }
+        *k == 1
+    }
+    let mut known = vec![0u8; tb.pts.len()];
+    // D's point test at most once per vertex (the cells sharing it would ask again).
     let keep_b: Vec<bool> = (0..bg.cells.len())
         .map(|i| {
             !bg.cells
                 .nodes(i)
                 .iter()
-                .any(|&n| d.contains(tb.pts[n as usize]))
+                .any(|&n| in_d(d, &tb.pts, &mut known, n))
         })
         .collect();
+    let mut known = vec![0u8; to.pts.len()];
     let keep_o: Vec<bool> = (0..ov.cells.len())
         .map(|i| {
             ov.cells
                 .nodes(i)
                 .iter()
-                .all(|&n| d.contains(to.pts[n as usize]))
+                .all(|&n| in_d(d, &to.pts, &mut known, n))
         })
         .collect();
     let mut cb = ComponentCut {
@@ -338,12 +438,17 @@ pub(crate) fn blank_topo(
     }
 }
 
+#[cfg(test)]
 fn cell_pts(m: &Mesh, t: &Topo, i: usize) -> Vec<DVec2> {
-    m.cells
-        .nodes(i)
-        .iter()
-        .map(|&n| t.pts[n as usize])
-        .collect()
+    let mut p = Vec::new();
+    cell_pts_into(m, t, i, &mut p);
+    p
+}
+
+/// [`cell_pts`] into a reused buffer.
+fn cell_pts_into(m: &Mesh, t: &Topo, i: usize, p: &mut Vec<DVec2>) {
+    p.clear();
+    p.extend(m.cells.nodes(i).iter().map(|&n| t.pts[n as usize]));
 }
 
 fn remove(c: &mut ComponentCut, cell: usize, reason: Reason) {
@@ -368,35 +473,41 @@ fn forbidden(m: &Mesh, t: &Topo, c: &mut ComponentCut, other: &Topo, m_is_bg: bo
             _ => {}
         }
     }
-    let far: Vec<&Vec<DVec2>> = polys
+    let far: Vec<SlabIndex> = polys
         .iter()
         .filter(|(_, r)| *r == Reason::OutsideDomain)
-        .map(|(p, _)| p)
+        .map(|(p, _)| SlabIndex::new(p))
         .collect();
+    let mut p: Vec<DVec2> = Vec::new();
     for (poly, reason) in &polys {
         if poly.len() < 3 {
             continue;
         }
         let (lo, hi) = bbox(poly);
         let grid = EdgeGrid::new(poly);
+        let inside = SlabIndex::new(poly);
         for i in 0..m.cells.len() {
             if !c.keep[i] {
                 continue;
             }
-            let p = cell_pts(m, t, i);
-            let (clo, chi) = bbox(&p);
+            let (clo, chi) = t.bbox[i];
+            if *reason != Reason::InsideBody {
+                cell_pts_into(m, t, i, &mut p);
+            }
             let hit = match reason {
                 Reason::InsideBody => {
-                    boxes_overlap(lo, hi, clo, chi)
-                        && (grid.touches_polygon(&p)
-                            || p.iter().any(|&q| point_in_polygon(q, poly))
-                            || point_in_closed_polygon(poly[0], &p))
+                    // The cell's points only for the cells near the body.
+                    boxes_overlap(lo, hi, clo, chi) && {
+                        cell_pts_into(m, t, i, &mut p);
+                        grid.touches_polygon(&p)
+                            || p.iter().any(|&q| inside.contains(q))
+                            || point_in_closed_polygon(poly[0], &p)
+                    }
                 }
                 _ => {
                     // Outside the far field: a vertex outside every far-field loop, or an
                     // edge touching one.
-                    p.iter()
-                        .any(|&q| !far.iter().any(|f| point_in_polygon(q, f)))
+                    p.iter().any(|&q| !far.iter().any(|f| f.contains(q)))
                         || (boxes_overlap(lo, hi, clo, chi) && grid.touches_polygon(&p))
                 }
             };
@@ -425,10 +536,12 @@ fn conflicts(
     if ov_cells.is_empty() {
         return false;
     }
+    let mut p: Vec<DVec2> = Vec::new();
+    let mut q: Vec<DVec2> = Vec::new();
     let boxes: Vec<(DVec2, DVec2)> = ov_cells
         .iter()
         .map(|&i| {
-            let (lo, hi) = bbox(&cell_pts(ov, to, i));
+            let (lo, hi) = to.bbox[i];
             let r = DVec2::splat(kappa * to.h[i]);
             (lo - r, hi + r)
         })
@@ -455,13 +568,13 @@ fn conflicts(
         if !cb.keep[i] {
             continue;
         }
-        let p = cell_pts(bg, tb, i);
-        let (lo, hi) = bbox(&p);
+        let (lo, hi) = tb.bbox[i];
         let r = DVec2::splat(kappa * tb.h[i]);
         let (lo, hi) = (lo - r, hi + r);
         if !boxes_overlap(lo, hi, glo, ghi) {
             continue;
         }
+        cell_pts_into(bg, tb, i, &mut p);
         let (a, b) = (cell_of(lo.max(glo)), cell_of(hi.min(ghi)));
         for x in a.0..=b.0 {
             for y in a.1..=b.1 {
@@ -480,7 +593,7 @@ fn conflicts(
                     }
                     let j = ov_cells[k];
                     let limit = kappa * tb.h[i].max(to.h[j]);
-                    let q = cell_pts(ov, to, j);
+                    cell_pts_into(ov, to, j, &mut q);
                     let g = polygon_gap(&p, &q, limit);
                     if g < limit || g == 0.0 {
                         pairs.push((g, i, j));
@@ -572,33 +685,12 @@ fn topology(m: &Mesh, t: &Topo, c: &mut ComponentCut, opts: &CleanupOptions) -> 
 /// Removes the cells of every fan but one at each vertex where the kept cells form several
 /// fans (edge-connected groups around the vertex).
 fn pinches(m: &Mesh, t: &Topo, c: &mut ComponentCut) -> bool {
-    // The kept cells around each vertex, in cell order (compressed rows by vertex).
-    let nv = t.pts.len();
-    let mut start = vec![0u32; nv + 1];
-    for i in 0..m.cells.len() {
-        if c.keep[i] {
-            for &v in m.cells.nodes(i) {
-                start[v as usize + 1] += 1;
-            }
-        }
-    }
-    for v in 0..nv {
-        start[v + 1] += start[v];
-    }
-    let mut fill = start.clone();
-    let mut around = vec![0u32; start[nv] as usize];
-    for i in 0..m.cells.len() {
-        if c.keep[i] {
-            for &v in m.cells.nodes(i) {
-                around[fill[v as usize] as usize] = i as u32;
-                fill[v as usize] += 1;
-            }
-        }
-    }
     let mut changed = false;
     let mut cells: Vec<usize> = Vec::new();
-    for v in 0..nv as u32 {
-        let row = &around[start[v as usize] as usize..start[v as usize + 1] as usize];
+    let mut fans = Fans::default();
+    for v in 0..t.pts.len() as u32 {
+        // The kept cells around v, in cell order.
+        let row = t.star(v);
         if row.len() < 2 {
             continue;
         }
@@ -607,41 +699,14 @@ fn pinches(m: &Mesh, t: &Topo, c: &mut ComponentCut) -> bool {
         if cells.len() < 2 {
             continue;
         }
-        // Union-find over the cells at v through edges containing v.
-        let mut parent: Vec<usize> = (0..cells.len()).collect();
-        fn find(p: &mut [usize], x: usize) -> usize {
-            let mut r = x;
-            while p[r] != r {
-                r = p[r];
-            }
-            let mut y = x;
-            while p[y] != r {
-                let n = p[y];
-                p[y] = r;
-                y = n;
-            }
-            r
-        }
-        for (a, &ca) in cells.iter().enumerate() {
-            let nodes = m.cells.nodes(ca);
-            let n = nodes.len();
-            let k = nodes.iter().position(|&x| x == v).unwrap_or(0);
-            for e in [k, (k + n - 1) % n] {
-                if let Some(o) = t.across_edge(ca, e) {
-                    if let Some(b) = cells.iter().position(|&x| x == o) {
-                        let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
-                        parent[ra] = rb;
-                    }
-                }
-            }
-        }
-        let roots: Vec<usize> = (0..cells.len()).map(|a| find(&mut parent, a)).collect();
-        let mut fans: Vec<usize> = roots.clone();
-        fans.sort_unstable();
-        fans.dedup();
-        if fans.len() < 2 {
+        // Every cell at v kept: the fans are the whole star's, counted in `Topo::new`.
+        if cells.len() == row.len() && t.one_fan[v as usize] {
             continue;
         }
+        if fans.count(m, t, v, &cells) < 2 {
+            continue;
+        }
+        let (roots, fans) = (&fans.roots, &fans.fans);
         // Keep the fan with protected cells, else the largest (lowest root on a tie).
         let score = |r: usize| {
             let members = (0..cells.len()).filter(|&a| roots[a] == r);
@@ -661,6 +726,125 @@ fn pinches(m: &Mesh, t: &Topo, c: &mut ComponentCut) -> bool {
         }
     }
     changed
+}
+
+/// Scratch space for grouping the cells at a vertex into fans.
+#[derive(Default)]
+struct Fans {
+    parent: Vec<usize>,
+    /// Per cell of the last [`Fans::count`]: its fan's root.
+    roots: Vec<usize>,
+    /// The distinct roots, ascending.
+    fans: Vec<usize>,
+    /// Per mesh cell: `epoch` when it is in the current `cells`, and then `pos` is its first
+    /// index there (what `cells.iter().position` would return, without the search).
+    stamp: Vec<u32>,
+    pos: Vec<u32>,
+    /// Per mesh cell: `epoch` when [`Fans::walk_covers`] reached it.
+    seen: Vec<u32>,
+    epoch: u32,
+}
+
+impl Fans {
+    /// Starts a new `cells` set: marks its cells (`stamp`, `pos`).
+    fn mark(&mut self, ncells: usize, cells: &[usize]) -> u32 {
+        if self.stamp.len() < ncells || self.epoch == u32::MAX {
+            self.stamp.clear();
+            self.stamp.resize(ncells, 0);
+            self.seen.clear();
+            self.seen.resize(ncells, 0);
+            self.pos.resize(ncells, 0);
+            self.epoch = 0;
+        }
+        self.epoch += 1;
+        for (a, &ca) in cells.iter().enumerate().rev() {
+            self.stamp[ca] = self.epoch;
+            self.pos[ca] = a as u32;
+        }
+        self.epoch
+    }
+
+    /// A quick sufficient test for one fan: walking from the first cell across its edges at
+    /// v, forward then backward, reaches every cell of `cells` (distinct cells, all at v).
+    /// Each step is a link [`Fans::count`] would also join, so `true` means one fan; on
+    /// `false` the caller counts.
+    fn walk_covers(&mut self, m: &Mesh, t: &Topo, v: u32, cells: &[usize]) -> bool {
+        let epoch = self.mark(m.cells.len(), cells);
+        let start = cells[0];
+        self.seen[start] = epoch;
+        let mut reached = 1;
+        for forward in [true, false] {
+            let mut cur = start;
+            loop {
+                let nodes = m.cells.nodes(cur);
+                let n = nodes.len();
+                let Some(k) = nodes.iter().position(|&x| x == v) else {
+                    break;
+                };
+                let e = if forward { k } else { (k + n - 1) % n };
+                let Some(o) = t.across_edge(cur, e) else {
+                    break;
+                };
+                if self.stamp[o] != epoch || self.seen[o] == epoch {
+                    break;
+                }
+                self.seen[o] = epoch;
+                reached += 1;
+                cur = o;
+            }
+        }
+        reached == cells.len()
+    }
+
+    /// Union-find over `cells` (all at vertex v) through their edges containing v; returns
+    /// the number of fans, and when there are several, fills `roots` and `fans`.
+    fn count(&mut self, m: &Mesh, t: &Topo, v: u32, cells: &[usize]) -> usize {
+        fn find(p: &mut [usize], x: usize) -> usize {
+            let mut r = x;
+            while p[r] != r {
+                r = p[r];
+            }
+            let mut y = x;
+            while p[y] != r {
+                let n = p[y];
+                p[y] = r;
+                y = n;
+            }
+            r
+        }
+        let epoch = self.mark(m.cells.len(), cells);
+        let parent = &mut self.parent;
+        parent.clear();
+        parent.extend(0..cells.len());
+        for (a, &ca) in cells.iter().enumerate() {
+            let nodes = m.cells.nodes(ca);
+            let n = nodes.len();
+            let k = nodes.iter().position(|&x| x == v).unwrap_or(0);
+            for e in [k, (k + n - 1) % n] {
+                if let Some(o) = t.across_edge(ca, e) {
+                    if self.stamp[o] == epoch {
+                        let b = self.pos[o] as usize;
+                        let (ra, rb) = (find(parent, a), find(parent, b));
+                        parent[ra] = rb;
+                    }
+                }
+            }
+        }
+        // The roots are the cells that are their own parent.
+        let count = (0..cells.len()).filter(|&a| parent[a] == a).count();
+        if count >= 2 {
+            self.roots.clear();
+            for a in 0..cells.len() {
+                let r = find(parent, a);
+                self.roots.push(r);
+            }
+            self.fans.clear();
+            self.fans.extend_from_slice(&self.roots);
+            self.fans.sort_unstable();
+            self.fans.dedup();
+        }
+        count
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -719,15 +903,106 @@ pub(crate) fn point_in_polygon(p: DVec2, poly: &[DVec2]) -> bool {
     let n = poly.len();
     let mut inside = false;
     for k in 0..n {
-        let (a, b) = (poly[k], poly[(k + 1) % n]);
-        if (a.y > p.y) != (b.y > p.y) {
-            let x = a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x);
-            if p.x < x {
-                inside = !inside;
-            }
-        }
+        inside ^= crosses(p, poly[k], poly[(k + 1) % n]);
     }
     inside
+}
+
+/// Edge ab of a polygon toggles [`point_in_polygon`] for `p`.
+#[inline]
+fn crosses(p: DVec2, a: DVec2, b: DVec2) -> bool {
+    (a.y > p.y) != (b.y > p.y) && p.x < a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x)
+}
+
+/// [`point_in_polygon`] for many points against one polygon: its edges bucketed by horizontal
+/// slabs. An edge toggles the parity only for p.y in [min y, max y) of the edge, so only the
+/// edges of p's slab are tested, by the same predicate, and the parity is the same.
+struct SlabIndex<'a> {
+    poly: &'a [DVec2],
+    lo: f64,
+    /// Slab height; 0 for one slab.
+    h: f64,
+    last: usize,
+    /// Edges (index k: poly[k] → poly[k + 1]) of slab s: `edges[start[s]..start[s + 1]]`.
+    start: Vec<u32>,
+    edges: Vec<u32>,
+}
+
+impl<'a> SlabIndex<'a> {
+    fn new(poly: &'a [DVec2]) -> Self {
+        let n = poly.len();
+        let (lo, hi) = bbox(poly);
+        let finite = poly.iter().all(|q| q.is_finite());
+        Self::with_slabs(poly, if finite && hi.y > lo.y { n.max(1) } else { 1 })
+    }
+
+    fn with_slabs(poly: &'a [DVec2], slabs: usize) -> Self {
+        let n = poly.len();
+        let (lo, hi) = bbox(poly);
+        let h = if slabs > 1 {
+            (hi.y - lo.y) / slabs as f64
+        } else {
+            0.0
+        };
+        let mut idx = SlabIndex {
+            poly,
+            lo: lo.y,
+            h,
+            last: slabs - 1,
+            start: vec![0; slabs + 1],
+            edges: Vec::new(),
+        };
+        let range = |idx: &Self, k: usize| {
+            let (a, b) = (poly[k], poly[(k + 1) % n]);
+            (idx.slab(a.y.min(b.y)), idx.slab(a.y.max(b.y)))
+        };
+        for k in 0..n {
+            let (s0, s1) = range(&idx, k);
+            for s in s0..=s1 {
+                idx.start[s + 1] += 1;
+            }
+        }
+        for s in 0..slabs {
+            idx.start[s + 1] += idx.start[s];
+        }
+        // Edges spanning many slabs (a comb of tall teeth) would make the index quadratic:
+        // one slab is the plain scan.
+        if slabs > 1 && idx.start[slabs] as usize > 16 * n + 64 {
+            return Self::with_slabs(poly, 1);
+        }
+        let mut fill = idx.start.clone();
+        idx.edges = vec![0; idx.start[slabs] as usize];
+        for k in 0..n {
+            let (s0, s1) = range(&idx, k);
+            for s in s0..=s1 {
+                idx.edges[fill[s] as usize] = k as u32;
+                fill[s] += 1;
+            }
+        }
+        idx
+    }
+
+    /// Monotone in y, so an edge's slabs [slab(min y), slab(max y)] hold every p.y it can
+    /// toggle for.
+    fn slab(&self, y: f64) -> usize {
+        if self.h > 0.0 {
+            (((y - self.lo) / self.h).floor().max(0.0) as usize).min(self.last)
+        } else {
+            0
+        }
+    }
+
+    /// Equal to `point_in_polygon(p, poly)`.
+    fn contains(&self, p: DVec2) -> bool {
+        let n = self.poly.len();
+        let s = self.slab(p.y);
+        let mut inside = false;
+        for &k in &self.edges[self.start[s] as usize..self.start[s + 1] as usize] {
+            let k = k as usize;
+            inside ^= crosses(p, self.poly[k], self.poly[(k + 1) % n]);
+        }
+        inside
+    }
 }
 
 /// Point in a counter-clockwise cell polygon or on its boundary (undecidable counts as in).
@@ -976,6 +1251,110 @@ mod tests {
             pinched += seen.iter().any(|s| !s) as usize;
         }
         pinched
+    }
+
+    /// Topo's per-edge arrays against the rule written out: the users of each edge in cell
+    /// order, the other cell being the last user for the first and the first for the rest.
+    #[test]
+    fn topo_edge_arrays_follow_the_first_and_last_user_rule() {
+        let mut meshes = vec![grid(0.0, 1.0, 5), ogrid(DVec2::ZERO, 0.3, 1.0, 3, 12, 0.2)];
+        // Three triangles on edge 0-1 (non-manifold: the general rule), and a fourth cell.
+        let mut m = Mesh::new(2);
+        for p in [(0.0, 0.0), (1.0, 0.0), (0.5, 1.0), (0.5, -1.0), (1.5, 0.5)] {
+            m.points.push(DVec3::new(p.0, p.1, 0.0));
+        }
+        for t in [[0u32, 1, 2], [1, 0, 3], [0, 1, 4], [1, 4, 2]] {
+            m.push_cell(CellKind::Triangle, &t, crate::mesh::NO_MARKER);
+        }
+        meshes.push(m);
+        for m in &meshes {
+            for background in [true, false] {
+                let t = Topo::new(m, background);
+                let mut users: HashMap<EdgeKey, Vec<usize>> = HashMap::new();
+                for (i, (_, nodes)) in m.cells.iter().enumerate() {
+                    for k in 0..nodes.len() {
+                        let e = key(nodes[k], nodes[(k + 1) % nodes.len()]);
+                        users.entry(e).or_default().push(i);
+                    }
+                }
+                for (i, (_, nodes)) in m.cells.iter().enumerate() {
+                    let n = nodes.len();
+                    for k in 0..n {
+                        let e = key(nodes[k], nodes[(k + 1) % n]);
+                        let u = &users[&e];
+                        let (first, last) = (u[0], *u.last().unwrap());
+                        let last = if u.len() > 1 { last } else { usize::MAX };
+                        let o = if first == i { last } else { first };
+                        let want = (o != i && o != usize::MAX).then_some(o);
+                        assert_eq!(t.across_edge(i, k), want, "cell {i} edge {k}");
+                        let stays = t.roles.get(&e).is_some_and(|r| r.stays());
+                        assert_eq!(t.stays[t.off[i] + k], stays);
+                        // Edges of one cell are boundary edges and have a role.
+                        assert!(u.len() > 1 || t.roles.contains_key(&e));
+                    }
+                    let prot = (0..n).any(|k| t.stays[t.off[i] + k]);
+                    assert_eq!(t.protected[i], prot);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn slab_index_agrees_with_the_plain_crossing_test() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut polys: Vec<Vec<DVec2>> = Vec::new();
+        for n in [3usize, 5, 17, 200] {
+            // Star-shaped with random radii, some vertices sharing a y (grid-snapped).
+            polys.push(
+                (0..n)
+                    .map(|k| {
+                        let a = std::f64::consts::TAU * k as f64 / n as f64;
+                        let r = rng.gen_range(0.3..1.0);
+                        let p = r * DVec2::new(a.cos(), a.sin());
+                        (p * 16.0).round() / 16.0
+                    })
+                    .collect(),
+            );
+        }
+        // A comb of tall teeth (edges spanning every slab: the one-slab fallback).
+        let mut comb = Vec::new();
+        for k in 0..60 {
+            comb.push(DVec2::new(k as f64, 0.0));
+            comb.push(DVec2::new(k as f64 + 0.5, 10.0));
+        }
+        comb.push(DVec2::new(60.0, -1.0));
+        comb.push(DVec2::new(0.0, -1.0));
+        polys.push(comb);
+        // Degenerate: all on one horizontal line.
+        polys.push(vec![DVec2::ZERO, DVec2::X, DVec2::new(2.0, 0.0)]);
+        let mut tested = 0;
+        let mut inside = 0;
+        for poly in &polys {
+            let idx = SlabIndex::new(poly);
+            let (lo, hi) = bbox(poly);
+            let pad = DVec2::splat(0.5);
+            for k in 0..4000 {
+                let p = if k % 4 == 0 {
+                    // Exactly at a vertex's y (the half-open slab bounds).
+                    let v = poly[rng.gen_range(0..poly.len())];
+                    DVec2::new(rng.gen_range(lo.x - 0.5..hi.x + 0.5), v.y)
+                } else {
+                    DVec2::new(
+                        rng.gen_range(lo.x - pad.x..hi.x + pad.x),
+                        rng.gen_range(lo.y - pad.y..hi.y + pad.y),
+                    )
+                };
+                let want = point_in_polygon(p, poly);
+                assert_eq!(idx.contains(p), want, "{p:?}");
+                tested += 1;
+                inside += want as usize;
+            }
+        }
+        // Both answers occur (the test is not all-outside).
+        assert!(
+            inside > tested / 10 && inside < tested,
+            "{inside} of {tested}"
+        );
     }
 
     #[test]
