@@ -9,6 +9,7 @@ use crate::error::KernelError;
 
 #[cfg(feature = "cgal")]
 pub mod cgal;
+pub mod input;
 pub mod native;
 #[cfg(feature = "tetgen")]
 pub mod tetgen;

@@ -8,6 +8,7 @@ use rayon::prelude::*;
 
 use super::{check_finite_2d, check_finite_3d, check_indices, decode};
 use crate::error::KernelError;
+use crate::kernels::input::check_count;
 use crate::kernels::{Closest, ClosestPrimitiveIndex, KernelResult};
 
 #[cxx::bridge(namespace = "overmend::cgal")]
@@ -176,15 +177,6 @@ fn non_null<T: Tree>(tree: &UniquePtr<T>, op: &'static str) -> KernelResult<()> 
             op,
             msg: "the shim returned no tree".into(),
         });
-    }
-    Ok(())
-}
-
-fn check_count(n: usize, what: &str) -> KernelResult<()> {
-    if n > u32::MAX as usize {
-        return Err(KernelError::InvalidInput(format!(
-            "{n} {what} exceed the 32-bit index range"
-        )));
     }
     Ok(())
 }

@@ -4,6 +4,7 @@ use glam::DVec2;
 
 use super::{check_finite_2d, check_indices, decode};
 use crate::error::KernelError;
+pub use crate::kernels::input::MAX_MIN_ANGLE_DEG;
 use crate::kernels::{Cdt2Input, Cdt2Output, CrossingPolicy, KernelResult};
 
 #[cxx::bridge(namespace = "overmend::cgal")]
@@ -39,14 +40,6 @@ mod ffi {
         ) -> Result<Cdt2Result>;
     }
 }
-
-/// Largest angle bound accepted. CGAL guarantees termination up to about 20.7°; beyond it the
-/// refinement usually terminates up to ~33° (Shewchuk), and above that it may run forever.
-pub const MAX_MIN_ANGLE_DEG: f64 = 30.0;
-
-/// Refuse size bounds that would make more triangles than this (estimated from the bounding
-/// box), rather than exhausting memory.
-const MAX_ESTIMATED_TRIANGLES: f64 = 2.0e7;
 
 pub(super) fn triangulate(input: &Cdt2Input<'_>) -> KernelResult<Cdt2Output> {
     let n = input.points.len();
@@ -96,31 +89,9 @@ fn refinement_bounds(
     max_edge: f64,
     points: &[DVec2],
 ) -> KernelResult<(f64, f64)> {
-    if !(0.0..=MAX_MIN_ANGLE_DEG).contains(&min_angle_deg) {
-        return Err(KernelError::InvalidInput(format!(
-            "refinement min_angle_deg = {min_angle_deg}: must be in [0, {MAX_MIN_ANGLE_DEG}]"
-        )));
-    }
-    if max_edge.is_nan() || max_edge <= 0.0 {
-        return Err(KernelError::InvalidInput(format!(
-            "refinement max_edge = {max_edge}: must be positive (or infinite for none)"
-        )));
-    }
-    let size = if max_edge.is_finite() { max_edge } else { 0.0 };
-    if size > 0.0 {
-        let (lo, hi) = points.iter().fold(
-            (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
-            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-        );
-        let area = (hi - lo).x.max(0.0) * (hi - lo).y.max(0.0);
-        let estimate = area / (0.25 * 3f64.sqrt() * size * size);
-        if estimate > MAX_ESTIMATED_TRIANGLES {
-            return Err(KernelError::InvalidInput(format!(
-                "refinement max_edge = {max_edge} would make about {estimate:.3e} triangles \
-                 (limit {MAX_ESTIMATED_TRIANGLES:e})"
-            )));
-        }
-    }
+    let (min_angle_deg, size) =
+        crate::kernels::input::refinement_bounds(min_angle_deg, max_edge, points)?;
+    let size = size.unwrap_or(0.0);
     let s = min_angle_deg.to_radians().sin();
     Ok((s * s, size))
 }

@@ -66,49 +66,17 @@ fn decode(op: &'static str) -> impl Fn(cxx::Exception) -> KernelError {
     move |e| decode_exception(Library::Cgal, op, &e)
 }
 
-/// Largest accepted coordinate magnitude: squared distances and the determinants CGAL builds
-/// from them stay finite below this.
-pub const MAX_COORDINATE: f64 = 1e150;
-
-fn coordinate_error(i: usize, p: impl std::fmt::Display) -> KernelError {
-    KernelError::InvalidInput(format!(
-        "point {i} = {p} is not finite or exceeds {MAX_COORDINATE:e} in magnitude"
-    ))
-}
+pub use super::input::MAX_COORDINATE;
 
 fn check_finite_2d(points: &[DVec2]) -> KernelResult<()> {
-    // `max_element` ignores NaN, hence `is_finite` first.
-    match points
-        .iter()
-        .position(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE)
-    {
-        Some(i) => Err(coordinate_error(i, points[i])),
-        None => Ok(()),
-    }
+    super::input::check_points_2d(points, MAX_COORDINATE)
 }
 
 fn check_finite_3d(points: &[DVec3]) -> KernelResult<()> {
-    // `max_element` ignores NaN, hence `is_finite` first.
-    match points
-        .iter()
-        .position(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE)
-    {
-        Some(i) => Err(coordinate_error(i, points[i])),
-        None => Ok(()),
-    }
+    super::input::check_points_3d(points, MAX_COORDINATE)
 }
 
-/// Every index of every item must be below `n`.
-fn check_indices<const N: usize>(items: &[[u32; N]], n: usize, what: &str) -> KernelResult<()> {
-    for (k, item) in items.iter().enumerate() {
-        if let Some(&i) = item.iter().find(|&&i| i as usize >= n) {
-            return Err(KernelError::InvalidInput(format!(
-                "{what} {k} refers to point {i}, but there are only {n} points"
-            )));
-        }
-    }
-    Ok(())
-}
+use super::input::check_indices;
 
 /// The shims without the Rust-side checks, so that tests can provoke what CGAL itself throws
 /// (the checked entry points refuse such input before the call: through the public API these

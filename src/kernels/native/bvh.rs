@@ -15,6 +15,7 @@ use rayon::prelude::*;
 
 use super::{check_indices, check_points_2d, check_points_3d, MAX_COORDINATE};
 use crate::error::KernelError;
+use crate::kernels::input::check_count;
 use crate::kernels::{Closest, ClosestPrimitiveIndex, KernelResult};
 
 /// Most primitives in a leaf.
@@ -431,15 +432,6 @@ impl<P: Primitive> ClosestPrimitiveIndex for Bvh<P> {
     fn primitive_count(&self) -> usize {
         self.prims.len()
     }
-}
-
-fn check_count(n: usize, what: &str) -> KernelResult<()> {
-    if n > u32::MAX as usize {
-        return Err(KernelError::InvalidInput(format!(
-            "{n} {what} exceed the 32-bit index range"
-        )));
-    }
-    Ok(())
 }
 
 pub(super) fn segments_2d(

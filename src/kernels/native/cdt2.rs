@@ -12,17 +12,11 @@ use spade::{
 use super::exact::orient;
 use super::{check_indices, check_triangulation_points, dedup, spade_error, to_spade};
 use crate::error::KernelError;
+use crate::kernels::input::refinement_bounds;
+pub use crate::kernels::input::MAX_MIN_ANGLE_DEG;
 use crate::kernels::{Cdt2Input, Cdt2Output, CrossingPolicy, KernelResult};
 
 type Cdt = ConstrainedDelaunayTriangulation<Point2<f64>>;
-
-/// Largest angle bound accepted, as for the CGAL backend: beyond ~30° Delaunay refinement may
-/// not terminate.
-pub const MAX_MIN_ANGLE_DEG: f64 = 30.0;
-
-/// Refuse size bounds that would make more triangles than this (estimated from the bounding
-/// box), rather than exhausting memory.
-const MAX_ESTIMATED_TRIANGLES: f64 = 2.0e7;
 
 /// Rounds of (spade refinement, split of the edges still longer than the bound).
 const MAX_SIZE_ROUNDS: usize = 64;
@@ -291,39 +285,4 @@ fn split_if_long(
         )));
     }
     Ok(())
-}
-
-/// Checks the user's (angle, edge) bounds; returns the angle and the edge bound (`None` for
-/// none).
-fn refinement_bounds(
-    min_angle_deg: f64,
-    max_edge: f64,
-    points: &[DVec2],
-) -> KernelResult<(f64, Option<f64>)> {
-    if !(0.0..=MAX_MIN_ANGLE_DEG).contains(&min_angle_deg) {
-        return Err(KernelError::InvalidInput(format!(
-            "refinement min_angle_deg = {min_angle_deg}: must be in [0, {MAX_MIN_ANGLE_DEG}]"
-        )));
-    }
-    if max_edge.is_nan() || max_edge <= 0.0 {
-        return Err(KernelError::InvalidInput(format!(
-            "refinement max_edge = {max_edge}: must be positive (or infinite for none)"
-        )));
-    }
-    let size = max_edge.is_finite().then_some(max_edge);
-    if let Some(size) = size {
-        let (lo, hi) = points.iter().fold(
-            (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
-            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-        );
-        let area = (hi - lo).x.max(0.0) * (hi - lo).y.max(0.0);
-        let estimate = area / (0.25 * 3f64.sqrt() * size * size);
-        if estimate > MAX_ESTIMATED_TRIANGLES {
-            return Err(KernelError::InvalidInput(format!(
-                "refinement max_edge = {max_edge} would make about {estimate:.3e} triangles \
-                 (limit {MAX_ESTIMATED_TRIANGLES:e})"
-            )));
-        }
-    }
-    Ok((min_angle_deg, size))
 }

@@ -78,25 +78,11 @@ impl ClosestPrimitiveBuilder for Native {
     }
 }
 
-/// Largest accepted coordinate magnitude for the BVH (as the CGAL backend's).
-pub const MAX_COORDINATE: f64 = 1e150;
+pub use super::input::MAX_COORDINATE;
+use super::input::{check_indices, check_points_2d};
 
 /// Largest coordinate magnitude spade's exact predicates accept (2^201, rounded down).
 pub const MAX_TRIANGULATION_COORDINATE: f64 = 3.2e60;
-
-fn check_points_2d(points: &[DVec2], max: f64) -> KernelResult<()> {
-    // `max_element` ignores NaN, hence `is_finite` first.
-    match points
-        .iter()
-        .position(|p| !p.is_finite() || p.abs().max_element() > max)
-    {
-        Some(i) => Err(KernelError::InvalidInput(format!(
-            "point {i} = {} is not finite or exceeds {max:e} in magnitude",
-            points[i]
-        ))),
-        None => Ok(()),
-    }
-}
 
 /// Points for spade: finite, below its range, and without the tiny non-zero coordinates
 /// (below 2^-142) its predicates would underflow on.
@@ -120,28 +106,7 @@ fn check_triangulation_points(points: &[DVec2]) -> KernelResult<()> {
 }
 
 fn check_points_3d(points: &[DVec3]) -> KernelResult<()> {
-    match points
-        .iter()
-        .position(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE)
-    {
-        Some(i) => Err(KernelError::InvalidInput(format!(
-            "point {i} = {} is not finite or exceeds {MAX_COORDINATE:e} in magnitude",
-            points[i]
-        ))),
-        None => Ok(()),
-    }
-}
-
-/// Every index of every item must be below `n`.
-fn check_indices<const N: usize>(items: &[[u32; N]], n: usize, what: &str) -> KernelResult<()> {
-    for (k, item) in items.iter().enumerate() {
-        if let Some(&i) = item.iter().find(|&&i| i as usize >= n) {
-            return Err(KernelError::InvalidInput(format!(
-                "{what} {k} refers to point {i}, but there are only {n} points"
-            )));
-        }
-    }
-    Ok(())
+    super::input::check_points_3d(points, MAX_COORDINATE)
 }
 
 /// Unique points in input order and, per input point, its first occurrence (`vertex_of`)
