@@ -8,6 +8,7 @@
 pub mod auxgrid;
 pub mod case;
 pub mod component;
+pub mod component3;
 pub mod distance;
 pub mod error;
 pub mod foam;
@@ -17,6 +18,7 @@ pub mod interface;
 pub mod io;
 pub mod kernels;
 pub mod merge;
+pub mod merge3;
 pub mod mesh;
 pub mod picture;
 pub mod quality;

@@ -334,9 +334,15 @@ struct MergeArgs {
     /// as .vtu files into this folder, for ParaView.
     #[arg(long)]
     debug_dir: Option<PathBuf>,
-    /// Draw the merged mesh, and a zoom on the gap fill, into this PNG file.
+    /// Draw the merged mesh, and a zoom on the gap fill, into this PNG file. For 3D
+    /// meshes: a planar slice (see --slice) with cells coloured by origin.
     #[arg(long)]
     picture: Option<PathBuf>,
+    /// The slice plane of a 3D --picture: x=VALUE, y=VALUE or z=VALUE. Default: the plane
+    /// z = const through the centre of the first overset's bodies (of its domain if it has
+    /// no walls).
+    #[arg(long, value_name = "AXIS=VALUE")]
+    slice: Option<String>,
     /// Write the merge report as JSON: per component cells in, kept, blanked by region D
     /// and removed by the clean-up (by reason), how its prepare was obtained (reused or
     /// not) and its motion; per step the fill; the fill's angles; the area identity; time
@@ -451,6 +457,25 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
         f.0.entry(k).or_default().extend(lines);
     }
     let read_time = clock.elapsed().as_secs_f64();
+    let inputs = session.inputs();
+    if inputs.iter().any(|(_, m)| m.dim == 3) {
+        if let Some((name, m)) = inputs.iter().find(|(_, m)| m.dim != 3) {
+            return Err(Error::Component {
+                component: name.to_string(),
+                msg: format!(
+                    "is a {}D mesh, but the other components are 3D: all components of a \
+                     merge have the same dimension",
+                    m.dim
+                ),
+            });
+        }
+        let components = inputs
+            .iter()
+            .map(|(n, m)| (n.to_string(), (*m).clone()))
+            .collect();
+        let opts = session.options().clone();
+        return merge3d(&a, &opts, components, &output, format, report, read_time);
+    }
     for m in a.moves.chunks(4) {
         let k = session.find(&m[0])?;
         let what = format!("--move {}", m[0]);
@@ -525,6 +550,103 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
             seconds: clock.elapsed().as_secs_f64(),
         },
     ];
+    if let Some(path) = &report {
+        io::atomic_write(path, |w| {
+            serde_json::to_writer_pretty(&mut *w, &summary)?;
+            writeln!(w)
+        })?;
+    }
+    if !a.quiet {
+        eprintln!("{}", summary.summary());
+        eprintln!("overmend: wrote {}", output.display());
+    }
+    Ok(0)
+}
+
+/// The 3D merge (thesis §2.2) of `components`, all 3D, in merge order.
+fn merge3d(
+    a: &MergeArgs,
+    opts: &MergeOptions,
+    components: Vec<(String, overmend::mesh::Mesh)>,
+    output: &std::path::Path,
+    format: Format,
+    report: Option<PathBuf>,
+    read_time: f64,
+) -> Result<i32, Error> {
+    use overmend::merge3::{merge_many3, write_debug3, MergeReport3, StageTime3, VolumeOptions};
+    // What the 3D merge does not do yet is refused, not silently ignored.
+    let unsupported = [
+        (!a.moves.is_empty(), "--move"),
+        (!a.pivot.is_empty(), "--pivot"),
+        (!a.feature.is_empty(), "--feature"),
+        (a.cache.is_some(), "--cache"),
+        (a.smooth_transition, "--smooth-transition"),
+        (a.min_angle.is_some(), "--min-angle (a 2D fill option)"),
+        (a.max_memory.is_some(), "--max-memory"),
+        (opts.backend == Backend::Native, "--kernel native"),
+    ];
+    if let Some((_, flag)) = unsupported.iter().find(|(on, _)| *on) {
+        return Err(Error::BadOption(format!(
+            "{flag} is not supported for 3D meshes yet (3D merges run with the CGAL and \
+             TetGen kernels, without motions, features or caches)"
+        )));
+    }
+    let mut volume = VolumeOptions::default();
+    if let Some(g) = a.grading {
+        volume.fill.grading = g;
+    }
+    let merged = merge_many3(
+        components,
+        &opts.cut,
+        &opts.prepare.grid,
+        &volume,
+        opts.backend,
+    )?;
+    let clock = Instant::now();
+    if let Some(dir) = &a.debug_dir {
+        write_debug3(dir, &merged)?;
+    }
+    io::write_mesh_as(merged.mesh(), output, format)?;
+    if let Some(png) = &a.picture {
+        use overmend::mesh::slice::{slice, Plane};
+        let plane = match &a.slice {
+            Some(t) => Plane::parse(t).map_err(Error::BadOption)?,
+            None => Plane {
+                axis: 2,
+                value: merged.components[1].body_centre().z,
+            },
+        };
+        let cut = slice(merged.mesh(), plane);
+        if cut.cells.is_empty() {
+            return Err(Error::BadOption(format!(
+                "the slice {}={} misses the mesh: give --slice through it",
+                ["x", "y", "z"][plane.axis],
+                plane.value
+            )));
+        }
+        let popts = picture::PictureOptions {
+            categories: picture::origin_categories(&merged.names),
+            ..Default::default()
+        };
+        match picture::cells_window(&cut, "origin", ORIGIN_FILL, 0.25) {
+            Some(w) => picture::render_overview_and_zoom_png(&cut, png, w, &popts)?,
+            None => picture::render_png(&cut, png, &popts)?,
+        }
+    } else if a.slice.is_some() {
+        return Err(Error::BadOption("--slice needs --picture".into()));
+    }
+    let mut summary = MergeReport3::new(&merged);
+    summary.times.insert(
+        0,
+        StageTime3 {
+            stage: "read".into(),
+            seconds: read_time,
+        },
+    );
+    summary.times.push(StageTime3 {
+        stage: "write".into(),
+        seconds: clock.elapsed().as_secs_f64(),
+    });
     if let Some(path) = &report {
         io::atomic_write(path, |w| {
             serde_json::to_writer_pretty(&mut *w, &summary)?;

@@ -18,6 +18,7 @@
 //! leaf is entirely inside a background body are blanked outright (φ < 0).
 
 pub mod criterion;
+pub mod cut3;
 pub mod marching;
 pub mod region;
 

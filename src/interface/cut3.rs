@@ -1,0 +1,208 @@
+//! Between 3D components: the criterion on the overset's octree and region D, the 3D sibling
+//! of [`super::hole_region_placed`]. The level function is the same as in 2D,
+//!
+//! φ = min(c, d_outer − fringe),
+//!
+//! with c the overset's claim ([`super::Criterion`], dimension-free) from its own wall
+//! distance and the background's, transferred trilinearly from the background's octree, and
+//! D = {φ > 0} under the piecewise-linear interpolation of φ on the conforming tetrahedral
+//! decomposition of the overset's octree ([`super::marching3`]), whose zero level is D's
+//! closed boundary surface.
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use super::marching3::{zero_level, Region3, Surface3};
+use super::CutOptions;
+use crate::component3::Component3;
+use crate::distance::signed3::InsideTest;
+use crate::distance::Transferred;
+use crate::{Error, Result};
+
+/// Region D between a (union of) background component(s) and an overset, all unmoved.
+#[derive(Debug, Clone)]
+pub struct HoleCut3 {
+    /// D = {φ > 0}, in the overset's (= world) coordinates.
+    pub region: Region3,
+    /// D's boundary: the zero level of φ (closed, normals out of D).
+    pub surface: Surface3,
+    /// The fringe margin used.
+    pub fringe: f64,
+    /// Per overset octree node: the background's wall distance there.
+    pub distance_other: Vec<Transferred>,
+    /// Per overset octree node: the claim c, clamped to ±(root size).
+    pub criterion: Vec<f64>,
+    /// Per overset octree node: φ.
+    pub phi: Vec<f64>,
+}
+
+/// Chunk of the node loops: fixed, so results do not depend on the thread count.
+const CHUNK: usize = 4096;
+
+/// The background union's wall distance at world points: `Outside` outside the first part's
+/// domain; `Blanked` where the point's leaf in a part lies entirely inside that part's body;
+/// else the minimum over the parts whose domain holds the point (as in 2D).
+pub fn transfer_union3(world: &[DVec3], parts: &[&Component3]) -> Vec<Transferred> {
+    world
+        .par_chunks(CHUNK)
+        .flat_map_iter(|chunk| {
+            chunk.iter().map(|&p| {
+                let mut best: Option<f64> = None;
+                for (k, part) in parts.iter().enumerate() {
+                    if !part.in_outer(p) {
+                        if k == 0 {
+                            return Transferred::Outside;
+                        }
+                        continue;
+                    }
+                    if !part.has_walls() {
+                        continue;
+                    }
+                    let Some(leaf) = part.tree.locate(p) else {
+                        continue;
+                    };
+                    let corners = part.tree.leaf(leaf).corners;
+                    if corners.iter().all(|&c| part.distance[c as usize] < 0.0) {
+                        return Transferred::Blanked;
+                    }
+                    if let Some(d) = part.tree.trilinear(&part.distance, p) {
+                        best = Some(best.map_or(d, |b: f64| b.min(d)));
+                    }
+                }
+                match best {
+                    Some(d) => Transferred::Value(d),
+                    // In the background's domain but no part has walls there: no distance,
+                    // which the criterion reads as "the background makes no claim".
+                    None => Transferred::Value(f64::INFINITY),
+                }
+            })
+        })
+        .collect()
+}
+
+/// Hole cutting of `overset` against the union of `background` (items 5–8 of thesis §2.1,
+/// in 3D). Errors: the overset sticks out of the first background's far field; a wall of
+/// one crosses a wall of the other; they do not overlap; D is empty.
+pub fn hole_region3(
+    background: &[&Component3],
+    overset: &Component3,
+    opts: &CutOptions,
+) -> Result<HoleCut3> {
+    let first = background
+        .first()
+        .ok_or_else(|| Error::BadOption("hole cutting needs a background".into()))?;
+    let bg_name = background
+        .iter()
+        .map(|b| b.name.as_str())
+        .collect::<Vec<_>>()
+        .join("+");
+    let pair_err = |msg: String| Error::Components {
+        first: bg_name.clone(),
+        second: overset.name.clone(),
+        msg,
+    };
+    check_inside(first, overset).map_err(&pair_err)?;
+    for part in background {
+        walls_apart(part, overset).map_err(&pair_err)?;
+    }
+    let ov = overset;
+    let other = transfer_union3(ov.tree.nodes(), background);
+    let overlap = other
+        .iter()
+        .zip(&ov.outer_distance)
+        .any(|(t, &d)| d > 0.0 && *t != Transferred::Outside);
+    if !overlap {
+        return Err(pair_err("do not overlap".into()));
+    }
+    let fringe = opts.fringe.unwrap_or(ov.outer.edge_length);
+    if !(fringe.is_finite() && fringe >= 0.0) {
+        return Err(Error::BadOption(format!(
+            "fringe {fringe} must be a non-negative length"
+        )));
+    }
+    let big = background
+        .iter()
+        .map(|b| b.tree.root_size())
+        .fold(ov.tree.root_size(), f64::max);
+    let clamp = |v: f64| if v.is_nan() { -big } else { v.clamp(-big, big) };
+    let criterion: Vec<f64> = other
+        .iter()
+        .zip(&ov.distance)
+        .map(|(t, &d_ov)| match *t {
+            Transferred::Blanked => -big,
+            Transferred::Outside => clamp(opts.criterion.claim(None, d_ov)),
+            Transferred::Value(d_bg) if d_bg.is_infinite() => {
+                clamp(opts.criterion.claim(None, d_ov))
+            }
+            Transferred::Value(d_bg) => clamp(opts.criterion.claim(Some(d_bg), d_ov)),
+        })
+        .collect();
+    let phi: Vec<f64> = criterion
+        .iter()
+        .zip(&ov.outer_distance)
+        .map(|(&c, &d)| c.min(clamp(d - fringe)))
+        .collect();
+    let region = Region3::new(&ov.tree, &phi);
+    if region.is_empty() {
+        return Err(pair_err(format!(
+            "the hole-cutting region is empty: '{}' wins nowhere over '{bg_name}'",
+            overset.name
+        )));
+    }
+    let surface = zero_level(&ov.tree, &phi);
+    Ok(HoleCut3 {
+        region,
+        surface,
+        fringe,
+        distance_other: other,
+        criterion,
+        phi,
+    })
+}
+
+/// Every vertex of the overset's outer shell must lie inside the background's outer shell.
+fn check_inside(bg: &Component3, ov: &Component3) -> std::result::Result<(), String> {
+    let inside = InsideTest::new(&bg.mesh.points, &bg.outer.triangles);
+    let mut seen = vec![false; ov.mesh.points.len()];
+    for t in &ov.outer.triangles {
+        for &v in t {
+            if std::mem::replace(&mut seen[v as usize], true) {
+                continue;
+            }
+            let p = ov.mesh.points[v as usize];
+            if !inside.contains(p) {
+                return Err(format!(
+                    "'{}' sticks out of the far field of '{}': its outer-shell point {v} at \
+                     ({:.6}, {:.6}, {:.6}) lies outside; an overset must lie inside the \
+                     background's domain",
+                    ov.name, bg.name, p.x, p.y, p.z
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Bodies must not intersect: no wall vertex of one lies inside a body of the other.
+fn walls_apart(a: &Component3, b: &Component3) -> std::result::Result<(), String> {
+    for (x, y) in [(a, b), (b, a)] {
+        if !y.has_walls() || !x.has_walls() {
+            continue;
+        }
+        let body = InsideTest::new(&y.mesh.points, &y.wall_triangles());
+        for t in x.wall_triangles() {
+            for v in t {
+                let p = x.mesh.points[v as usize];
+                if body.contains(p) {
+                    return Err(format!(
+                        "a wall of '{}' crosses a wall of '{}': wall point {v} of '{}' at \
+                         ({:.6}, {:.6}, {:.6}) lies inside a body of '{}'; bodies must not \
+                         intersect",
+                        x.name, y.name, x.name, p.x, p.y, p.z, y.name
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,488 @@
+//! The 3D merge driver (thesis §2.2): the 3D sibling of the 2D session. Each component is
+//! prepared once ([`Component3::prepare`]); step k cuts component k against the union of
+//! components 0..k-1 ([`hole_region3`]), blanks the result so far and component k
+//! ([`blank3`]), and fills the gap between them ([`merge_pair3`]). The final mesh has the
+//! cell field `origin` (0 background, k the k-th overset, [`ORIGIN_FILL`] for fill cells of
+//! any step).
+
+use std::path::Path;
+use std::time::Instant;
+
+use crate::component3::Component3;
+use crate::gapfill::fill3::{merge_pair3, Fill3Options, Fill3Stats};
+use crate::gapfill::{CellSource, ORIGIN_FILL};
+use crate::holecut::blank3::{blank3, Cleanup3Options};
+use crate::holecut::{Blanked, Reason};
+use crate::interface::cut3::{hole_region3, HoleCut3};
+use crate::interface::CutOptions;
+use crate::io::write_mesh;
+use crate::kernels::Backend;
+use crate::mesh::{validate, CellKind, Field, Mesh};
+use crate::{Error, Result};
+
+/// Options of the 3D merge that have no 2D counterpart.
+#[derive(Debug, Clone, Default)]
+pub struct VolumeOptions {
+    pub cleanup: Cleanup3Options,
+    pub fill: Fill3Options,
+}
+
+/// Wall-clock seconds of one stage.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct StageTime3 {
+    pub stage: String,
+    pub seconds: f64,
+}
+
+/// One 3D merge step.
+#[derive(Debug, Clone)]
+pub struct Step3 {
+    /// Index of the overset merged in this step.
+    pub overset: usize,
+    /// The step's background mesh (the result so far) and its cells' `origin`.
+    pub background: Mesh,
+    pub background_origin: Vec<f64>,
+    pub cut: HoleCut3,
+    pub blanked: Blanked,
+    pub fill: Fill3Stats,
+    /// The mesh after this step.
+    pub mesh: Mesh,
+    pub sources: Vec<CellSource>,
+}
+
+/// An N-component 3D merge.
+#[derive(Debug, Clone)]
+pub struct MergedMany3 {
+    pub names: Vec<String>,
+    pub components: Vec<Component3>,
+    pub steps: Vec<Step3>,
+    pub times: Vec<StageTime3>,
+}
+
+impl MergedMany3 {
+    /// The final mesh.
+    pub fn mesh(&self) -> &Mesh {
+        &self
+            .steps
+            .last()
+            .expect("a 3D merge has at least one step")
+            .mesh
+    }
+}
+
+/// Merges 3D `components` incrementally in the order given (the first is the background).
+pub fn merge_many3(
+    components: Vec<(String, Mesh)>,
+    cut: &CutOptions,
+    grid: &crate::auxgrid::GridOptions,
+    volume: &VolumeOptions,
+    backend: Backend,
+) -> Result<MergedMany3> {
+    if components.len() < 2 {
+        return Err(Error::BadOption(
+            "merge needs a background and at least one overset mesh".into(),
+        ));
+    }
+    let mut times = Vec::new();
+    let mut timed = |stage: String, t: Instant| {
+        times.push(StageTime3 {
+            stage,
+            seconds: t.elapsed().as_secs_f64(),
+        })
+    };
+    let names: Vec<String> = components.iter().map(|(n, _)| n.clone()).collect();
+    let mut prepared = Vec::with_capacity(components.len());
+    for (name, mesh) in components {
+        let t = Instant::now();
+        prepared.push(Component3::prepare(mesh, &name, grid, backend)?);
+        timed(format!("prepare {name}"), t);
+    }
+    let mut result = prepared[0].mesh.clone();
+    let mut origin = vec![0.0; result.cells.len()];
+    let mut steps = Vec::with_capacity(prepared.len() - 1);
+    for k in 1..prepared.len() {
+        let ov = &prepared[k];
+        let parts: Vec<&Component3> = prepared[..k].iter().collect();
+        let t = Instant::now();
+        let hole = hole_region3(&parts, ov, cut)?;
+        timed(format!("step {k}: hole cutting"), t);
+        let t = Instant::now();
+        let region = &hole.region;
+        let in_d = |p: glam::DVec3| region.contains(p);
+        let blanked = blank3(&result, &ov.mesh, &in_d, &volume.cleanup).map_err(|msg| {
+            Error::Components {
+                first: parts_name(&names[..k]),
+                second: names[k].clone(),
+                msg: format!("blanking: {msg}"),
+            }
+        })?;
+        timed(format!("step {k}: blanking"), t);
+        if blanked.overset.kept() == 0 {
+            return Err(Error::Components {
+                first: parts_name(&names[..k]),
+                second: names[k].clone(),
+                msg: "no overset cell lies inside the hole-cutting region D".into(),
+            });
+        }
+        let t = Instant::now();
+        let merged = merge_pair3(
+            &result,
+            &blanked.background.keep,
+            &ov.mesh,
+            &blanked.overset.keep,
+            &volume.fill,
+            backend,
+        )
+        .map_err(|e| e.in_stage(&names[k], "gap fill (TetGen)"))?;
+        timed(format!("step {k}: gap fill"), t);
+        let new_origin: Vec<f64> = merged
+            .sources
+            .iter()
+            .map(|s| match *s {
+                CellSource::Background(i) => origin[i as usize],
+                CellSource::Overset(_) => k as f64,
+                CellSource::Fill(_) => ORIGIN_FILL,
+            })
+            .collect();
+        let mut mesh = merged.mesh;
+        set_origin(&mut mesh, &new_origin);
+        steps.push(Step3 {
+            overset: k,
+            background: std::mem::replace(&mut result, mesh.clone()),
+            background_origin: std::mem::replace(&mut origin, new_origin),
+            cut: hole,
+            blanked,
+            fill: merged.stats,
+            mesh,
+            sources: merged.sources,
+        });
+    }
+    Ok(MergedMany3 {
+        names,
+        components: prepared,
+        steps,
+        times,
+    })
+}
+
+fn parts_name(names: &[String]) -> String {
+    names.join("+")
+}
+
+fn set_origin(mesh: &mut Mesh, origin: &[f64]) {
+    mesh.cell_fields.retain(|f| f.name != "origin");
+    mesh.cell_fields.push(Field {
+        name: "origin".into(),
+        components: 1,
+        data: origin.to_vec(),
+    });
+}
+
+/// What a 3D merge did, for `--report` and the summary on stderr.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct MergeReport3 {
+    pub dimension: usize,
+    pub components: Vec<ComponentReport3>,
+    pub steps: Vec<StepReport3>,
+    pub output: OutputReport3,
+    pub times: Vec<StageTime3>,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ComponentReport3 {
+    pub name: String,
+    pub cells: usize,
+    pub walls: usize,
+    pub wall_area: f64,
+    pub spacing: f64,
+    pub pierce_points: usize,
+    pub octree_leaves: usize,
+    pub octree_nodes: usize,
+    pub medial_targets: usize,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct StepReport3 {
+    pub overset: String,
+    pub fringe: f64,
+    /// Volume of region D.
+    pub region_volume: f64,
+    pub interface_triangles: usize,
+    pub background_kept: usize,
+    pub background_cells: usize,
+    pub overset_kept: usize,
+    pub overset_cells: usize,
+    /// Clean-up removals by reason, background then overset.
+    pub background_removed: Vec<(Reason, usize)>,
+    pub overset_removed: Vec<(Reason, usize)>,
+    /// Boundary-layer cells (prisms and hexahedra) of the overset with every vertex in D,
+    /// and how many of them the clean-up kept.
+    pub boundary_layer_in_d: usize,
+    pub boundary_layer_kept: usize,
+    pub fill: Fill3Stats,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct OutputReport3 {
+    pub cells: usize,
+    pub points: usize,
+    pub cells_by_kind: Vec<(String, usize)>,
+    /// Cells per origin: background, each overset, fill.
+    pub cells_by_origin: Vec<(String, usize)>,
+    pub validate_findings: usize,
+    pub volume: f64,
+    /// Volume enclosed by the output's outer shell minus its bodies.
+    pub enclosed_volume: f64,
+    pub volume_relative_error: f64,
+}
+
+impl MergeReport3 {
+    pub fn new(m: &MergedMany3) -> MergeReport3 {
+        let components = m
+            .components
+            .iter()
+            .map(|c| ComponentReport3 {
+                name: c.name.clone(),
+                cells: c.mesh.cells.len(),
+                walls: c.walls.len(),
+                wall_area: c.walls.iter().map(|w| w.area).sum(),
+                spacing: c.spacing,
+                pierce_points: c.pierce.len(),
+                octree_leaves: c.tree.leaf_count(),
+                octree_nodes: c.tree.node_count(),
+                medial_targets: c.medial_targets,
+            })
+            .collect();
+        let steps = m
+            .steps
+            .iter()
+            .map(|s| {
+                let ov = &m.components[s.overset];
+                let reasons = |cut: &crate::holecut::ComponentCut| {
+                    let mut v: Vec<(Reason, usize)> = Vec::new();
+                    for r in &cut.removed {
+                        match v.iter_mut().find(|(x, _)| *x == r.reason) {
+                            Some(e) => e.1 += 1,
+                            None => v.push((r.reason, 1)),
+                        }
+                    }
+                    v.sort();
+                    v
+                };
+                let (mut bl_in, mut bl_kept) = (0, 0);
+                for i in 0..ov.mesh.cells.len() {
+                    let kind = ov.mesh.cells.kind(i);
+                    if !matches!(kind, CellKind::Prism | CellKind::Hexahedron) {
+                        continue;
+                    }
+                    let all_in = ov
+                        .mesh
+                        .cells
+                        .nodes(i)
+                        .iter()
+                        .all(|&v| s.cut.region.contains(ov.mesh.points[v as usize]));
+                    if all_in {
+                        bl_in += 1;
+                        bl_kept += usize::from(s.blanked.overset.keep[i]);
+                    }
+                }
+                StepReport3 {
+                    overset: m.names[s.overset].clone(),
+                    fringe: s.cut.fringe,
+                    region_volume: s.cut.region.volume(),
+                    interface_triangles: s.cut.surface.triangles.len(),
+                    background_kept: s.blanked.background.kept(),
+                    background_cells: s.blanked.background.cells_in,
+                    overset_kept: s.blanked.overset.kept(),
+                    overset_cells: s.blanked.overset.cells_in,
+                    background_removed: reasons(&s.blanked.background),
+                    overset_removed: reasons(&s.blanked.overset),
+                    boundary_layer_in_d: bl_in,
+                    boundary_layer_kept: bl_kept,
+                    fill: s.fill.clone(),
+                }
+            })
+            .collect();
+        MergeReport3 {
+            dimension: 3,
+            components,
+            steps,
+            output: output_report(m),
+            times: m.times.clone(),
+        }
+    }
+
+    /// The human summary printed on stderr.
+    pub fn summary(&self) -> String {
+        use std::fmt::Write as _;
+        let mut s = String::new();
+        let _ = writeln!(s, "overmend: 3D merge of {} components", self.components.len());
+        for c in &self.components {
+            let _ = writeln!(
+                s,
+                "  {}: {} cells, {} wall(s), spacing {:.3e}, octree {} leaves, {} pierce \
+                 points, {} medial targets",
+                c.name,
+                c.cells,
+                c.walls,
+                c.spacing,
+                c.octree_leaves,
+                c.pierce_points,
+                c.medial_targets
+            );
+        }
+        for st in &self.steps {
+            let _ = writeln!(
+                s,
+                "  step {}: D volume {:.4e}; background kept {}/{}, overset kept {}/{} \
+                 (boundary-layer cells in D kept {}/{}); fill {} tets + {} pyramids, min \
+                 dihedral {:.1}°, max neighbour volume ratio {:.1}",
+                st.overset,
+                st.region_volume,
+                st.background_kept,
+                st.background_cells,
+                st.overset_kept,
+                st.overset_cells,
+                st.boundary_layer_kept,
+                st.boundary_layer_in_d,
+                st.fill.tetrahedra,
+                st.fill.pyramids,
+                st.fill.min_dihedral_deg,
+                st.fill.max_volume_ratio
+            );
+        }
+        let o = &self.output;
+        let _ = writeln!(
+            s,
+            "  output: {} cells, {} points, {} validate finding(s), volume {:.9e} (enclosed \
+             {:.9e}, relative difference {:.1e})",
+            o.cells,
+            o.points,
+            o.validate_findings,
+            o.volume,
+            o.enclosed_volume,
+            o.volume_relative_error
+        );
+        s
+    }
+}
+
+fn output_report(m: &MergedMany3) -> OutputReport3 {
+    let mesh = m.mesh();
+    let mut by_kind: Vec<(String, usize)> = Vec::new();
+    for &k in mesh.cells.kinds() {
+        match by_kind.iter_mut().find(|(n, _)| n == k.name()) {
+            Some(e) => e.1 += 1,
+            None => by_kind.push((k.name().to_string(), 1)),
+        }
+    }
+    let mut by_origin: Vec<(String, usize)> = m.names.iter().map(|n| (n.clone(), 0)).collect();
+    by_origin.push(("fill".into(), 0));
+    if let Some(f) = mesh.cell_field("origin") {
+        for &o in &f.data {
+            let slot = if o < 0.0 {
+                m.names.len()
+            } else {
+                (o as usize).min(m.names.len())
+            };
+            by_origin[slot].1 += 1;
+        }
+    }
+    let report = validate(mesh);
+    let volume = mesh.total_measure();
+    let enclosed = crate::mesh::shells::shells(mesh)
+        .map(|s| s.iter().map(|s| s.volume).sum::<f64>())
+        .unwrap_or(f64::NAN);
+    OutputReport3 {
+        cells: mesh.cells.len(),
+        points: mesh.points.len(),
+        cells_by_kind: by_kind,
+        cells_by_origin: by_origin,
+        validate_findings: report.findings.len(),
+        volume,
+        enclosed_volume: enclosed,
+        volume_relative_error: ((volume - enclosed) / enclosed).abs(),
+    }
+}
+
+/// The auxiliary octrees (with distances), D's surface, the blanked inputs and each step's
+/// result as `.vtu` for ParaView.
+pub fn write_debug3(dir: &Path, m: &MergedMany3) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::Io {
+        file: dir.to_path_buf(),
+        source: e,
+    })?;
+    let field = |name: &str, data: Vec<f64>| Field {
+        name: name.into(),
+        components: 1,
+        data,
+    };
+    let finite = |v: &[f64]| -> Vec<f64> {
+        v.iter()
+            .map(|&x| if x.is_finite() { x } else { f64::MAX.sqrt() })
+            .collect()
+    };
+    for c in &m.components {
+        let mut aux = c.tree.to_mesh();
+        aux.point_fields.push(field("distance", finite(&c.distance)));
+        aux.point_fields
+            .push(field("outer_distance", finite(&c.outer_distance)));
+        write_mesh(&aux, &dir.join(format!("{}_octree.vtu", c.name)))?;
+    }
+    for (k, s) in m.steps.iter().enumerate() {
+        let step = k + 1;
+        let ov = &m.components[s.overset];
+        let mut aux = ov.tree.to_mesh();
+        aux.point_fields
+            .push(field("criterion", finite(&s.cut.criterion)));
+        aux.point_fields.push(field("phi", finite(&s.cut.phi)));
+        let other: Vec<f64> = s
+            .cut
+            .distance_other
+            .iter()
+            .map(|t| match *t {
+                crate::distance::Transferred::Value(d) if d.is_finite() => d,
+                _ => f64::MAX.sqrt(),
+            })
+            .collect();
+        aux.point_fields.push(field("distance_background", other));
+        write_mesh(&aux, &dir.join(format!("step{step}_octree.vtu")))?;
+        let mut d = Mesh::new(2);
+        d.points = s.cut.surface.points.clone();
+        for t in &s.cut.surface.triangles {
+            d.push_cell(CellKind::Triangle, t, crate::mesh::NO_MARKER);
+        }
+        write_mesh(&d, &dir.join(format!("step{step}_region_D.vtu")))?;
+        for (mesh, cut, name) in [
+            (&s.background, &s.blanked.background, "background"),
+            (&ov.mesh, &s.blanked.overset, "overset"),
+        ] {
+            let mut b = mesh.clone();
+            b.cell_fields.push(field(
+                "kept",
+                cut.keep.iter().map(|&k| f64::from(u8::from(k))).collect(),
+            ));
+            write_mesh(&b, &dir.join(format!("step{step}_{name}_blanked.vtu")))?;
+        }
+        let mut fill = s.mesh.clone();
+        let keep: Vec<bool> = s
+            .sources
+            .iter()
+            .map(|c| matches!(c, CellSource::Fill(_)))
+            .collect();
+        fill.cells.retain_indices(|i| keep[i]);
+        fill.cell_marker = s
+            .mesh
+            .cell_marker
+            .iter()
+            .zip(&keep)
+            .filter(|(_, &k)| k)
+            .map(|(&m, _)| m)
+            .collect();
+        fill.cell_fields.clear();
+        fill.boundary = crate::mesh::Cells::new();
+        fill.boundary_marker.clear();
+        write_mesh(&fill, &dir.join(format!("step{step}_fill.vtu")))?;
+    }
+    Ok(())
+}
