@@ -4,7 +4,7 @@
 # larger sizes, every cell size divided by a factor S (the prism layer's heights and count
 # stay: only its surface gets finer), plus the baseline sphere_single.geo (the same sphere,
 # prism layer and box meshed as ONE domain by gmsh) at the same factors.
-#   scripts/bench3d_meshes.sh OUTDIR [S ...]     (default factors 1.35 2.22 3.58: about
+#   scripts/bench3d_meshes.sh OUTDIR [S ...]     (default factors 1.39 2.33 3.88: about
 #                                                 1e5, 4e5, 1.6e6 input cells, overset + box)
 # Writes OUTDIR/{sphere_overset,box_tet,sphere_single}_sS.msh (gmsh 2.2) and prints, per mesh,
 # the factor, the gmsh wall and user CPU time (single thread), peak memory, the cells by type and the file size; the
@@ -12,7 +12,7 @@
 set -euo pipefail
 [ $# -ge 1 ] || { sed -n 2,13p "$0"; exit 2; }
 OUT=$1; shift
-FACTORS=${*:-1.35 2.22 3.58}
+FACTORS=${*:-1.39 2.33 3.88}
 GEO="$(cd "$(dirname "$0")/../tests/fixtures/sphere" && pwd)"
 mkdir -p "$OUT"
 TSV="$OUT/gmsh_times.tsv"
