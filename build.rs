@@ -83,12 +83,14 @@ mod cpp {
     const CGAL_BRIDGES: &[&str] = &[
         "src/kernels/cgal/cdt2.rs",
         "src/kernels/cgal/delaunay2.rs",
+        "src/kernels/cgal/delaunay3.rs",
         "src/kernels/cgal/aabb.rs",
     ];
     #[cfg(feature = "cgal")]
     const CGAL_SHIMS: &[&str] = &[
         "cpp/cgal_cdt2.cpp",
         "cpp/cgal_delaunay2.cpp",
+        "cpp/cgal_delaunay3.cpp",
         "cpp/cgal_aabb.cpp",
     ];
 

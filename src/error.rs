@@ -162,6 +162,14 @@ pub enum KernelError {
         what: &'static str,
         feature: &'static str,
     },
+    /// The chosen backend has no implementation of a kernel the stage needs; `fix` says
+    /// what to do instead.
+    #[error("{what} is not available with the {backend} kernels: {fix}")]
+    NotInBackend {
+        what: &'static str,
+        backend: &'static str,
+        fix: &'static str,
+    },
     /// TetGen threw an error code.
     #[error("TetGen failed: {}", .0.describe())]
     TetGen(TetGenFailure),

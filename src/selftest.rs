@@ -98,6 +98,48 @@ fn delaunay(backend: Backend) -> Result<String, String> {
     ))
 }
 
+fn delaunay3(backend: Backend) -> Result<String, String> {
+    let k = backend.delaunay3().map_err(|e| e.to_string())?;
+    // The unit cube's corners and its centre: the centre joined to two triangles per face,
+    // 12 positive tetrahedra of volume 1 in all, 26 edges (12 sides, 6 face diagonals, 8 to
+    // the centre), every Voronoi vertex equidistant from its edge's ends.
+    let mut points: Vec<DVec3> = (0..8)
+        .map(|i| DVec3::new((i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64))
+        .collect();
+    points.push(DVec3::splat(0.5));
+    let out = k.delaunay3(&points).map_err(|e| e.to_string())?;
+    if out.tetrahedra.len() != 12 || out.edges.len() != 26 {
+        return Err(format!(
+            "cube + centre: {} tetrahedra and {} edges, expected 12 and 26",
+            out.tetrahedra.len(),
+            out.edges.len()
+        ));
+    }
+    let vol = |t: &[u32; 4]| {
+        let [a, b, c, d] = t.map(|i| points[i as usize]);
+        crate::mesh::tet_signed_volume(a, b, c, d)
+    };
+    if out.tetrahedra.iter().any(|t| vol(t) <= 0.0) {
+        return Err("cube + centre: a tetrahedron is not positively oriented".into());
+    }
+    close(
+        "cube + centre: volume",
+        out.tetrahedra.iter().map(vol).sum(),
+        1.0,
+    )?;
+    for (e, f) in out.edges.iter().zip(&out.voronoi) {
+        let (a, b) = (points[e[0] as usize], points[e[1] as usize]);
+        for v in &f.polygon {
+            close(
+                "cube + centre: Voronoi vertex distance",
+                (*v - a).length(),
+                (*v - b).length(),
+            )?;
+        }
+    }
+    Ok("cube + centre: 12 tetrahedra, volume 1, 26 Voronoi facets".into())
+}
+
 fn closest(backend: Backend) -> Result<String, String> {
     let k = backend.closest_primitive().map_err(|e| e.to_string())?;
     let points = [
@@ -207,6 +249,14 @@ pub fn self_test() -> Vec<Check> {
             kernel: "closest primitive",
             backend: name,
             result: closest(b),
+        });
+    }
+    // 3D Delaunay is CGAL's alone: the native backend refuses it by design.
+    if cfg!(feature = "cgal") {
+        checks.push(Check {
+            kernel: "Delaunay/Voronoi 3D",
+            backend: "cgal",
+            result: delaunay3(Backend::Cgal),
         });
     }
     if cfg!(feature = "tetgen") {

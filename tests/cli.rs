@@ -185,10 +185,11 @@ fn selftest_runs_every_compiled_kernel_and_passes() {
     let out = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(0), "{out}");
     let lines: Vec<&str> = out.lines().filter(|l| l.starts_with("ok")).collect();
-    // Three 2D kernels per backend, plus TetGen when it is compiled in.
+    // Three 2D kernels per backend, CGAL's 3D Delaunay, plus TetGen when it is compiled in.
     let backends = if cfg!(feature = "cgal") { 2 } else { 1 };
+    let delaunay3 = usize::from(cfg!(feature = "cgal"));
     let tetgen = usize::from(cfg!(feature = "tetgen"));
-    assert_eq!(lines.len(), 3 * backends + tetgen, "{out}");
+    assert_eq!(lines.len(), 3 * backends + delaunay3 + tetgen, "{out}");
     assert!(!out.contains("FAILED"), "{out}");
     for l in &lines {
         assert!(

@@ -101,6 +101,47 @@ pub trait Delaunay2: Send + Sync {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Delaunay triangulation in 3D and its Voronoi dual
+
+/// The Voronoi facet dual to a Delaunay edge in 3D: the part of the edge's bisector plane
+/// closer to its two ends than to any other point.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct VoronoiFacet3 {
+    /// Circumcentres of the finite cells around the edge, in cyclic order. For an unbounded
+    /// facet only the finite circumcentres, in order from the cell after one hull facet at
+    /// the edge to the cell before the other. Consecutive centres may coincide (cospherical
+    /// cells); with coplanar or collinear input (no cells) the polygon is empty.
+    pub polygon: Vec<DVec3>,
+    /// False when an infinite cell is incident to the edge (a convex-hull edge): the facet
+    /// then reaches infinity.
+    pub bounded: bool,
+    /// For an unbounded facet of a 3-dimensional triangulation: the unit directions of its two
+    /// rays, from `polygon[0]` and from its last vertex (the outward normals of the two hull
+    /// facets at the edge; zero for a hull facet too thin to have a normal in doubles). The
+    /// facet is the convex hull of the polygon plus these rays. `None` when bounded.
+    pub rays: Option<[DVec3; 2]>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Delaunay3Output {
+    /// Finite cells, positively oriented (VTK: [`crate::mesh::tet_signed_volume`] > 0), over
+    /// the input points (duplicates merged: see `vertex_of`). Empty when the points do not
+    /// span space.
+    pub tetrahedra: Vec<[u32; 4]>,
+    /// Unique finite Delaunay edges, `a < b`.
+    pub edges: Vec<[u32; 2]>,
+    /// `voronoi[k]` is dual to `edges[k]`.
+    pub voronoi: Vec<VoronoiFacet3>,
+    /// For each input point, the index of the input point that represents it in the
+    /// triangulation (itself unless it duplicates an earlier point).
+    pub vertex_of: Vec<u32>,
+}
+
+pub trait Delaunay3: Send + Sync {
+    fn delaunay3(&self, points: &[DVec3]) -> KernelResult<Delaunay3Output>;
+}
+
+// ---------------------------------------------------------------------------------------------
 // Closest-primitive search
 
 /// Closest point of an indexed primitive set to one query.
@@ -227,6 +268,17 @@ impl Backend {
             #[cfg(not(feature = "cgal"))]
             Backend::Cgal => Err(unavailable("Delaunay/Voronoi 2D (CGAL)", "cgal")),
             Backend::Native => native::delaunay2(),
+        }
+    }
+
+    /// 3D Delaunay/Voronoi: CGAL only (the native backend refuses, naming the fix).
+    pub fn delaunay3(self) -> KernelResult<Box<dyn Delaunay3>> {
+        match self {
+            #[cfg(feature = "cgal")]
+            Backend::Cgal => Ok(Box::new(cgal::Cgal)),
+            #[cfg(not(feature = "cgal"))]
+            Backend::Cgal => Err(unavailable("Delaunay/Voronoi 3D (CGAL)", "cgal")),
+            Backend::Native => native::delaunay3(),
         }
     }
 

@@ -1,11 +1,12 @@
-//! CGAL 5.5 backend: constrained Delaunay and Delaunay/Voronoi in 2D, AABB closest-primitive
-//! search. Each area has one private `cxx` bridge (flat slices across, no CGAL type in Rust)
-//! and one C++ shim in `cpp/`. Indices and coordinates are validated here, before the call;
+//! CGAL 5.5 backend: constrained Delaunay and Delaunay/Voronoi in 2D, Delaunay/Voronoi in
+//! 3D, AABB closest-primitive search. Each area has one private `cxx` bridge (flat slices
+//! across, no CGAL type in Rust) and one C++ shim in `cpp/`. Indices and coordinates are validated here, before the call;
 //! what CGAL itself throws comes back as [`KernelError::Cgal`].
 
 mod aabb;
 mod cdt2;
 mod delaunay2;
+mod delaunay3;
 
 use glam::{DVec2, DVec3};
 
@@ -14,7 +15,7 @@ pub use cdt2::MAX_MIN_ANGLE_DEG;
 use super::ffi_support::{decode_exception, Library};
 use super::{
     Cdt2Input, Cdt2Output, ClosestPrimitiveBuilder, ClosestPrimitiveIndex,
-    ConstrainedTriangulator2, Delaunay2, Delaunay2Output, KernelResult,
+    ConstrainedTriangulator2, Delaunay2, Delaunay2Output, Delaunay3, Delaunay3Output, KernelResult,
 };
 use crate::error::KernelError;
 
@@ -40,6 +41,16 @@ impl Delaunay2 for Cgal {
     /// non-collinear points give no triangles (edges and Voronoi lines still, if collinear).
     fn delaunay(&self, points: &[DVec2]) -> KernelResult<Delaunay2Output> {
         delaunay2::delaunay(points)
+    }
+}
+
+impl Delaunay3 for Cgal {
+    /// `Delaunay_triangulation_3` (Epick, spatially sorted hinted insertion); circumcentres in
+    /// doubles with an exact-rational fallback for slivers, so every Voronoi vertex is finite
+    /// and equidistant from its cell's vertices. Points that do not span space give edges but
+    /// no cells and empty Voronoi polygons.
+    fn delaunay3(&self, points: &[DVec3]) -> KernelResult<Delaunay3Output> {
+        delaunay3::delaunay(points)
     }
 }
 

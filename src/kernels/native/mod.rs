@@ -38,6 +38,24 @@ pub fn closest_primitive() -> KernelResult<Box<dyn ClosestPrimitiveBuilder>> {
     Ok(Box::new(Native))
 }
 
+/// What the native backend says when asked for a 3D Delaunay triangulation.
+pub const NO_DELAUNAY3: &str =
+    "the 3D medial-surface refinement needs CGAL's Delaunay_triangulation_3 (no well-kept \
+     pure-Rust 3D Delaunay with Voronoi duals was found); use the CGAL kernels (`--kernel \
+     cgal`, in a build with the default features) or turn the refinement off with `--no-medial`";
+
+/// There is no native 3D Delaunay triangulation. Crates looked at (2026-12): `delaunay`
+/// 0.8 (d-dimensional, no Voronoi dual, needs rustc 1.99), `meshless_voronoi` 0.7 (Voronoi
+/// cells clipped to a box, no Delaunay cells or unbounded facets), `tritet` (Triangle and
+/// TetGen in C, not Rust).
+pub fn delaunay3() -> KernelResult<Box<dyn super::Delaunay3>> {
+    Err(KernelError::NotInBackend {
+        what: "Delaunay/Voronoi 3D",
+        backend: "native",
+        fix: NO_DELAUNAY3,
+    })
+}
+
 impl ConstrainedTriangulator2 for Native {
     /// spade's `ConstrainedDelaunayTriangulation`. Duplicate points share the vertex of their
     /// first occurrence, zero-length segments are ignored. With
