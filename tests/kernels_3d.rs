@@ -237,33 +237,37 @@ mod cgal {
 
     #[test]
     fn thin_plate_targets_lie_on_its_mid_plane() {
-        // z-rays at spacing h through a plate of half-thickness t over [0, 1]².
+        // A closed plate [0, 1]² × [-t, t] pierced at spacing h (4 rows on its rim).
         let (h, t) = (0.025, 0.05);
-        let mut p = Vec::new();
-        let mut n = Vec::new();
-        for i in 0..40 {
-            for j in 0..40 {
-                let (x, y) = ((i as f64 + 0.5) * h, (j as f64 + 0.5) * h);
-                p.push(DVec3::new(x, y, t));
-                n.push(DVec3::Z);
-                p.push(DVec3::new(x, y, -t));
-                n.push(-DVec3::Z);
-            }
-        }
-        let (lo, hi) = (DVec3::new(-0.5, -0.5, -0.5), DVec3::new(1.5, 1.5, 0.5));
-        let out = targets(&p, &n, h, lo, hi);
-        assert!(!out.is_empty());
-        let worst = out.iter().map(|(q, _)| q.z.abs()).fold(0.0, f64::max);
-        assert!(worst <= 0.1 * t, "a target is {worst} off the mid-plane");
+        let (lo, hi) = (DVec3::new(0.0, 0.0, -t), DVec3::new(1.0, 1.0, t));
+        let (p, n) = pierced_box(lo, hi, h, DVec3::new(0.003, 0.017, 0.011));
+        let (blo, bhi) = (DVec3::splat(-0.5), DVec3::splat(1.5));
+        let out = targets(&p, &n, h, blo, bhi);
         for (q, s) in &out {
             assert!(
-                q.cmpge(lo).all() && q.cmple(hi).all(),
+                q.cmpge(blo).all() && q.cmple(bhi).all(),
                 "{q} outside the box"
             );
             assert!(*s >= h, "size {s} below h");
         }
-        // The whole mid-plane under the plate is covered at size h (|p − a| ≈ t, and
-        // 0.25·t < h): every point of it within h/2 of a target of size h.
+        // Away from the rim, on the mid-plane.
+        let inner = |q: &DVec3| q.x.min(q.y).min(1.0 - q.x).min(1.0 - q.y) > 2.0 * t;
+        let worst = out
+            .iter()
+            .filter(|(q, _)| inner(q))
+            .map(|(q, _)| q.z.abs())
+            .fold(0.0, f64::max);
+        assert!(worst <= 0.1 * t, "a target is {worst} off the mid-plane");
+        // Inside the plate, except a few where three faces meet at a corner (measured: 4 of
+        // about 8400, at most 0.07 out).
+        assert!(
+            outside(&out, lo, hi, h) <= 8,
+            "{}",
+            outside(&out, lo, hi, h)
+        );
+        assert_eq!(outside(&out, lo, hi, 4.0 * h), 0);
+        // The whole mid-plane is covered at size h (|p − a| ≈ t, and 0.25·t < h): every
+        // probe of it within h/2 of a target of size h.
         let mut uncovered = 0;
         for i in 0..=20 {
             for j in 0..=20 {
@@ -322,21 +326,28 @@ mod cgal {
         );
     }
 
-    /// Pierce points of x/y/z-rays at spacing h through the cube [-1, 1]³.
-    fn pierced_cube(h: f64) -> (Vec<DVec3>, Vec<DVec3>) {
+    /// Pierce points and outward normals of the axis-aligned box [`lo`, `hi`] hit by x/y/z
+    /// rays on the lines `origin + (i + ½)·h` (as the piercing does), in the other two axes.
+    fn pierced_box(lo: DVec3, hi: DVec3, h: f64, origin: DVec3) -> (Vec<DVec3>, Vec<DVec3>) {
         let (mut p, mut n) = (Vec::new(), Vec::new());
-        let m = (2.0 / h).round() as usize;
+        let lines = |k: usize| -> Vec<f64> {
+            let i0 = ((lo[k] - origin[k]) / h).floor() as i64 - 1;
+            let i1 = ((hi[k] - origin[k]) / h).ceil() as i64 + 1;
+            (i0..=i1)
+                .map(|i| origin[k] + (i as f64 + 0.5) * h)
+                .filter(|&c| c > lo[k] && c < hi[k])
+                .collect()
+        };
         for axis in 0..3 {
-            for i in 0..m {
-                for j in 0..m {
-                    let (u, v) = (-1.0 + (i as f64 + 0.5) * h, -1.0 + (j as f64 + 0.5) * h);
-                    for w in [1.0, -1.0] {
-                        let mut q = DVec3::ZERO;
-                        let mut nn = DVec3::ZERO;
+            let (ku, kv) = ((axis + 1) % 3, (axis + 2) % 3);
+            for &u in &lines(ku) {
+                for &v in &lines(kv) {
+                    for (w, s) in [(hi[axis], 1.0), (lo[axis], -1.0)] {
+                        let (mut q, mut nn) = (DVec3::ZERO, DVec3::ZERO);
                         q[axis] = w;
-                        q[(axis + 1) % 3] = u;
-                        q[(axis + 2) % 3] = v;
-                        nn[axis] = w;
+                        q[ku] = u;
+                        q[kv] = v;
+                        nn[axis] = s;
                         p.push(q);
                         n.push(nn);
                     }
@@ -346,12 +357,21 @@ mod cgal {
         (p, n)
     }
 
+    /// Targets farther than `d` outside the box [`lo`, `hi`].
+    fn outside(out: &[(DVec3, f64)], lo: DVec3, hi: DVec3, d: f64) -> usize {
+        out.iter()
+            .filter(|(q, _)| (lo - *q).max(*q - hi).max_element() > d)
+            .count()
+    }
+
     #[test]
-    fn cube_targets_lie_on_its_diagonal_planes() {
+    fn cube_targets_lie_on_its_diagonal_planes_inside_it() {
+        // Ray lines offset arbitrarily from the faces, so no two faces are sampled alike.
         let h = 0.1;
-        let (p, n) = pierced_cube(h);
+        let (lo, hi) = (DVec3::splat(-1.0), DVec3::ONE);
+        let (p, n) = pierced_box(lo, hi, h, DVec3::new(0.03, 0.07, 0.01));
         let out = targets(&p, &n, h, DVec3::splat(-2.0), DVec3::splat(2.0));
-        assert!(out.len() > 100, "{}", out.len());
+        assert!(out.len() > 1000, "{}", out.len());
         let off = |q: DVec3| {
             let a = q.abs();
             (a.x - a.y)
@@ -359,19 +379,71 @@ mod cgal {
                 .min((a.y - a.z).abs())
                 .min((a.x - a.z).abs())
         };
+        // Measured: 0.026 (0.59 without the side clip, out along the edges' bisectors).
         let worst = out.iter().map(|(q, _)| off(*q)).fold(0.0, f64::max);
         assert!(
             worst <= 0.5 * h,
             "a target is {worst} off the diagonal planes"
         );
-        // Inside and outside: the interior medial surface and the bisectors of the 12 edges.
-        assert!(out.iter().any(|(q, _)| q.abs().max_element() < 0.9));
-        assert!(out.iter().any(|(q, _)| q.abs().min_element() > 1.1));
+        // The medial surface of a convex body is inside it: nothing beyond the pierce
+        // rows' offsets from the edges (measured: 0.055).
+        assert_eq!(outside(&out, lo, hi, h), 0);
+        // Spread over the whole interior surface, from the edges to the centre.
+        assert!(out.iter().any(|(q, _)| q.length() < 0.3));
+        assert!(out.iter().any(|(q, _)| q.abs().min_element() > 0.9));
+    }
+
+    #[test]
+    fn without_the_side_clip_the_thesis_filter_keeps_convex_edge_bisectors() {
+        let h = 0.1;
+        let (p, n) = pierced_box(DVec3::splat(-1.0), DVec3::ONE, h, DVec3::ZERO);
+        let opts = MedialOptions3 {
+            side_clip: false,
+            ..Default::default()
+        };
+        let box_ = (DVec3::splat(-2.0), DVec3::splat(2.0));
+        let all = medial_targets(&p, &n, h, box_.0, box_.1, &opts, kernel().as_ref()).unwrap();
+        let clipped = targets(&p, &n, h, box_.0, box_.1);
+        // The thesis's filter alone keeps the bisectors out of the 12 edges, up to the box.
+        let far = outside(&all, DVec3::splat(-1.0), DVec3::ONE, 0.9);
+        assert!(far > 100, "{far}");
+        assert_eq!(outside(&clipped, DVec3::splat(-1.0), DVec3::ONE, h), 0);
+        assert!(clipped.len() < all.len());
+    }
+
+    #[test]
+    fn gap_between_two_bodies_is_refined_on_its_mid_plane() {
+        // Two blocks facing each other across the gap -g < x < g: the chords across it
+        // leave into the fluid at both ends, and their facets sit on x = 0.
+        let (h, g) = (0.05, 0.1);
+        let (mut p, mut n) = pierced_box(
+            DVec3::new(-1.0, -0.5, -0.5),
+            DVec3::new(-g, 0.5, 0.5),
+            h,
+            DVec3::new(0.01, 0.02, 0.005),
+        );
+        let (p2, n2) = pierced_box(
+            DVec3::new(g, -0.5, -0.5),
+            DVec3::new(1.0, 0.5, 0.5),
+            h,
+            DVec3::new(0.01, 0.02, 0.005),
+        );
+        p.extend(p2);
+        n.extend(n2);
+        let out = targets(&p, &n, h, DVec3::splat(-1.5), DVec3::splat(1.5));
+        let gap: Vec<_> = out
+            .iter()
+            .filter(|(q, _)| q.x.abs() < g && q.y.abs() < 0.4 && q.z.abs() < 0.4)
+            .collect();
+        assert!(gap.len() > 100, "{}", gap.len());
+        let worst = gap.iter().map(|(q, _)| q.x.abs()).fold(0.0, f64::max);
+        assert!(worst <= 1e-9, "a target in the gap is {worst} off x = 0");
+        assert!(gap.iter().all(|(_, s)| *s == h));
     }
 
     #[test]
     fn medial_inputs_are_checked() {
-        let (p, n) = pierced_cube(0.25);
+        let (p, n) = pierced_box(DVec3::splat(-1.0), DVec3::ONE, 0.25, DVec3::ZERO);
         let k = kernel();
         let opts = MedialOptions3::default();
         let (lo, hi) = (DVec3::splat(-2.0), DVec3::splat(2.0));

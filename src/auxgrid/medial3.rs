@@ -17,6 +17,20 @@
 //! bodies, in coves, and the bisector planes leaving convex edges, which 2D refines too as
 //! rays) are all kept.
 //!
+//! **Side clip** (beyond the thesis; `side_clip`, on by default). Pierce points sample the
+//! faces next to a convex edge but not the edge itself, so the chords between the two faces
+//! pass the filter and their Voronoi facets run out of the body along the edge's bisector,
+//! although outside a convex edge the distance has no ridge (its nearest point is the edge).
+//! Those facets are pure artefacts, tilted by whatever the pierce rows' offsets from the edge
+//! happen to be (up to 66° instead of 45° at a cube edge, 0.6 units off the diagonal plane
+//! one unit out), and refining along every convex edge of an aircraft up to the octree's
+//! faces costs cells for nothing. A true medial facet lies on the side of the wall that its
+//! Delaunay edge crosses: a chord that enters the body at both ends (a thin body's
+//! mid-surface) has its medial surface inside, one that leaves into the fluid at both ends (a
+//! gap between bodies, a cove) outside. So each facet is clipped to the half-spaces behind
+//! (or in front of) both ends' facet planes; edges entering at one end and leaving at the
+//! other are kept whole.
+//!
 //! **Target sizes.** 2D refines the cells along its kept Voronoi segments to the finest wall
 //! spacing h, all the way to the quadtree's edge. A surface refined to h up to the octree's
 //! faces would cost (L/h)² cells per facet strip (a wing's trailing-edge bisector: millions),
@@ -44,6 +58,9 @@ pub struct MedialOptions3 {
     /// Refuse (with an error naming the fixes) to return more targets than this, rather than
     /// exhausting the octree's memory. Each target refines at least one octree cell.
     pub max_targets: usize,
+    /// Keep of each facet only the side of the wall its Delaunay edge lies on (see the module
+    /// doc); false keeps whole facets, as the thesis and 2D do.
+    pub side_clip: bool,
 }
 
 impl Default for MedialOptions3 {
@@ -52,6 +69,7 @@ impl Default for MedialOptions3 {
             threshold: 0.05,
             size_scale: 0.25,
             max_targets: 2_000_000,
+            side_clip: true,
         }
     }
 }
@@ -111,7 +129,18 @@ pub fn medial_targets(
         if !separates_wall_parts3(a, na, b, nb, opts.threshold) {
             continue;
         }
-        let polygon = clip_to_box(truncated_polygon(facet, diag, centre), lo, hi);
+        let mut polygon = clip_to_box(truncated_polygon(facet, diag, centre), lo, hi);
+        if opts.side_clip {
+            // Which side of the wall the chord a→b leaves from, at each end.
+            let (sa, sb) = ((b - a).dot(na), (a - b).dot(nb));
+            if sa < 0.0 && sb < 0.0 {
+                polygon = clip_half_space(polygon, a, -na);
+                polygon = clip_half_space(polygon, b, -nb);
+            } else if sa > 0.0 && sb > 0.0 {
+                polygon = clip_half_space(polygon, a, na);
+                polygon = clip_half_space(polygon, b, nb);
+            }
+        }
         if polygon.is_empty() {
             continue;
         }
@@ -209,6 +238,26 @@ fn truncated_polygon(facet: &VoronoiFacet3, diag: f64, centre: DVec3) -> Vec<DVe
         poly.push(first + far * d0);
     }
     poly
+}
+
+/// The part of a convex polygon where (p − `origin`)·`normal` ≥ 0 (Sutherland–Hodgman).
+fn clip_half_space(poly: Vec<DVec3>, origin: DVec3, normal: DVec3) -> Vec<DVec3> {
+    let side: Vec<f64> = poly.iter().map(|p| (*p - origin).dot(normal)).collect();
+    if side.iter().all(|&s| s >= 0.0) {
+        return poly;
+    }
+    let mut next = Vec::with_capacity(poly.len() + 1);
+    for k in 0..poly.len() {
+        let j = (k + 1) % poly.len();
+        let (p, q, sp, sq) = (poly[k], poly[j], side[k], side[j]);
+        if sp >= 0.0 {
+            next.push(p);
+        }
+        if (sp >= 0.0) != (sq >= 0.0) {
+            next.push(p + (q - p) * (sp / (sp - sq)));
+        }
+    }
+    next
 }
 
 /// Sutherland–Hodgman against the six faces of the box.
