@@ -5,6 +5,7 @@
 
 pub mod medial;
 pub mod piercing;
+pub mod piercing3;
 pub mod quadtree;
 
 use glam::DVec2;

@@ -9,6 +9,7 @@
 use glam::{DVec2, DVec3};
 
 pub mod polysplit;
+pub mod shells;
 pub mod validate;
 
 pub use validate::{validate, Finding, FindingKind, ValidationReport};

@@ -59,7 +59,8 @@ use super::{solid_signed_volume, tet_signed_volume, CellKind, Mesh, NO_MARKER};
 
 mod spatial;
 pub mod units;
-use spatial::{Dsu, Grid};
+pub(crate) use spatial::Dsu;
+use spatial::Grid;
 
 /// A cell is degenerate when |measure| ≤ `MEASURE_RTOL` · L^dim (L: its bounding-box
 /// diagonal), see the module doc for the round-off floor.
@@ -677,7 +678,7 @@ fn check_cell(mesh: &Mesh, i: usize, point_ok: &[bool]) -> Option<Finding> {
 
 /// Vertices of facet `local` of a cell: edge `local` (2D) or face `local` (3D), in the
 /// cell's orientation (outward faces).
-fn facet_nodes(mesh: &Mesh, cell: usize, local: usize) -> ([u32; 4], usize) {
+pub(crate) fn facet_nodes(mesh: &Mesh, cell: usize, local: usize) -> ([u32; 4], usize) {
     let nodes = mesh.cells.nodes(cell);
     let mut v = [u32::MAX; 4];
     if mesh.dim == 2 {
@@ -710,7 +711,7 @@ fn key2(v: &[u32]) -> (u64, bool) {
 /// Face key: sorted ids padded with `u32::MAX`. `fwd`: with the face rotated to start at its
 /// smallest id, the next id is smaller than the previous one; opposite traversals of a
 /// face always differ in `fwd`.
-fn key3(v: &[u32]) -> ([u32; 4], bool) {
+pub(crate) fn key3(v: &[u32]) -> ([u32; 4], bool) {
     let mut k = [u32::MAX; 4];
     k[..v.len()].copy_from_slice(v);
     k[..v.len()].sort_unstable();

@@ -460,3 +460,104 @@ pub(super) fn triangles_3d(
         .collect();
     Ok(Box::new(Bvh::new(prims, "triangles 3D")))
 }
+
+/// The triangle hierarchy of [`triangles_3d`] for segment stabbing: the ray-parity inside
+/// test of `distance::signed3` walks the boxes a segment crosses instead of every triangle.
+/// Triangles keep their input index.
+pub(crate) struct TriangleTree(Bvh<Triangle>);
+
+impl fmt::Debug for TriangleTree {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl TriangleTree {
+    /// The tree of `triangles` (vertex coordinates), unchecked: the caller validated them.
+    pub(crate) fn new(triangles: &[[DVec3; 3]]) -> Self {
+        let prims = triangles
+            .iter()
+            .map(|t| Triangle(t[0], t[1], t[2]))
+            .collect();
+        TriangleTree(Bvh::new(prims, "triangles 3D"))
+    }
+
+    /// Triangle `i`'s vertices.
+    pub(crate) fn triangle(&self, i: u32) -> [DVec3; 3] {
+        let t = self.0.prims[i as usize];
+        [t.0, t.1, t.2]
+    }
+
+    pub(crate) fn len(&self) -> usize {
+        self.0.prims.len()
+    }
+
+    /// The bounding box of every triangle, `None` when there are none.
+    pub(crate) fn bounds(&self) -> Option<(DVec3, DVec3)> {
+        self.0.nodes.first().map(|n| (n.lo, n.hi))
+    }
+
+    /// Calls `visit(i)` for every triangle `i` whose box, grown by `pad` on every side, the
+    /// segment `p`–`q` meets (a superset of the triangles it meets: the padding absorbs the
+    /// round-off of the slab test). Stops as soon as `visit` returns false; returns false
+    /// then.
+    pub(crate) fn stab(
+        &self,
+        p: DVec3,
+        q: DVec3,
+        pad: f64,
+        mut visit: impl FnMut(u32) -> bool,
+    ) -> bool {
+        let nodes = &self.0.nodes;
+        if nodes.is_empty() {
+            return true;
+        }
+        let d = q - p;
+        let inv = DVec3::ONE / d;
+        let meets = |n: &Node<DVec3>| -> bool {
+            let (lo, hi) = (n.lo - DVec3::splat(pad), n.hi + DVec3::splat(pad));
+            let (mut t0, mut t1) = (0.0f64, 1.0f64);
+            for a in 0..3 {
+                if d[a] == 0.0 {
+                    if p[a] < lo[a] || p[a] > hi[a] {
+                        return false;
+                    }
+                    continue;
+                }
+                let (ta, tb) = ((lo[a] - p[a]) * inv[a], (hi[a] - p[a]) * inv[a]);
+                t0 = t0.max(ta.min(tb));
+                t1 = t1.min(ta.max(tb));
+                if t0 > t1 {
+                    return false;
+                }
+            }
+            true
+        };
+        let mut stack = [0u32; 64];
+        let mut top = 0usize;
+        if meets(&nodes[0]) {
+            stack[0] = 0;
+            top = 1;
+        }
+        while top > 0 {
+            top -= 1;
+            let node = nodes[stack[top] as usize];
+            if node.count > 0 {
+                let s = node.start as usize;
+                for &i in &self.0.order[s..s + node.count as usize] {
+                    if !visit(i) {
+                        return false;
+                    }
+                }
+                continue;
+            }
+            for c in [node.start, node.start + 1] {
+                if meets(&nodes[c as usize]) {
+                    stack[top] = c;
+                    top += 1;
+                }
+            }
+        }
+        true
+    }
+}

@@ -7,7 +7,7 @@
 //! [`Backend::plc_tetrahedralizer`](super::Backend::plc_tetrahedralizer) uses TetGen when it is
 //! compiled in, whichever backend is chosen, and says it is unavailable otherwise.
 
-mod bvh;
+pub(crate) mod bvh;
 mod cdt2;
 mod delaunay2;
 mod exact;
