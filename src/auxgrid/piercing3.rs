@@ -62,6 +62,27 @@ pub fn pierce3_lattice(
     triangles: &[[u32; 3]],
     lattice: &Lattice3,
 ) -> Result<Vec<PiercePoint3>, String> {
+    Ok(pierce3_with_rays(points, triangles, lattice)?
+        .into_iter()
+        .map(|(_, p)| p)
+        .collect())
+}
+
+/// A ray of a [`Lattice3`]: parallel to `axis` (0 = x, 1 = y, 2 = z), through
+/// `origin + h·(j e_u + k e_v)` with (u, v) = (axis + 1, axis + 2) mod 3.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Ray3 {
+    pub axis: u8,
+    pub j: i64,
+    pub k: i64,
+}
+
+/// [`pierce3_lattice`] with the ray of each pierce point (same order).
+pub fn pierce3_with_rays(
+    points: &[DVec3],
+    triangles: &[[u32; 3]],
+    lattice: &Lattice3,
+) -> Result<Vec<(Ray3, PiercePoint3)>, String> {
     let h = lattice.h;
     if !(h.is_finite() && h > 0.0) {
         return Err(format!(
@@ -124,11 +145,18 @@ pub fn pierce3_lattice(
             p[x.axis as usize] = x.t;
             p[u] = o[u] + x.j as f64 * h;
             p[v] = o[v] + x.k as f64 * h;
-            PiercePoint3 {
-                point: p,
-                facet: x.facet,
-                normal: n.normalize_or_zero(),
-            }
+            (
+                Ray3 {
+                    axis: x.axis,
+                    j: x.j,
+                    k: x.k,
+                },
+                PiercePoint3 {
+                    point: p,
+                    facet: x.facet,
+                    normal: n.normalize_or_zero(),
+                },
+            )
         })
         .collect())
 }
