@@ -6,6 +6,7 @@
 pub mod medial;
 pub mod medial3;
 pub mod piercing;
+pub mod piercing3;
 pub mod quadtree;
 
 use glam::DVec2;
