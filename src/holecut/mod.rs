@@ -27,6 +27,8 @@
 //!    edges meeting at less than `tip_angle_deg` ([`Reason::Strip`]). A front edge is a
 //!    boundary edge of the kept cells that is not on a wall or the far field.
 
+pub mod blank3;
+
 use std::collections::HashMap;
 
 use glam::DVec2;

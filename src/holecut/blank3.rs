@@ -1,0 +1,1221 @@
+//! 3D blanking by the hole-cutting region D and the clean-up that leaves two kept cell sets a
+//! gap filler (TetGen) can mesh between (thesis §2.2, issue 10).
+//!
+//! **Regions.** For the overset, R_o = its kept cells ∪ its bodies (the volumes inside its
+//! walls). For the background, K_b = its kept cells ∪ its bodies ∪ everything beyond its far
+//! field. The gap to fill is what lies outside both. The *hull* of a mesh is the set of faces
+//! with its region on exactly one side: faces between a kept and a removed cell, the
+//! overset's fringe faces of kept cells, and the wall (or far-field) faces of removed cells.
+//! When every wall cell and far-field cell is kept, that is "the kept cells' faces not shared
+//! by another kept cell, minus walls and the background's far field". Hull faces are
+//! oriented towards the gap ([`hull_faces3`]).
+//!
+//! **Rules**, each removal recorded with its [`Reason`]:
+//! 1. **D rule** (once): a background cell with any vertex in D, an overset cell with any
+//!    vertex outside D, are removed (counted in [`ComponentCut::blanked`]).
+//! 2. **Overlap and narrow gap** ([`Reason::Overlap`], [`Reason::NarrowGap`]): a kept
+//!    background cell b conflicts with an overset hull face f when b's closed solid
+//!    (its faces triangulated, quads on the 0–2 diagonal) comes closer to f than
+//!    `gap_factor · max(h_b, h_f)` (h: mean edge length of the cell or face), or contains a
+//!    vertex of f. Distances are exact-predicate segment–triangle tests and closest-point
+//!    distances, candidates from a uniform grid of the hull faces' inflated boxes. The
+//!    background gives way; a background cell on a background wall does not, and the
+//!    overset cells owning its conflicting faces are removed instead (both on walls: error).
+//!    *Guarantee*: every kept background cell is at least `gap_factor · max(h_b, h_f)` from
+//!    every overset hull face f (up to f64 rounding of the distance), hence disjoint from R_o
+//!    once rule 4 has run (below).
+//! 3. **Manifold hulls** ([`Reason::Pinch`]): at every hull edge, the region's elements
+//!    around it (cells, and the body / exterior as fixed elements) must form one wedge; at
+//!    every hull vertex, the region's elements around it must form one face-connected group
+//!    and so must the elements outside it. Otherwise the cells of all in-groups but one are
+//!    removed (kept: the group holding a wall cell or fixed element, then the one with more
+//!    cells, then the finer one), or, when the outside is split at a vertex, the region's
+//!    cells at that vertex are removed. Cells with a wall face are never removed here.
+//!    *Guarantee* (when the loop ends without error): every hull edge lies in exactly two
+//!    hull faces and every hull vertex's faces form one disk, i.e. each hull is a closed
+//!    2-manifold.
+//! 4. **Isolated bits** ([`Reason::Isolated`]): kept cells not face-connected to the main
+//!    part of their mesh are removed; the main part is every component touching a wall or
+//!    (background) the far field, or the largest component when none does. *Guarantee*: a
+//!    kept background cell is joined to the far field by a chain of face-sharing kept cells,
+//!    none meeting the overset hull (rule 2), so it lies outside R_o: no kept background
+//!    vertex is inside the overset's hull, and the two kept sets do not overlap.
+//!
+//! Rules 2–4 are swept until nothing changes (rule 2 again only after the overset changed);
+//! at `max_passes`, or when protected cells block a fix, an error names what still fails.
+//! Removals only widen gaps, so no sweep undoes another's guarantee.
+//!
+//! Cost: face matching by sorting, per-vertex groups over vertex stars, hull-face grid:
+//! linear in cells up to the sorts.
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use crate::holecut::{Blanked, ComponentCut, FastMap, Reason, Removal};
+use crate::mesh::Mesh;
+
+/// Clean-up parameters of [`blank3`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cleanup3Options {
+    /// A kept background cell and an overset hull face closer than
+    /// `gap_factor · max(h_cell, h_face)` conflict (h: mean edge length). Default 0.75, as in
+    /// 2D: the gap is then at least three quarters of the coarser neighbouring size, enough
+    /// for the fill to grade across it. Values ≤ 0 are taken as a tiny positive factor, so
+    /// touching is still a conflict.
+    pub gap_factor: f64,
+    /// Most clean-up passes (default 100); more is an error naming what still fails.
+    pub max_passes: usize,
+}
+
+impl Default for Cleanup3Options {
+    fn default() -> Self {
+        Cleanup3Options {
+            gap_factor: 0.75,
+            max_passes: 100,
+        }
+    }
+}
+
+/// Marks a face-slot neighbour as a fixed element (a boundary shell), not a cell.
+const VIRT: u32 = 1 << 31;
+const NONE: u32 = u32::MAX;
+
+/// Face connectivity of one 3D mesh.
+struct Topo3<'a> {
+    mesh: &'a Mesh,
+    /// First face slot of each cell (`len + 1` entries).
+    face_off: Vec<u32>,
+    /// Per face slot: the cell across it, or `VIRT | shell` on the mesh boundary.
+    across: Vec<u32>,
+    /// Per shell: is its far side inside the mesh's region (bodies: yes; exterior: only for
+    /// the background)?
+    shell_in: Vec<bool>,
+    /// Mean edge length per cell.
+    h: Vec<f64>,
+    /// Cell with a wall face.
+    wall_cell: Vec<bool>,
+    /// Cell with a face on the outer shell.
+    outer_cell: Vec<bool>,
+    star_start: Vec<u32>,
+    star_cells: Vec<u32>,
+    /// The background (its exterior belongs to its region).
+    background: bool,
+}
+
+fn check_mesh(m: &Mesh, what: &str) -> Result<(), String> {
+    if m.cells.len() >= (VIRT as usize) {
+        return Err(format!("{what}: {} cells, too many", m.cells.len()));
+    }
+    let np = m.points.len();
+    for (i, (kind, nodes)) in m.cells.iter().enumerate() {
+        if kind.dim() != 3 || kind.vertex_count() != Some(nodes.len()) {
+            return Err(format!(
+                "{what}: cell {i} is a {} with {} vertices, not a 3D cell",
+                kind.name(),
+                nodes.len()
+            ));
+        }
+        if let Some(&n) = nodes.iter().find(|&&n| n as usize >= np) {
+            return Err(format!(
+                "{what}: cell {i} uses vertex {n}, beyond the {np} points"
+            ));
+        }
+    }
+    if let Some(p) = m.points.iter().position(|p| !p.is_finite()) {
+        return Err(format!("{what}: point {p} = {} is not finite", m.points[p]));
+    }
+    Ok(())
+}
+
+/// Union-find root with path halving.
+fn find(p: &mut [u32], mut x: u32) -> u32 {
+    while p[x as usize] != x {
+        p[x as usize] = p[p[x as usize] as usize];
+        x = p[x as usize];
+    }
+    x
+}
+
+fn union(p: &mut [u32], a: u32, b: u32) {
+    let (ra, rb) = (find(p, a), find(p, b));
+    if ra != rb {
+        // The lower root wins: the result does not depend on the order of unions.
+        let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
+        p[hi as usize] = lo;
+    }
+}
+
+impl<'a> Topo3<'a> {
+    fn new(mesh: &'a Mesh, background: bool, what: &str) -> Result<Self, String> {
+        check_mesh(mesh, what)?;
+        let n = mesh.cells.len();
+        let mut face_off = Vec::with_capacity(n + 1);
+        face_off.push(0u32);
+        for (kind, _) in mesh.cells.iter() {
+            let last = *face_off.last().unwrap_or(&0);
+            face_off.push(last + kind.faces().len() as u32);
+        }
+        let nslots = *face_off.last().unwrap_or(&0) as usize;
+        let mut slot_cell = vec![0u32; nslots];
+        for i in 0..n {
+            for s in face_off[i]..face_off[i + 1] {
+                slot_cell[s as usize] = i as u32;
+            }
+        }
+        // Face matching by sorting (key: sorted vertices, padded), slot as tie-break.
+        let mut keys: Vec<([u32; 4], u32)> = (0..nslots as u32)
+            .into_par_iter()
+            .map(|s| {
+                let c = slot_cell[s as usize] as usize;
+                let f = face_of(mesh, c, (s - face_off[c]) as usize);
+                let mut k = [NONE; 4];
+                k[..f.len()].copy_from_slice(f.as_slice());
+                k[..f.len()].sort_unstable();
+                (k, s)
+            })
+            .collect();
+        keys.par_sort_unstable();
+        let mut across = vec![NONE; nslots];
+        let mut i = 0;
+        while i < keys.len() {
+            let mut j = i + 1;
+            while j < keys.len() && keys[j].0 == keys[i].0 {
+                j += 1;
+            }
+            match j - i {
+                1 => {}
+                2 => {
+                    let (a, b) = (keys[i].1, keys[i + 1].1);
+                    across[a as usize] = slot_cell[b as usize];
+                    across[b as usize] = slot_cell[a as usize];
+                }
+                _ => {
+                    let cells: Vec<u32> =
+                        keys[i..j].iter().map(|k| slot_cell[k.1 as usize]).collect();
+                    return Err(format!(
+                        "{what}: face {:?} is shared by {} cells {cells:?} (non-manifold)",
+                        &keys[i].0,
+                        j - i
+                    ));
+                }
+            }
+            i = j;
+        }
+        drop(keys);
+        // Shells: boundary faces joined through shared edges.
+        let bslots: Vec<u32> = (0..nslots as u32)
+            .filter(|&s| across[s as usize] == NONE)
+            .collect();
+        let mut edges: Vec<((u32, u32), u32)> = Vec::with_capacity(bslots.len() * 4);
+        for (bi, &s) in bslots.iter().enumerate() {
+            let c = slot_cell[s as usize] as usize;
+            let f = face_of(mesh, c, (s - face_off[c]) as usize);
+            for k in 0..f.len() {
+                let (a, b) = (f[k], f[(k + 1) % f.len()]);
+                edges.push(((a.min(b), a.max(b)), bi as u32));
+            }
+        }
+        edges.sort_unstable();
+        let mut parent: Vec<u32> = (0..bslots.len() as u32).collect();
+        for w in edges.windows(2) {
+            if w[0].0 == w[1].0 {
+                union(&mut parent, w[0].1, w[1].1);
+            }
+        }
+        let mut shell_of_root: FastMap<u32, u32> = FastMap::default();
+        let mut shell_of = vec![0u32; bslots.len()];
+        for bi in 0..bslots.len() {
+            let r = find(&mut parent, bi as u32);
+            let next = shell_of_root.len() as u32;
+            shell_of[bi] = *shell_of_root.entry(r).or_insert(next);
+        }
+        let nshells = shell_of_root.len();
+        // Outer shell: the one through the boundary vertex of largest x (lowest index on a
+        // tie): no body can hold the extreme point.
+        let mut outer = None;
+        let mut best = (f64::NEG_INFINITY, u32::MAX);
+        for (bi, &s) in bslots.iter().enumerate() {
+            let c = slot_cell[s as usize] as usize;
+            for &v in face_of(mesh, c, (s - face_off[c]) as usize).as_slice() {
+                let x = mesh.points[v as usize].x;
+                if x > best.0 || (x == best.0 && v < best.1) {
+                    best = (x, v);
+                    outer = Some(shell_of[bi]);
+                }
+            }
+        }
+        let mut shell_outer = vec![false; nshells];
+        if let Some(o) = outer {
+            shell_outer[o as usize] = true;
+        }
+        let shell_in: Vec<bool> = shell_outer.iter().map(|&o| !o || background).collect();
+        let mut wall_cell = vec![false; n];
+        let mut outer_cell = vec![false; n];
+        for (bi, &s) in bslots.iter().enumerate() {
+            let sh = shell_of[bi];
+            across[s as usize] = VIRT | sh;
+            let c = slot_cell[s as usize] as usize;
+            if shell_outer[sh as usize] {
+                outer_cell[c] = true;
+            } else {
+                wall_cell[c] = true;
+            }
+        }
+        let h: Vec<f64> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let kind = mesh.cells.kind(i);
+                let (mut len, mut cnt) = (0.0, 0usize);
+                for k in 0..kind.faces().len() {
+                    let f = face_of(mesh, i, k);
+                    len += face_perimeter(mesh, f.as_slice());
+                    cnt += f.len();
+                }
+                len / cnt.max(1) as f64
+            })
+            .collect();
+        let nv = mesh.points.len();
+        let mut star_start = vec![0u32; nv + 1];
+        for &v in mesh.cells.flat_nodes() {
+            star_start[v as usize + 1] += 1;
+        }
+        for v in 0..nv {
+            star_start[v + 1] += star_start[v];
+        }
+        let mut fill = star_start.clone();
+        let mut star_cells = vec![0u32; star_start[nv] as usize];
+        for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
+            for &v in nodes {
+                star_cells[fill[v as usize] as usize] = i as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        Ok(Topo3 {
+            mesh,
+            face_off,
+            across,
+            shell_in,
+            h,
+            wall_cell,
+            outer_cell,
+            star_start,
+            star_cells,
+            background,
+        })
+    }
+
+    fn star(&self, v: u32) -> &[u32] {
+        &self.star_cells
+            [self.star_start[v as usize] as usize..self.star_start[v as usize + 1] as usize]
+    }
+
+    fn slots(&self, c: usize) -> std::ops::Range<usize> {
+        self.face_off[c] as usize..self.face_off[c + 1] as usize
+    }
+
+    /// Hull face slots: region on exactly one side; interior faces from the kept side.
+    fn hull_slots(&self, keep: &[bool]) -> Vec<u32> {
+        let n = self.mesh.cells.len();
+        (0..n)
+            .flat_map(|c| self.slots(c).map(move |s| (c, s)))
+            .filter(|&(c, s)| {
+                let o = self.across[s];
+                if o & VIRT != 0 {
+                    keep[c] != self.shell_in[(o & !VIRT) as usize]
+                } else {
+                    keep[c] && !keep[o as usize]
+                }
+            })
+            .map(|(_, s)| s as u32)
+            .collect()
+    }
+
+    fn slot_cell(&self, s: usize) -> usize {
+        self.face_off.partition_point(|&o| o as usize <= s) - 1
+    }
+
+    /// Hull face `s`'s vertices, oriented away from the region.
+    fn hull_face(&self, keep: &[bool], s: usize) -> Face {
+        let c = self.slot_cell(s);
+        let mut f = face_of(self.mesh, c, s - self.face_off[c] as usize);
+        if !keep[c] {
+            f.reverse();
+        }
+        f
+    }
+}
+
+/// A face's vertices (3 or 4).
+#[derive(Clone, Copy, Debug)]
+struct Face {
+    v: [u32; 4],
+    n: u8,
+}
+
+impl Face {
+    fn as_slice(&self) -> &[u32] {
+        &self.v[..self.n as usize]
+    }
+    fn len(&self) -> usize {
+        self.n as usize
+    }
+    fn reverse(&mut self) {
+        self.v[..self.n as usize].reverse();
+    }
+    fn contains(&self, x: u32) -> bool {
+        self.as_slice().contains(&x)
+    }
+}
+
+impl std::ops::Index<usize> for Face {
+    type Output = u32;
+    fn index(&self, i: usize) -> &u32 {
+        &self.v[i]
+    }
+}
+
+fn face_of(m: &Mesh, c: usize, k: usize) -> Face {
+    let nodes = m.cells.nodes(c);
+    let loc = m.cells.kind(c).faces()[k];
+    let mut v = [NONE; 4];
+    for (d, &l) in v.iter_mut().zip(loc) {
+        *d = nodes[l];
+    }
+    Face {
+        v,
+        n: loc.len() as u8,
+    }
+}
+
+fn face_perimeter(m: &Mesh, f: &[u32]) -> f64 {
+    (0..f.len())
+        .map(|k| (m.points[f[k] as usize] - m.points[f[(k + 1) % f.len()] as usize]).length())
+        .sum()
+}
+
+/// A face as triangles (quads on the 0–2 diagonal).
+fn face_triangles(m: &Mesh, f: &[u32], out: &mut Vec<[DVec3; 3]>) {
+    let p = |i: usize| m.points[f[i] as usize];
+    out.push([p(0), p(1), p(2)]);
+    if f.len() == 4 {
+        out.push([p(0), p(2), p(3)]);
+    }
+}
+
+/// The hull faces of `keep` on `mesh` (see the module doc), oriented towards the gap, each
+/// a list of 3 or 4 vertices. `background` says whether the exterior beyond the outer shell
+/// belongs to the region (the background's far field) or not (the overset's fringe).
+pub fn hull_faces3(mesh: &Mesh, keep: &[bool], background: bool) -> Result<Vec<Vec<u32>>, String> {
+    let t = Topo3::new(mesh, background, "hull")?;
+    if keep.len() != mesh.cells.len() {
+        return Err(format!(
+            "hull: {} keep flags for {} cells",
+            keep.len(),
+            mesh.cells.len()
+        ));
+    }
+    Ok(t.hull_slots(keep)
+        .iter()
+        .map(|&s| t.hull_face(keep, s as usize).as_slice().to_vec())
+        .collect())
+}
+
+fn remove(c: &mut ComponentCut, cell: usize, reason: Reason) -> bool {
+    if c.keep[cell] {
+        c.keep[cell] = false;
+        c.removed.push(Removal { cell, reason });
+        true
+    } else {
+        false
+    }
+}
+
+/// Blanking by D and the clean-up of the module doc. Both meshes 3D (tets, pyramids, prisms,
+/// hexahedra), positively oriented, in the same coordinates; `in_d(p)`: p is in D (the
+/// overset wins there). Component 0 of the result is the background, 1 the overset.
+pub fn blank3(
+    background: &Mesh,
+    overset: &Mesh,
+    in_d: &(dyn Fn(DVec3) -> bool + Sync),
+    opts: &Cleanup3Options,
+) -> Result<Blanked, String> {
+    let tb = Topo3::new(background, true, "background")?;
+    let to = Topo3::new(overset, false, "overset")?;
+    let gap = if opts.gap_factor > 0.0 {
+        opts.gap_factor
+    } else {
+        1e-9
+    };
+    // D once per vertex.
+    let db: Vec<bool> = background.points.par_iter().map(|&p| in_d(p)).collect();
+    let dov: Vec<bool> = overset.points.par_iter().map(|&p| in_d(p)).collect();
+    let keep_b: Vec<bool> = (0..background.cells.len())
+        .map(|i| !background.cells.nodes(i).iter().any(|&v| db[v as usize]))
+        .collect();
+    let keep_o: Vec<bool> = (0..overset.cells.len())
+        .map(|i| overset.cells.nodes(i).iter().all(|&v| dov[v as usize]))
+        .collect();
+    let cut = |keep: Vec<bool>| ComponentCut {
+        cells_in: keep.len(),
+        blanked: keep.iter().filter(|&&k| !k).count(),
+        removed: Vec::new(),
+        keep,
+    };
+    let mut cb = cut(keep_b);
+    let mut co = cut(keep_o);
+    let mut passes = 0;
+    let mut gap_due = true;
+    loop {
+        passes += 1;
+        let mut changed = false;
+        if gap_due {
+            let (b, o, fails) = gap_sweep(&tb, &to, &mut cb, &mut co, gap);
+            if !fails.is_empty() {
+                return Err(format!(
+                    "blank3: background wall cells conflict with overset wall cells (the \
+                     bodies are closer than the gap allows): {}",
+                    fails.join("; ")
+                ));
+            }
+            changed |= b || o;
+            gap_due = o;
+        }
+        let ob = co.removed.len();
+        changed |= manifold_sweep(&tb, &mut cb);
+        changed |= manifold_sweep(&to, &mut co);
+        changed |= isolated_sweep(&tb, &mut cb);
+        changed |= isolated_sweep(&to, &mut co);
+        gap_due |= co.removed.len() != ob;
+        if !changed {
+            break;
+        }
+        if passes >= opts.max_passes {
+            let mut what = manifold_failures(&tb, &cb.keep, "background");
+            what.extend(manifold_failures(&to, &co.keep, "overset"));
+            return Err(format!(
+                "blank3: clean-up still changing after {passes} passes; {}",
+                if what.is_empty() {
+                    "last pass removed cells".to_string()
+                } else {
+                    what.join("; ")
+                }
+            ));
+        }
+    }
+    // What the sweeps could not fix (protected cells in the way).
+    let mut what = manifold_failures(&tb, &cb.keep, "background");
+    what.extend(manifold_failures(&to, &co.keep, "overset"));
+    if !what.is_empty() {
+        return Err(format!(
+            "blank3: hull not a closed 2-manifold after {passes} passes (wall cells block \
+             the fix): {}",
+            what.join("; ")
+        ));
+    }
+    Ok(Blanked {
+        background: cb,
+        overset: co,
+        passes,
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Overlap and narrow gap
+
+/// Removes the background cells in conflict with the overset hull (or, for background wall
+/// cells, the overset cells owning the hull faces). Returns (background changed, overset
+/// changed, unfixable conflicts).
+fn gap_sweep(
+    tb: &Topo3,
+    to: &Topo3,
+    cb: &mut ComponentCut,
+    co: &mut ComponentCut,
+    gap: f64,
+) -> (bool, bool, Vec<String>) {
+    let (bg, ov) = (tb.mesh, to.mesh);
+    let slots = to.hull_slots(&co.keep);
+    if slots.is_empty() {
+        return (false, false, Vec::new());
+    }
+    struct HullFace {
+        tris: [[DVec3; 3]; 2],
+        ntri: usize,
+        h: f64,
+        lo: DVec3,
+        hi: DVec3,
+        /// The overset cell that may give way for it: its kept cell, or none (a body).
+        owner: u32,
+    }
+    let faces: Vec<HullFace> = slots
+        .par_iter()
+        .map(|&s| {
+            let s = s as usize;
+            let c = to.slot_cell(s);
+            let f = to.hull_face(&co.keep, s);
+            let mut t = Vec::with_capacity(2);
+            face_triangles(ov, f.as_slice(), &mut t);
+            let h = face_perimeter(ov, f.as_slice()) / f.len() as f64;
+            let (mut lo, mut hi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+            for &v in f.as_slice() {
+                lo = lo.min(ov.points[v as usize]);
+                hi = hi.max(ov.points[v as usize]);
+            }
+            let r = DVec3::splat(gap * h);
+            HullFace {
+                tris: [t[0], *t.get(1).unwrap_or(&t[0])],
+                ntri: t.len(),
+                h,
+                lo: lo - r,
+                hi: hi + r,
+                owner: if co.keep[c] { c as u32 } else { NONE },
+            }
+        })
+        .collect();
+    let mut hs: Vec<f64> = faces.iter().map(|f| f.h).collect();
+    hs.sort_by(f64::total_cmp);
+    let bucket = (2.0 * hs[hs.len() / 2]).max(1e-300);
+    let (mut glo, mut ghi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+    for f in &faces {
+        glo = glo.min(f.lo);
+        ghi = ghi.max(f.hi);
+    }
+    let ijk = |p: DVec3| -> [i64; 3] {
+        let q = ((p - glo) / bucket).floor();
+        [q.x as i64, q.y as i64, q.z as i64]
+    };
+    let mut grid: FastMap<[i64; 3], Vec<u32>> = FastMap::default();
+    for (k, f) in faces.iter().enumerate() {
+        let (a, b) = (ijk(f.lo), ijk(f.hi));
+        for x in a[0]..=b[0] {
+            for y in a[1]..=b[1] {
+                for z in a[2]..=b[2] {
+                    grid.entry([x, y, z]).or_default().push(k as u32);
+                }
+            }
+        }
+    }
+    // Conflicts per background cell, in cell order: (cell, distance, owners of the
+    // conflicting faces).
+    let nb = bg.cells.len();
+    let found: Vec<(usize, f64, Vec<u32>)> = (0..nb)
+        .collect::<Vec<_>>()
+        .par_chunks(4096)
+        .flat_map_iter(|chunk| {
+            let mut out = Vec::new();
+            let mut cand: Vec<u32> = Vec::new();
+            let mut ctris: Vec<[DVec3; 3]> = Vec::new();
+            for &c in chunk {
+                if !cb.keep[c] {
+                    continue;
+                }
+                let nodes = bg.cells.nodes(c);
+                let (mut lo, mut hi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+                for &v in nodes {
+                    lo = lo.min(bg.points[v as usize]);
+                    hi = hi.max(bg.points[v as usize]);
+                }
+                let r = DVec3::splat(gap * tb.h[c]);
+                let (lo, hi) = (lo - r, hi + r);
+                if lo.cmpgt(ghi).any() || hi.cmplt(glo).any() {
+                    continue;
+                }
+                let (a, b) = (ijk(lo.max(glo)), ijk(hi.min(ghi)));
+                cand.clear();
+                for x in a[0]..=b[0] {
+                    for y in a[1]..=b[1] {
+                        for z in a[2]..=b[2] {
+                            if let Some(v) = grid.get(&[x, y, z]) {
+                                cand.extend_from_slice(v);
+                            }
+                        }
+                    }
+                }
+                if cand.is_empty() {
+                    continue;
+                }
+                cand.sort_unstable();
+                cand.dedup();
+                ctris.clear();
+                let kind = bg.cells.kind(c);
+                for k in 0..kind.faces().len() {
+                    face_triangles(bg, face_of(bg, c, k).as_slice(), &mut ctris);
+                }
+                let centre = nodes.iter().map(|&v| bg.points[v as usize]).sum::<DVec3>()
+                    / nodes.len() as f64;
+                let mut dmin = f64::INFINITY;
+                let mut owners = Vec::new();
+                for &k in &cand {
+                    let f = &faces[k as usize];
+                    if f.lo.cmpgt(hi).any() || f.hi.cmplt(lo).any() {
+                        continue;
+                    }
+                    let limit = gap * tb.h[c].max(f.h);
+                    let ft = &f.tris[..f.ntri];
+                    let inside = ft
+                        .iter()
+                        .any(|t| t.iter().any(|&p| in_star_cell(centre, &ctris, p)));
+                    let d = if inside {
+                        0.0
+                    } else {
+                        let mut d = f64::INFINITY;
+                        'outer: for a in &ctris {
+                            for b in ft {
+                                d = d.min(tri_tri_distance(a, b));
+                                if d == 0.0 {
+                                    break 'outer;
+                                }
+                            }
+                        }
+                        d
+                    };
+                    if d < limit {
+                        dmin = dmin.min(d);
+                        owners.push(f.owner);
+                    }
+                }
+                if !owners.is_empty() {
+                    out.push((c, dmin, owners));
+                }
+            }
+            out
+        })
+        .collect();
+    let (mut chb, mut cho) = (false, false);
+    let mut fails = Vec::new();
+    for (c, d, owners) in found {
+        let reason = if d == 0.0 {
+            Reason::Overlap
+        } else {
+            Reason::NarrowGap
+        };
+        if !tb.wall_cell[c] {
+            chb |= remove(cb, c, reason);
+            continue;
+        }
+        for o in owners {
+            if o == NONE || to.wall_cell[o as usize] {
+                if fails.len() < 8 {
+                    fails.push(format!(
+                        "background cell {c} at {} vs overset {}",
+                        bg.points[bg.cells.nodes(c)[0] as usize],
+                        if o == NONE {
+                            "body".to_string()
+                        } else {
+                            format!("cell {o}")
+                        }
+                    ));
+                }
+            } else {
+                cho |= remove(co, o as usize, reason);
+            }
+        }
+    }
+    (chb, cho, fails)
+}
+
+fn orient(a: DVec3, b: DVec3, c: DVec3, d: DVec3) -> f64 {
+    let k = |p: DVec3| robust::Coord3D {
+        x: p.x,
+        y: p.y,
+        z: p.z,
+    };
+    robust::orient3d(k(a), k(b), k(c), k(d))
+}
+
+/// p in the cell given by its face triangles, taken as the union of the tetrahedra from its
+/// centre to each triangle (exact for a cell star-shaped from its centre; on the boundary
+/// counts as in).
+fn in_star_cell(centre: DVec3, tris: &[[DVec3; 3]], p: DVec3) -> bool {
+    tris.iter().any(|t| {
+        let s = orient(t[0], t[1], t[2], centre);
+        if s == 0.0 {
+            return false;
+        }
+        let o = [
+            orient(p, t[1], t[2], centre),
+            orient(t[0], p, t[2], centre),
+            orient(t[0], t[1], p, centre),
+            orient(t[0], t[1], t[2], p),
+        ];
+        o.iter().all(|&x| x * s >= 0.0)
+    })
+}
+
+/// Closed segment pq meets the closed triangle t (exact predicates; coplanar cases answer
+/// false: the distance terms catch them).
+fn segment_hits_triangle(p: DVec3, q: DVec3, t: &[DVec3; 3]) -> bool {
+    let (sp, sq) = (orient(t[0], t[1], t[2], p), orient(t[0], t[1], t[2], q));
+    if (sp > 0.0 && sq > 0.0) || (sp < 0.0 && sq < 0.0) || (sp == 0.0 && sq == 0.0) {
+        return false;
+    }
+    let a = orient(p, q, t[0], t[1]);
+    let b = orient(p, q, t[1], t[2]);
+    let c = orient(p, q, t[2], t[0]);
+    (a >= 0.0 && b >= 0.0 && c >= 0.0) || (a <= 0.0 && b <= 0.0 && c <= 0.0)
+}
+
+/// Closest point of triangle abc to p (Ericson 5.1.5).
+fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = va + vb + vc;
+    if denom.abs() < f64::MIN_POSITIVE || !denom.is_finite() {
+        // Degenerate triangle: its edges.
+        let e = [(a, b), (b, c), (c, a)];
+        return e
+            .iter()
+            .map(|&(u, v)| closest_on_segment(p, u, v))
+            .min_by(|x, y| {
+                (*x - p)
+                    .length_squared()
+                    .total_cmp(&(*y - p).length_squared())
+            })
+            .unwrap_or(a);
+    }
+    let (v, w) = (vb / denom, vc / denom);
+    a + ab * v + ac * w
+}
+
+fn closest_on_segment(p: DVec3, a: DVec3, b: DVec3) -> DVec3 {
+    let ab = b - a;
+    let l = ab.length_squared();
+    if l <= 0.0 {
+        return a;
+    }
+    a + ab * ((p - a).dot(ab) / l).clamp(0.0, 1.0)
+}
+
+/// Distance between segments p1q1 and p2q2 (Ericson 5.1.9).
+fn segment_segment_distance(p1: DVec3, q1: DVec3, p2: DVec3, q2: DVec3) -> f64 {
+    let (d1, d2, r) = (q1 - p1, q2 - p2, p1 - p2);
+    let (a, e, f) = (d1.length_squared(), d2.length_squared(), d2.dot(r));
+    let eps = 1e-300;
+    let (s, t);
+    if a <= eps && e <= eps {
+        return (p1 - p2).length();
+    }
+    if a <= eps {
+        s = 0.0;
+        t = (f / e).clamp(0.0, 1.0);
+    } else {
+        let c = d1.dot(r);
+        if e <= eps {
+            t = 0.0;
+            s = (-c / a).clamp(0.0, 1.0);
+        } else {
+            let b = d1.dot(d2);
+            let denom = a * e - b * b;
+            let mut s0 = if denom > 0.0 {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let mut t0 = (b * s0 + f) / e;
+            if t0 < 0.0 {
+                t0 = 0.0;
+                s0 = (-c / a).clamp(0.0, 1.0);
+            } else if t0 > 1.0 {
+                t0 = 1.0;
+                s0 = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            s = s0;
+            t = t0;
+        }
+    }
+    ((p1 + d1 * s) - (p2 + d2 * t)).length()
+}
+
+fn segment_triangle_distance(p: DVec3, q: DVec3, t: &[DVec3; 3]) -> f64 {
+    if segment_hits_triangle(p, q, t) {
+        return 0.0;
+    }
+    let mut d = (closest_on_triangle(p, t[0], t[1], t[2]) - p)
+        .length()
+        .min((closest_on_triangle(q, t[0], t[1], t[2]) - q).length());
+    for k in 0..3 {
+        d = d.min(segment_segment_distance(p, q, t[k], t[(k + 1) % 3]));
+    }
+    d
+}
+
+/// Distance between two closed triangles (0 when they meet).
+pub(crate) fn tri_tri_distance(a: &[DVec3; 3], b: &[DVec3; 3]) -> f64 {
+    let mut d = f64::INFINITY;
+    for k in 0..3 {
+        d = d.min(segment_triangle_distance(a[k], a[(k + 1) % 3], b));
+        if d == 0.0 {
+            return 0.0;
+        }
+        d = d.min(segment_triangle_distance(b[k], b[(k + 1) % 3], a));
+        if d == 0.0 {
+            return 0.0;
+        }
+    }
+    d
+}
+
+// ---------------------------------------------------------------------------------------------
+// Manifold hulls
+
+/// One face-connected group of elements around a vertex or edge.
+struct Group {
+    inside: bool,
+    /// Cells of the group (ascending).
+    cells: Vec<u32>,
+    /// Holds a fixed element (body / exterior) or a wall cell.
+    fixed: bool,
+    mean_h: f64,
+}
+
+/// Groups the elements around a vertex (`b == NONE`) or the edge ab: the cells of `cells`
+/// (ascending: those containing a, and b) and the shells touching there, joined through the
+/// faces containing a (and b) when both sides have the same status.
+fn groups(t: &Topo3, keep: &[bool], cells: &[u32], a: u32, b: u32) -> Vec<Group> {
+    let n = cells.len();
+    let mut virt: Vec<u32> = Vec::new();
+    let mut links: Vec<(u32, u32)> = Vec::new();
+    for (i, &c) in cells.iter().enumerate() {
+        let c = c as usize;
+        for s in t.slots(c) {
+            let f = face_of(t.mesh, c, s - t.face_off[c] as usize);
+            if !f.contains(a) || (b != NONE && !f.contains(b)) {
+                continue;
+            }
+            let o = t.across[s];
+            let j = if o & VIRT != 0 {
+                let pos = virt.iter().position(|&x| x == o).unwrap_or_else(|| {
+                    virt.push(o);
+                    virt.len() - 1
+                });
+                n + pos
+            } else {
+                match cells.binary_search(&o) {
+                    Ok(j) => j,
+                    Err(_) => continue,
+                }
+            };
+            if keep[c] == elem_in(t, keep, cells, &virt, j) {
+                links.push((i as u32, j as u32));
+            }
+        }
+    }
+    let total = n + virt.len();
+    let mut parent: Vec<u32> = (0..total as u32).collect();
+    for (x, y) in links {
+        union(&mut parent, x, y);
+    }
+    let mut out: Vec<Group> = Vec::new();
+    let mut root_group: Vec<u32> = vec![NONE; total];
+    for e in 0..total {
+        let r = find(&mut parent, e as u32) as usize;
+        if root_group[r] == NONE {
+            root_group[r] = out.len() as u32;
+            out.push(Group {
+                inside: elem_in(t, keep, cells, &virt, e),
+                cells: Vec::new(),
+                fixed: false,
+                mean_h: 0.0,
+            });
+        }
+        let g = &mut out[root_group[r] as usize];
+        if e < n {
+            g.cells.push(cells[e]);
+            g.fixed |= t.wall_cell[cells[e] as usize];
+            g.mean_h += t.h[cells[e] as usize];
+        } else {
+            g.fixed = true;
+        }
+    }
+    for g in &mut out {
+        g.mean_h /= g.cells.len().max(1) as f64;
+    }
+    out
+}
+
+fn elem_in(t: &Topo3, keep: &[bool], cells: &[u32], virt: &[u32], e: usize) -> bool {
+    if e < cells.len() {
+        keep[cells[e] as usize]
+    } else {
+        t.shell_in[(virt[e - cells.len()] & !VIRT) as usize]
+    }
+}
+
+/// The group kept when the region is split: fixed first, then more cells, then finer cells,
+/// then the lowest cell.
+fn best_group(gs: &[&Group]) -> usize {
+    let mut best = 0;
+    for (i, g) in gs.iter().enumerate().skip(1) {
+        let b = gs[best];
+        let better = (g.fixed, g.cells.len()) > (b.fixed, b.cells.len())
+            || ((g.fixed, g.cells.len()) == (b.fixed, b.cells.len()) && g.mean_h < b.mean_h);
+        if better {
+            best = i;
+        }
+    }
+    best
+}
+
+/// Hull edges with their hull-face counts, and hull vertices, of the current keep flags.
+fn hull_edges_vertices(t: &Topo3, keep: &[bool]) -> (Vec<((u32, u32), u32)>, Vec<u32>) {
+    let slots = t.hull_slots(keep);
+    let mut edges: Vec<(u32, u32)> = Vec::with_capacity(slots.len() * 4);
+    let mut verts: Vec<u32> = Vec::with_capacity(slots.len() * 4);
+    for &s in &slots {
+        let c = t.slot_cell(s as usize);
+        let f = face_of(t.mesh, c, s as usize - t.face_off[c] as usize);
+        for k in 0..f.len() {
+            let (a, b) = (f[k], f[(k + 1) % f.len()]);
+            edges.push((a.min(b), a.max(b)));
+            verts.push(a);
+        }
+    }
+    edges.par_sort_unstable();
+    verts.par_sort_unstable();
+    verts.dedup();
+    let mut counted = Vec::new();
+    let mut i = 0;
+    while i < edges.len() {
+        let mut j = i + 1;
+        while j < edges.len() && edges[j] == edges[i] {
+            j += 1;
+        }
+        counted.push((edges[i], (j - i) as u32));
+        i = j;
+    }
+    (counted, verts)
+}
+
+fn edge_cells(t: &Topo3, a: u32, b: u32) -> Vec<u32> {
+    t.star(a)
+        .iter()
+        .copied()
+        .filter(|&c| t.mesh.cells.nodes(c as usize).contains(&b))
+        .collect()
+}
+
+/// One sweep of the manifold rule over one mesh; true when it removed cells.
+fn manifold_sweep(t: &Topo3, cut: &mut ComponentCut) -> bool {
+    let (edges, verts) = hull_edges_vertices(t, &cut.keep);
+    let mut changed = false;
+    for &((a, b), count) in &edges {
+        if count == 2 {
+            continue;
+        }
+        let cells = edge_cells(t, a, b);
+        let gs = groups(t, &cut.keep, &cells, a, b);
+        changed |= split_fix(t, cut, &gs, false);
+    }
+    let mut cells: Vec<u32> = Vec::new();
+    for &v in &verts {
+        cells.clear();
+        cells.extend_from_slice(t.star(v));
+        cells.dedup();
+        let gs = groups(t, &cut.keep, &cells, v, NONE);
+        changed |= split_fix(t, cut, &gs, true);
+    }
+    changed
+}
+
+/// Removes in-cells so that one in-group remains; at a vertex whose outside is split, the
+/// in-cells there. Wall cells stay.
+fn split_fix(t: &Topo3, cut: &mut ComponentCut, gs: &[Group], vertex: bool) -> bool {
+    let ins: Vec<&Group> = gs.iter().filter(|g| g.inside).collect();
+    let outs = gs.iter().filter(|g| !g.inside).count();
+    let mut changed = false;
+    if ins.len() >= 2 {
+        let keep_g = best_group(&ins);
+        for (i, g) in ins.iter().enumerate() {
+            if i == keep_g {
+                continue;
+            }
+            for &c in &g.cells {
+                if !t.wall_cell[c as usize] {
+                    changed |= remove(cut, c as usize, Reason::Pinch);
+                }
+            }
+        }
+    } else if vertex && ins.len() == 1 && outs >= 2 {
+        for &c in &ins[0].cells {
+            if !t.wall_cell[c as usize] {
+                changed |= remove(cut, c as usize, Reason::Pinch);
+            }
+        }
+    }
+    changed
+}
+
+/// Hull edges not in exactly two hull faces and hull vertices whose neighbourhood is not a
+/// disk, named (at most 6).
+fn manifold_failures(t: &Topo3, keep: &[bool], what: &str) -> Vec<String> {
+    let (edges, verts) = hull_edges_vertices(t, keep);
+    let mut out = Vec::new();
+    for &((a, b), count) in &edges {
+        if count != 2 && out.len() < 6 {
+            out.push(format!(
+                "{what} hull edge {a}-{b} at {} in {count} hull faces",
+                t.mesh.points[a as usize]
+            ));
+        }
+    }
+    let mut cells = Vec::new();
+    for &v in &verts {
+        cells.clear();
+        cells.extend_from_slice(t.star(v));
+        cells.dedup();
+        let gs = groups(t, keep, &cells, v, NONE);
+        let ins = gs.iter().filter(|g| g.inside).count();
+        let outs = gs.len() - ins;
+        if (ins != 1 || outs != 1) && out.len() < 6 {
+            out.push(format!(
+                "{what} hull vertex {v} at {} pinched ({ins} inside and {outs} outside groups)",
+                t.mesh.points[v as usize]
+            ));
+        }
+    }
+    out
+}
+
+// ---------------------------------------------------------------------------------------------
+// Isolated bits
+
+/// Removes kept cells outside the main part (see the module doc); true when it removed some.
+fn isolated_sweep(t: &Topo3, cut: &mut ComponentCut) -> bool {
+    let n = t.mesh.cells.len();
+    let mut comp = vec![NONE; n];
+    let mut comps: Vec<(usize, bool)> = Vec::new(); // (size, anchored)
+    let mut stack = Vec::new();
+    for start in 0..n {
+        if !cut.keep[start] || comp[start] != NONE {
+            continue;
+        }
+        let id = comps.len() as u32;
+        let (mut size, mut anchored) = (0usize, false);
+        comp[start] = id;
+        stack.push(start);
+        while let Some(c) = stack.pop() {
+            size += 1;
+            anchored |= t.wall_cell[c] || (t.background && t.outer_cell[c]);
+            for s in t.slots(c) {
+                let o = t.across[s];
+                if o & VIRT == 0 && cut.keep[o as usize] && comp[o as usize] == NONE {
+                    comp[o as usize] = id;
+                    stack.push(o as usize);
+                }
+            }
+        }
+        comps.push((size, anchored));
+    }
+    if comps.len() <= 1 {
+        return false;
+    }
+    let main: Vec<bool> = if comps.iter().any(|c| c.1) {
+        comps.iter().map(|c| c.1).collect()
+    } else {
+        let mut best = 0;
+        for (i, c) in comps.iter().enumerate() {
+            if c.0 > comps[best].0 {
+                best = i;
+            }
+        }
+        (0..comps.len()).map(|i| i == best).collect()
+    };
+    let mut changed = false;
+    for c in 0..n {
+        if cut.keep[c] && !main[comp[c] as usize] {
+            changed |= remove(cut, c, Reason::Isolated);
+        }
+    }
+    changed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn triangle_distances_agree_with_known_configurations() {
+        let t = [DVec3::ZERO, DVec3::X, DVec3::Y];
+        // Parallel, 0.5 above.
+        let u = [
+            DVec3::new(0.0, 0.0, 0.5),
+            DVec3::new(1.0, 0.0, 0.5),
+            DVec3::new(0.0, 1.0, 0.5),
+        ];
+        assert!((tri_tri_distance(&t, &u) - 0.5).abs() < 1e-15);
+        // Piercing through the interior: vertices far, edges far, distance 0.
+        let v = [
+            DVec3::new(0.2, 0.2, -1.0),
+            DVec3::new(0.3, 0.2, 1.0),
+            DVec3::new(0.2, 0.3, 1.0),
+        ];
+        assert_eq!(tri_tri_distance(&t, &v), 0.0);
+        // An edge of w passing 0.25 above t's edge on y = 0 and its interior.
+        let w = [
+            DVec3::new(0.5, -1.0, 0.25),
+            DVec3::new(0.5, 1.0, 0.25),
+            DVec3::new(0.5, 0.0, 2.0),
+        ];
+        let d = tri_tri_distance(&t, &w);
+        assert!((d - 0.25).abs() < 1e-12, "{d}");
+        // Skew edges only: w's edge crosses over t's hypotenuse corner region.
+        let e = [
+            DVec3::new(1.0, 1.0, 0.5),
+            DVec3::new(0.0, 0.0, 0.5),
+            DVec3::new(0.5, 0.5, 3.0),
+        ];
+        // Its lowest edge runs 0.5 above the hypotenuse midpoint (0.5, 0.5) outside... the
+        // segment passes over t's interior too (x = y ≤ 0.5): distance 0.5.
+        assert!((tri_tri_distance(&t, &e) - 0.5).abs() < 1e-12);
+        assert!(in_star_cell(
+            DVec3::splat(0.25),
+            &[
+                [DVec3::ZERO, DVec3::Y, DVec3::X],
+                [DVec3::ZERO, DVec3::X, DVec3::Z],
+                [DVec3::X, DVec3::Y, DVec3::Z],
+                [DVec3::ZERO, DVec3::Z, DVec3::Y]
+            ],
+            DVec3::splat(0.2)
+        ));
+        let unit_tet = [
+            [DVec3::ZERO, DVec3::Y, DVec3::X],
+            [DVec3::ZERO, DVec3::X, DVec3::Z],
+            [DVec3::X, DVec3::Y, DVec3::Z],
+            [DVec3::ZERO, DVec3::Z, DVec3::Y],
+        ];
+        assert!(!in_star_cell(
+            DVec3::splat(0.25),
+            &unit_tet,
+            DVec3::splat(0.4)
+        ));
+        assert!(!in_star_cell(
+            DVec3::splat(0.25),
+            &unit_tet,
+            DVec3::new(-0.01, 0.1, 0.1)
+        ));
+    }
+}
