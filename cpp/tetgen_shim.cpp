@@ -28,7 +28,7 @@ void fill_input(tetgenio &in, rust::Slice<const double> points,
                 rust::Slice<const int> facet_hole_counts,
                 rust::Slice<const double> facet_holes,
                 rust::Slice<const int> facet_markers, rust::Slice<const double> holes,
-                rust::Slice<const double> regions) {
+                rust::Slice<const double> regions, rust::Slice<const double> point_sizes) {
   const std::size_t nf = facet_markers.size();
   require(points.size() % 3 == 0 && holes.size() % 3 == 0 && regions.size() % 5 == 0);
   require(facet_polygon_counts.size() == nf && facet_hole_counts.size() == nf);
@@ -77,6 +77,12 @@ void fill_input(tetgenio &in, rust::Slice<const double> points,
     for (std::size_t i = 0; i < holes.size(); ++i) in.holelist[i] = holes[i];
     in.numberofholes = static_cast<int>(holes.size() / 3);
   }
+  if (!point_sizes.empty()) {
+    require(point_sizes.size() == points.size() / 3);
+    in.pointmtrlist = new REAL[point_sizes.size()];
+    for (std::size_t i = 0; i < point_sizes.size(); ++i) in.pointmtrlist[i] = point_sizes[i];
+    in.numberofpointmtrs = 1;
+  }
   if (!regions.empty()) {
     in.regionlist = new REAL[regions.size()];
     for (std::size_t i = 0; i < regions.size(); ++i) in.regionlist[i] = regions[i];
@@ -94,10 +100,11 @@ TetMesh tetrahedralize(rust::Slice<const double> points,
                        rust::Slice<const double> facet_holes,
                        rust::Slice<const int> facet_markers,
                        rust::Slice<const double> holes,
-                       rust::Slice<const double> regions, rust::Str switches) {
+                       rust::Slice<const double> regions,
+                       rust::Slice<const double> point_sizes, rust::Str switches) {
   tetgenio in, out;
   fill_input(in, points, facet_polygon_counts, polygon_sizes, polygon_vertices,
-             facet_hole_counts, facet_holes, facet_markers, holes, regions);
+             facet_hole_counts, facet_holes, facet_markers, holes, regions, point_sizes);
 
   std::vector<char> sw(switches.begin(), switches.end());
   sw.push_back('\0');

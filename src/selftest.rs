@@ -166,6 +166,7 @@ fn tetgen(backend: Backend) -> Result<String, String> {
             .collect(),
         holes: vec![],
         regions: vec![],
+        point_sizes: vec![],
     };
     let out = k
         .tetrahedralize(&plc, "pq1.4a0.01")

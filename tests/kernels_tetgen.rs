@@ -322,6 +322,7 @@ fn split_cube(region_volume: f64) -> Plc {
                 max_volume: region_volume,
             },
         ],
+        point_sizes: vec![],
     }
 }
 
@@ -466,6 +467,7 @@ fn icosphere_inside_box() {
         facets: box_facets(0, 1),
         holes: vec![centre],
         regions: vec![],
+        point_sizes: vec![],
     };
     plc.points.extend(&sphere);
     plc.facets.extend(tris.iter().map(|t| Facet {
@@ -557,6 +559,7 @@ fn naca0012_wing_spanning_a_box() {
         facets,
         holes: vec![DVec3::new(0.5, 0.0, 0.5)],
         regions: vec![],
+        point_sizes: vec![],
     };
     // `M`: without it TetGen merges neighbouring wing facets that are coplanar within 0.1°
     // (same marker) and the merged facet no longer follows the input (volume off by 1e-7).

@@ -30,6 +30,8 @@
 //! the hull itself (the angles between hull segments and the gap width), which is why the
 //! clean-up widens narrow gaps.
 
+pub mod fill3;
+
 use std::borrow::Cow;
 use std::collections::{HashSet, VecDeque};
 

@@ -167,6 +167,11 @@ pub struct Plc {
     /// Points inside volumes to be left empty.
     pub holes: Vec<DVec3>,
     pub regions: Vec<RegionSeed>,
+    /// Target edge length at each input point (TetGen's point metric, switch `m`): one
+    /// positive value per point, or empty for none. Steiner points take sizes interpolated
+    /// from the tetrahedron they are inserted in, and a tetrahedron is split while its
+    /// circumradius exceeds the size at one of its vertices.
+    pub point_sizes: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Default, PartialEq)]

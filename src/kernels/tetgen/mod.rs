@@ -21,9 +21,17 @@
 //! backend always adds `p` (the input is a PLC), `z` (zero-based), `Q` (quiet), `J` (no
 //! vertex is renumbered, so the input points stay first and in order) and `A` when regions are
 //! given. Switches that would read or write files, prompt, print, or change the output layout
-//! (`k`, `g`, `v`, `h`, `r`, `i`, `m`, `f`, `e`, `n`, `o2`, `B`, `N`, `E`, `F`, ...) are
+//! (`k`, `g`, `v`, `h`, `r`, `i`, `f`, `e`, `n`, `o2`, `B`, `N`, `E`, `F`, ...) are
 //! rejected with [`KernelError::InvalidInput`]. Region seeds' `max_volume` needs a bare `a`
 //! (TetGen's switch for region limits); a limit without it is an error, not silently ignored.
+//!
+//! `m` applies [`Plc::point_sizes`] as TetGen's point metric (`tetgenio::pointmtrlist` with
+//! `numberofpointmtrs = 1`, no background mesh): TetGen 1.5 splits a tetrahedron whose
+//! circumradius exceeds the size at one of its vertices (`checktet4split`), rejects Steiner
+//! points inside a vertex's protecting ball of that radius, and gives each new point the size
+//! interpolated in the tetrahedron it falls in (`getpointmeshsize`). `m` and point sizes go
+//! together: one without the other is an error (TetGen would otherwise read no metric, or
+//! silently ignore the sizes).
 //!
 //! Without `M`, TetGen merges neighbouring facets with the same marker that are coplanar within
 //! its angle tolerance (0.1° unless given after `p`); the merged facet is then meshed as one
@@ -75,6 +83,7 @@ mod ffi {
             facet_markers: &[i32],
             holes: &[f64],
             regions: &[f64],
+            point_sizes: &[f64],
             switches: &str,
         ) -> Result<TetMesh>;
 
@@ -88,8 +97,9 @@ pub const TERMINATE_SYMBOL: &str = "_Z15terminatetetgenP10tetgenmeshi";
 /// The switches accepted from callers, with the parameters TetGen parses after each:
 /// `p[angle]`, `q[ratio][/dihedral][/maxdihedral]`, `a[volume]`, `A`, `Y[n][/n]`, `D[1-3]`,
 /// `M[0|1][/0|1]`, `X[1]`, `T[tolerance]`, `S[count]`, `O[level][/scheme]`, `x[block size]`,
-/// `l`, `L`, and the ones the backend adds anyway (`z`, `Q`, `J`).
-pub const ALLOWED_SWITCHES: &str = "pqaAYDMXTSOxlLzQJ";
+/// `m` (point sizes, see the module doc), `l`, `L`, and the ones the backend adds anyway
+/// (`z`, `Q`, `J`).
+pub const ALLOWED_SWITCHES: &str = "pqaAYDMXTSOxmlLzQJ";
 
 /// The TetGen tetrahedralizer. Calls are serialised: TetGen keeps global state (its exact
 /// predicates' error bounds).
@@ -117,6 +127,15 @@ impl PlcTetrahedralizer for TetGen {
                  applies region volume limits) is not in the switches"
                     .into(),
             ));
+        }
+        if parsed.metric != !plc.point_sizes.is_empty() {
+            return Err(KernelError::InvalidInput(if parsed.metric {
+                "switch 'm' (point sizes) is given but the PLC has no point sizes".into()
+            } else {
+                "the PLC has point sizes but switch 'm', which applies them, is not in the \
+                 switches"
+                    .into()
+            }));
         }
         if !failure_path_is_safe() {
             return Err(KernelError::UnsafeToRun(format!(
@@ -148,6 +167,7 @@ impl PlcTetrahedralizer for TetGen {
                 &input.facet_markers,
                 &input.holes,
                 &input.regions,
+                &plc.point_sizes,
                 &full,
             )
         }
@@ -163,6 +183,8 @@ struct Switches {
     region_attributes: bool,
     /// A bare `a`: region seeds' volume limits apply.
     region_volumes: bool,
+    /// `m`: the PLC's point sizes apply.
+    metric: bool,
 }
 
 fn bad_switch(switches: &str, msg: String) -> KernelError {
@@ -279,6 +301,7 @@ fn parse_switches(switches: &str) -> KernelResult<Switches> {
                 }
             }
             b'A' => out.region_attributes = true,
+            b'm' => out.metric = true,
             b'l' | b'L' | b'z' | b'Q' | b'J' => {}
             _ => {
                 let what = match c {
@@ -287,9 +310,9 @@ fn parse_switches(switches: &str) -> KernelResult<Switches> {
                     b'v' => "'v' (Voronoi output) is not supported".into(),
                     b'h' | b'H' | b'?' => format!("'{}' prints help", c as char),
                     b'V' | b'C' => format!("'{}' prints to the terminal", c as char),
-                    b'r' | b'i' | b'm' | b'w' | b's' => format!(
+                    b'r' | b'i' | b'w' | b's' => format!(
                         "'{}' needs input this backend does not pass (a mesh, extra points, \
-                         a metric, weights or a parametric surface)",
+                         weights or a parametric surface)",
                         c as char
                     ),
                     b'R' => "'R' (coarsening) may remove points".into(),
@@ -477,6 +500,24 @@ fn flatten(plc: &Plc) -> KernelResult<FlatPlc> {
         f.regions.extend_from_slice(&r.point.to_array());
         f.regions
             .extend_from_slice(&[r.attribute, volume_limit(r.max_volume)]);
+    }
+    if !plc.point_sizes.is_empty() {
+        if plc.point_sizes.len() != n {
+            return Err(invalid(format!(
+                "{} point sizes for {n} points",
+                plc.point_sizes.len()
+            )));
+        }
+        if let Some(i) = plc
+            .point_sizes
+            .iter()
+            .position(|h| !(h.is_finite() && *h > 0.0))
+        {
+            return Err(invalid(format!(
+                "point {i} has size {}; sizes must be positive and finite",
+                plc.point_sizes[i]
+            )));
+        }
     }
     // After the finite checks: NaN would read as a zero extent.
     flat_check(&plc.points)?;

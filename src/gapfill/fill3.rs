@@ -1,0 +1,1073 @@
+//! 3D gap filling (thesis §2.2.1.3): the hull between the two blanked volume meshes, the hull
+//! adjustment that lets its quads meet tetrahedra conformally, the TetGen fill and the
+//! assembly into one conformal mixed mesh.
+//!
+//! **Hull.** Every face of a kept cell that no other kept cell of its mesh shares and that is
+//! not a wall (an inner boundary shell of either mesh) or the background's far field (its
+//! outermost shell), oriented as the cell's outward face; plus every wall / far-field face
+//! whose own cell was removed, reversed. Every hull face is thus oriented with its
+//! right-hand normal pointing into the gap. The overset's outermost shell is its fringe:
+//! its faces are hull faces where their cell is kept, and vanish where it is removed.
+//!
+//! **Hull adjustment.** A pyramid is erected on every hull quad, apex at the quad centre
+//! moved into the gap along the quad's normal by `pyramid_height` × the quad's size
+//! (√area). The height is reduced (× 0.7 a round, down to 1/20 of the request) for a pyramid
+//! that fails the DLR-TAU check ([`tau_min_volume`]), whose apex comes closer to another hull
+//! point or apex than its own height, or one of whose triangles makes with a neighbouring hull
+//! triangle a gap angle below [`MIN_GAP_ANGLE_DEG`] (neighbouring pyramids on a concave edge
+//! would otherwise cross). The pyramid's four triangles replace the quad on the hull, so the
+//! surface TetGen meets is triangles only. For the record the thesis's alternative (each hull
+//! hexahedron split into six pyramids around its centre) is measured too, see [`Fill3Stats`].
+//!
+//! **Fill.** The hull triangles are a PLC (each its own facet, distinct markers so TetGen
+//! merges none), meshed with `p q<ratio>/<dihedral> Y m A`: `Y` puts no Steiner point on
+//! the hull (the fill stays conformal with the kept cells), `m` grades the sizes from the
+//! point sizes, which are the mean length of each point's hull edges, limited to grow by at
+//! most `grading` × the distance along the hull. Kept cells are made holes (a kept cell's
+//! centroid per connected hull component); a region seed next to each hull component on the
+//! gap side marks the gap, and only tetrahedra of that region are kept, so a body whose wall
+//! bounds the gap needs no hole point (which could be misplaced in a thin body).
+
+use std::collections::HashMap;
+
+use glam::DVec3;
+
+use crate::error::{Error, Result};
+use crate::gapfill::{CellSource, ORIGIN_FILL};
+use crate::kernels::{Backend, Facet, Plc, RegionSeed};
+use crate::mesh::{
+    solid_signed_volume, tet_signed_volume, CellKind, Field, Marker, Mesh, NO_MARKER,
+};
+
+type FastMap<K, V> = HashMap<K, V, foldhash::fast::FixedState>;
+
+/// Two hull triangles sharing an edge must leave at least this angle (degrees) of gap between
+/// them; pyramids are lowered until they do.
+pub const MIN_GAP_ANGLE_DEG: f64 = 15.0;
+
+/// Parameters of the 3D gap fill.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fill3Options {
+    /// TetGen's radius-edge ratio bound (first value of `q`).
+    pub radius_edge: f64,
+    /// TetGen's minimum dihedral angle bound in degrees (second value of `q`).
+    pub min_dihedral_deg: f64,
+    /// Largest growth of the size target per unit length along the hull (a Lipschitz bound
+    /// on the point sizes TetGen interpolates into the gap).
+    pub grading: f64,
+    /// Requested pyramid apex height as a fraction of the quad's size (√area).
+    pub pyramid_height: f64,
+}
+
+impl Default for Fill3Options {
+    fn default() -> Self {
+        Fill3Options {
+            radius_edge: 1.4,
+            min_dihedral_deg: 18.0,
+            grading: 0.3,
+            pyramid_height: 0.5,
+        }
+    }
+}
+
+/// What the 3D fill did and how good it is.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct Fill3Stats {
+    /// Hull faces before adjustment (triangles and quads).
+    pub hull_faces: usize,
+    pub hull_quads: usize,
+    /// Hull faces that are walls / far field of removed cells.
+    pub hull_boundary_faces: usize,
+    /// Pyramids erected (one per hull quad).
+    pub pyramids: usize,
+    /// Pyramids whose height had to be reduced below the requested one.
+    pub pyramids_lowered: usize,
+    /// Smallest apex height over the pyramids, as a fraction of the quad size.
+    pub min_pyramid_height: f64,
+    /// Fill tetrahedra.
+    pub tetrahedra: usize,
+    /// Points TetGen added (all strictly inside the gap).
+    pub steiner_points: usize,
+    /// Dihedral angle range over the fill tetrahedra (degrees).
+    pub min_dihedral_deg: f64,
+    pub max_dihedral_deg: f64,
+    /// Largest volume ratio between face neighbours, over the hull (kept cell against fill
+    /// cell) and within the fill (tetrahedra and pyramids); `max_volume_ratio` is the larger.
+    pub max_volume_ratio: f64,
+    pub max_volume_ratio_hull: f64,
+    pub max_volume_ratio_fill: f64,
+    /// Output cells failing the DLR-TAU check (should be 0).
+    pub tau_failures: usize,
+    /// Erected pyramids failing the TAU check at the requested height (before lowering).
+    pub pyramid_tau_failures_requested: usize,
+    /// Erected pyramids failing the TAU check as built (0 unless lowering gave up).
+    pub pyramid_tau_failures: usize,
+    /// Worst erected pyramid: its smallest TAU sub-tetrahedron volume / its volume.
+    pub pyramid_worst_tau_ratio: f64,
+    /// Thesis's alternative, measured on every kept hexahedron with a hull quad: the
+    /// hexahedron split into six pyramids around its centre (mean of its vertices).
+    pub thesis_hexahedra: usize,
+    pub thesis_pyramids: usize,
+    /// Pyramids of that split failing the TAU check, all of them and those on a hull quad.
+    pub thesis_pyramid_tau_failures: usize,
+    pub thesis_boundary_pyramid_tau_failures: usize,
+    /// Hexahedra with at least one failing pyramid.
+    pub thesis_hexahedra_failing: usize,
+    /// Worst pyramid of the split: smallest TAU sub-tetrahedron volume / its volume.
+    pub thesis_worst_tau_ratio: f64,
+}
+
+/// The merged mesh of [`merge_pair3`].
+#[derive(Debug, Clone)]
+pub struct Merged3 {
+    pub mesh: Mesh,
+    /// Per output cell: kept background / overset cell (input numbering), or fill cell
+    /// (`Fill(k)`: pyramids first, k < `stats.pyramids`, then the tetrahedra).
+    pub sources: Vec<CellSource>,
+    pub stats: Fill3Stats,
+}
+
+/// DLR-TAU's check of one cell (thesis figs. 2.33-2.34): with C the mean of the cell's
+/// vertices, for every face (centre F, mean of its vertices) and every edge (a, b) of that
+/// face with midpoint M, the sub-tetrahedra (C, F, a, M) and (C, F, M, b), faces taken outward
+/// as the cell runs them, must have positive volume. Returns the smallest of those volumes
+/// (positive: the cell passes). 2D kinds return `f64::INFINITY`.
+pub fn tau_min_volume(kind: CellKind, nodes: &[u32], points: &[DVec3]) -> f64 {
+    let p = |k: usize| points[nodes[k] as usize];
+    let c = nodes.iter().map(|&n| points[n as usize]).sum::<DVec3>() / nodes.len() as f64;
+    let mut min = f64::INFINITY;
+    for face in kind.faces() {
+        let f = face.iter().map(|&k| p(k)).sum::<DVec3>() / face.len() as f64;
+        for i in 0..face.len() {
+            let (a, b) = (p(face[i]), p(face[(i + 1) % face.len()]));
+            let m = 0.5 * (a + b);
+            min = min
+                .min(tet_signed_volume(c, f, a, m))
+                .min(tet_signed_volume(c, f, m, b));
+        }
+    }
+    min
+}
+
+/// Sorted vertex key of a triangle or quad face (triangles padded with `u32::MAX`).
+type FaceKey = [u32; 4];
+
+fn face_key(nodes: &[u32]) -> FaceKey {
+    let mut k = [u32::MAX; 4];
+    k[..nodes.len()].copy_from_slice(nodes);
+    k.sort_unstable();
+    k
+}
+
+fn edge_key(a: u32, b: u32) -> (u32, u32) {
+    (a.min(b), a.max(b))
+}
+
+/// Face adjacency of one 3D mesh and which boundary faces stay (walls, far field).
+struct FaceTopo {
+    /// Per cell, offset of its first face in `across` / `stays`.
+    off: Vec<usize>,
+    /// Per (cell, local face): the cell across, or `u32::MAX` on the boundary.
+    across: Vec<u32>,
+    /// Per (cell, local face): a boundary face that is a wall or far field.
+    stays: Vec<bool>,
+}
+
+impl FaceTopo {
+    fn new(m: &Mesh, is_background: bool, name: &str) -> Result<Self> {
+        let mut off = Vec::with_capacity(m.cells.len() + 1);
+        let mut keys: Vec<(FaceKey, u32)> = Vec::new();
+        for (i, (kind, nodes)) in m.cells.iter().enumerate() {
+            off.push(keys.len());
+            if kind.dim() != 3 || kind.vertex_count() != Some(nodes.len()) {
+                return Err(Error::InvalidMesh(format!(
+                    "{name}: cell {i} is a {} with {} vertices; the 3D fill needs tetrahedra, \
+                     pyramids, prisms and hexahedra",
+                    kind.name(),
+                    nodes.len()
+                )));
+            }
+            for face in kind.faces() {
+                let f: Vec<u32> = face.iter().map(|&k| nodes[k]).collect();
+                keys.push((face_key(&f), i as u32));
+            }
+        }
+        off.push(keys.len());
+        let n = keys.len();
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_unstable_by_key(|&j| keys[j].0);
+        let mut across = vec![u32::MAX; n];
+        let mut s = 0;
+        while s < n {
+            let mut e = s + 1;
+            while e < n && keys[order[e]].0 == keys[order[s]].0 {
+                e += 1;
+            }
+            match e - s {
+                1 => {}
+                2 => {
+                    let (j, k) = (order[s], order[s + 1]);
+                    across[j] = keys[k].1;
+                    across[k] = keys[j].1;
+                }
+                c => {
+                    return Err(Error::InvalidMesh(format!(
+                        "{name}: a face with vertices {:?} is shared by {c} cells (first: cell \
+                         {})",
+                        keys[order[s]]
+                            .0
+                            .iter()
+                            .filter(|&&v| v != u32::MAX)
+                            .collect::<Vec<_>>(),
+                        keys[order[s]].1
+                    )))
+                }
+            }
+            s = e;
+        }
+        // Boundary shells: boundary faces connected through edges.
+        let bfaces: Vec<usize> = (0..n).filter(|&j| across[j] == u32::MAX).collect();
+        let mut dsu: Vec<usize> = (0..bfaces.len()).collect();
+        fn find(d: &mut [usize], mut x: usize) -> usize {
+            while d[x] != x {
+                d[x] = d[d[x]];
+                x = d[x];
+            }
+            x
+        }
+        let mut first_on_edge: FastMap<(u32, u32), usize> = FastMap::default();
+        let local_face = |j: usize| -> Vec<u32> {
+            let cell = keys[j].1 as usize;
+            let lf = j - off[cell];
+            let nodes = m.cells.nodes(cell);
+            m.cells.kind(cell).faces()[lf]
+                .iter()
+                .map(|&k| nodes[k])
+                .collect()
+        };
+        let mut top = (f64::NEG_INFINITY, usize::MAX);
+        for (b, &j) in bfaces.iter().enumerate() {
+            let f = local_face(j);
+            for i in 0..f.len() {
+                let p = m.points[f[i] as usize];
+                if p.x > top.0 {
+                    top = (p.x, b);
+                }
+                match first_on_edge.entry(edge_key(f[i], f[(i + 1) % f.len()])) {
+                    std::collections::hash_map::Entry::Occupied(o) => {
+                        let (x, y) = (find(&mut dsu, *o.get()), find(&mut dsu, b));
+                        dsu[x] = y;
+                    }
+                    std::collections::hash_map::Entry::Vacant(v) => {
+                        v.insert(b);
+                    }
+                }
+            }
+        }
+        let mut stays = vec![false; n];
+        if !bfaces.is_empty() {
+            // The shell through the point of largest x is the outermost one.
+            let outer = find(&mut dsu, top.1);
+            for (b, &j) in bfaces.iter().enumerate() {
+                stays[j] = is_background || find(&mut dsu, b) != outer;
+            }
+        }
+        Ok(FaceTopo { off, across, stays })
+    }
+}
+
+/// One face of the hull, nodes in the combined numbering (background points, then overset
+/// points offset by the background's count), normal into the gap.
+struct HullFace {
+    nodes: Vec<u32>,
+    /// The kept cell it bounds: (0 background / 1 overset, cell), or `None` for a wall /
+    /// far-field face of a removed cell.
+    kept: Option<(usize, u32)>,
+}
+
+/// Merges the kept cells of two 3D meshes (positively oriented, world coordinates) and fills
+/// the gap between them: hull, pyramids on the hull's quads, TetGen fill, assembly. The kept
+/// sets must be separated by a gap about one cell wide with closed manifold hulls.
+pub fn merge_pair3(
+    background: &Mesh,
+    bg_keep: &[bool],
+    overset: &Mesh,
+    ov_keep: &[bool],
+    opts: &Fill3Options,
+    backend: Backend,
+) -> Result<Merged3> {
+    let meshes = [background, overset];
+    let keeps = [bg_keep, ov_keep];
+    let names = ["background", "overset"];
+    for k in 0..2 {
+        if meshes[k].dim != 3 {
+            return Err(Error::InvalidMesh(format!(
+                "{}: a {}D mesh; the 3D fill needs 3D meshes",
+                names[k], meshes[k].dim
+            )));
+        }
+        if keeps[k].len() != meshes[k].cells.len() {
+            return Err(Error::InvalidMesh(format!(
+                "{}: {} keep flags for {} cells",
+                names[k],
+                keeps[k].len(),
+                meshes[k].cells.len()
+            )));
+        }
+    }
+    if !(opts.pyramid_height > 0.0 && opts.pyramid_height.is_finite()) {
+        return Err(Error::BadOption(format!(
+            "pyramid height {} must be a positive fraction of the quad size",
+            opts.pyramid_height
+        )));
+    }
+    let topo = [
+        FaceTopo::new(background, true, names[0])?,
+        FaceTopo::new(overset, false, names[1])?,
+    ];
+    let nb = background.points.len() as u32;
+    let offs = [0u32, nb];
+    let coord = |g: u32| -> DVec3 {
+        if g < nb {
+            background.points[g as usize]
+        } else {
+            overset.points[(g - nb) as usize]
+        }
+    };
+
+    // 1. Hull.
+    let mut hull: Vec<HullFace> = Vec::new();
+    let mut boundary_faces = 0;
+    for k in 0..2 {
+        let (m, t, keep) = (meshes[k], &topo[k], keeps[k]);
+        for (i, (kind, nodes)) in m.cells.iter().enumerate() {
+            for (lf, face) in kind.faces().iter().enumerate() {
+                let j = t.off[i] + lf;
+                let other = t.across[j];
+                let f = || face.iter().map(|&v| nodes[v] + offs[k]);
+                if keep[i] {
+                    let open = if other == u32::MAX {
+                        !t.stays[j]
+                    } else {
+                        !keep[other as usize]
+                    };
+                    if open {
+                        hull.push(HullFace {
+                            nodes: f().collect(),
+                            kept: Some((k, i as u32)),
+                        });
+                    }
+                } else if other == u32::MAX && t.stays[j] {
+                    let mut v: Vec<u32> = f().collect();
+                    v.reverse();
+                    hull.push(HullFace {
+                        nodes: v,
+                        kept: None,
+                    });
+                    boundary_faces += 1;
+                }
+            }
+        }
+    }
+    if hull.is_empty() {
+        return Err(Error::InvalidMesh(
+            "3D fill: the kept cells leave no gap (the hull is empty)".into(),
+        ));
+    }
+    let mut stats = Fill3Stats {
+        hull_faces: hull.len(),
+        hull_quads: hull.iter().filter(|f| f.nodes.len() == 4).count(),
+        hull_boundary_faces: boundary_faces,
+        min_dihedral_deg: 180.0,
+        min_pyramid_height: opts.pyramid_height,
+        thesis_worst_tau_ratio: f64::INFINITY,
+        pyramid_worst_tau_ratio: f64::INFINITY,
+        ..Default::default()
+    };
+
+    // PLC numbering: hull points first, then apexes.
+    let mut local: FastMap<u32, u32> = FastMap::default();
+    let mut global: Vec<u32> = Vec::new();
+    let mut pts: Vec<DVec3> = Vec::new();
+    let hull_local: Vec<Vec<u32>> = hull
+        .iter()
+        .map(|f| {
+            f.nodes
+                .iter()
+                .map(|&g| {
+                    *local.entry(g).or_insert_with(|| {
+                        global.push(g);
+                        pts.push(coord(g));
+                        (global.len() - 1) as u32
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    let nh = pts.len();
+
+    // 2. Hull adjustment: pyramids on quads.
+    let quads: Vec<usize> = (0..hull.len())
+        .filter(|&f| hull[f].nodes.len() == 4)
+        .collect();
+    let quad_geom: Vec<(DVec3, DVec3, f64)> = quads
+        .iter()
+        .map(|&f| {
+            let q = &hull_local[f];
+            let p = |k: usize| pts[q[k] as usize];
+            let n = (p(2) - p(0)).cross(p(3) - p(1));
+            let centre = (p(0) + p(1) + p(2) + p(3)) / 4.0;
+            (centre, n.normalize_or_zero(), (0.5 * n.length()).sqrt())
+        })
+        .collect();
+    let mut height: Vec<f64> = quad_geom
+        .iter()
+        .map(|g| opts.pyramid_height * g.2)
+        .collect();
+    let apex_of = |k: usize, h: f64| quad_geom[k].0 + quad_geom[k].1 * h;
+    let pyramid_nodes = |k: usize| -> [u32; 5] {
+        let q = &hull_local[quads[k]];
+        [q[0], q[1], q[2], q[3], (nh + k) as u32]
+    };
+    // Hull triangles after adjustment, with their owner: pyramid k or hull face f.
+    let mut tris: Vec<[u32; 3]> = Vec::new();
+    let mut tri_pyramid: Vec<u32> = Vec::new();
+    let mut tri_face: Vec<u32> = Vec::new();
+    {
+        let mut qk = 0;
+        for (f, q) in hull_local.iter().enumerate() {
+            if q.len() == 3 {
+                tris.push([q[0], q[1], q[2]]);
+                tri_pyramid.push(u32::MAX);
+                tri_face.push(f as u32);
+            } else {
+                let a = (nh + qk) as u32;
+                for i in 0..4 {
+                    tris.push([q[i], q[(i + 1) % 4], a]);
+                    tri_pyramid.push(qk as u32);
+                    tri_face.push(f as u32);
+                }
+                qk += 1;
+            }
+        }
+    }
+    let mut tri_edges: FastMap<(u32, u32), Vec<u32>> = FastMap::default();
+    for (t, tri) in tris.iter().enumerate() {
+        for i in 0..3 {
+            tri_edges
+                .entry(edge_key(tri[i], tri[(i + 1) % 3]))
+                .or_default()
+                .push(t as u32);
+        }
+    }
+    let cell_size = {
+        let mut s: Vec<f64> = quad_geom.iter().map(|g| g.2).collect();
+        s.sort_by(f64::total_cmp);
+        s.get(s.len() / 2).copied().unwrap_or(1.0).max(1e-300)
+    };
+    let min_gap = MIN_GAP_ANGLE_DEG.to_radians();
+    let mut all_pts = pts.clone();
+    all_pts.extend((0..quads.len()).map(|k| apex_of(k, height[k])));
+    for k in 0..quads.len() {
+        let py = pyramid_nodes(k);
+        if tau_min_volume(CellKind::Pyramid, &py, &all_pts) <= 0.0 {
+            stats.pyramid_tau_failures_requested += 1;
+        }
+    }
+    for round in 0.. {
+        all_pts.truncate(nh);
+        all_pts.extend((0..quads.len()).map(|k| apex_of(k, height[k])));
+        let mut bad = vec![false; quads.len()];
+        for (k, b) in bad.iter_mut().enumerate() {
+            let py = pyramid_nodes(k);
+            if tau_min_volume(CellKind::Pyramid, &py, &all_pts) <= 0.0 {
+                *b = true;
+            }
+        }
+        // Gap angle at each hull edge between two triangles, one at least of a pyramid.
+        for (&(a, b), ts) in &tri_edges {
+            if ts.len() != 2 {
+                continue;
+            }
+            let (t1, t2) = (ts[0] as usize, ts[1] as usize);
+            let (p1, p2) = (tri_pyramid[t1], tri_pyramid[t2]);
+            if p1 == u32::MAX && p2 == u32::MAX || p1 == p2 {
+                continue;
+            }
+            if gap_angle(&all_pts, tris[t1], tris[t2], a, b) < min_gap {
+                for p in [p1, p2] {
+                    if p != u32::MAX {
+                        bad[p as usize] = true;
+                    }
+                }
+            }
+        }
+        // Apex against every other hull point and apex.
+        let grid = PointGrid::new(&all_pts, cell_size);
+        for k in 0..quads.len() {
+            let apex = all_pts[nh + k];
+            let own = pyramid_nodes(k);
+            if grid.any_within(&all_pts, apex, height[k] * 0.999, &own) {
+                bad[k] = true;
+            }
+        }
+        if !bad.iter().any(|&b| b) {
+            break;
+        }
+        for (k, &b) in bad.iter().enumerate() {
+            if !b {
+                continue;
+            }
+            let floor = 0.05 * opts.pyramid_height * quad_geom[k].2;
+            if height[k] <= floor * 1.000001 || round > 60 {
+                let c = quad_geom[k].0;
+                return Err(Error::Unsupported(format!(
+                    "3D fill: no valid pyramid fits on the hull quad centred at ({}, {}, {}) \
+                     (hull face {}): the gap is too narrow or folds there",
+                    c.x, c.y, c.z, quads[k]
+                )));
+            }
+            height[k] = (height[k] * 0.7).max(floor);
+        }
+    }
+    stats.pyramids = quads.len();
+    for k in 0..quads.len() {
+        let frac = height[k] / quad_geom[k].2;
+        if frac < opts.pyramid_height * (1.0 - 1e-12) {
+            stats.pyramids_lowered += 1;
+        }
+        stats.min_pyramid_height = stats.min_pyramid_height.min(frac);
+        let py = pyramid_nodes(k);
+        let tau = tau_min_volume(CellKind::Pyramid, &py, &all_pts);
+        let vol = solid_signed_volume(CellKind::Pyramid, &py, &all_pts);
+        if tau <= 0.0 {
+            stats.pyramid_tau_failures += 1;
+        }
+        stats.pyramid_worst_tau_ratio = stats.pyramid_worst_tau_ratio.min(tau / vol.abs());
+    }
+    if quads.is_empty() {
+        stats.min_pyramid_height = 0.0;
+        stats.pyramid_worst_tau_ratio = 0.0;
+    }
+    thesis_split_measure(&hull, &meshes, &mut stats);
+
+    // 3. PLC.
+    let np = all_pts.len();
+    let mut sizes = vec![0.0f64; np];
+    let mut counts = vec![0usize; np];
+    let mut edges: Vec<(u32, u32)> = tri_edges.keys().copied().collect();
+    edges.sort_unstable();
+    for &(a, b) in &edges {
+        let l = (all_pts[a as usize] - all_pts[b as usize]).length();
+        for v in [a, b] {
+            sizes[v as usize] += l;
+            counts[v as usize] += 1;
+        }
+    }
+    for (s, &c) in sizes.iter_mut().zip(&counts) {
+        *s /= c.max(1) as f64;
+    }
+    let g = opts.grading.max(0.0);
+    for _ in 0..100 {
+        let mut changed = false;
+        for &(a, b) in &edges {
+            let l = (all_pts[a as usize] - all_pts[b as usize]).length();
+            let (a, b) = (a as usize, b as usize);
+            if sizes[a] > sizes[b] + g * l {
+                sizes[a] = sizes[b] + g * l;
+                changed = true;
+            } else if sizes[b] > sizes[a] + g * l {
+                sizes[b] = sizes[a] + g * l;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    // Connected components of the hull triangles: one hole and one gap seed each.
+    let comp = components(&tris, &tri_edges);
+    let ncomp = comp.iter().copied().max().map_or(0, |c| c + 1);
+    let mut holes = Vec::new();
+    let mut regions = Vec::new();
+    let mut hole_done = vec![false; ncomp];
+    let mut seed_done = vec![false; ncomp];
+    for (t, tri) in tris.iter().enumerate() {
+        let c = comp[t];
+        if !seed_done[c] {
+            seed_done[c] = true;
+            let [a, b, d] = tri.map(|v| all_pts[v as usize]);
+            let n = (b - a).cross(d - a);
+            let size = (0.5 * n.length()).sqrt();
+            regions.push(RegionSeed {
+                point: (a + b + d) / 3.0 + n.normalize_or_zero() * (1e-3 * size),
+                attribute: 1.0,
+                max_volume: 0.0,
+            });
+        }
+        if !hole_done[c] {
+            if let Some((k, cell)) = hull[tri_face[t] as usize].kept {
+                hole_done[c] = true;
+                let m = meshes[k];
+                let nodes = m.cells.nodes(cell as usize);
+                holes.push(
+                    nodes.iter().map(|&v| m.points[v as usize]).sum::<DVec3>() / nodes.len() as f64,
+                );
+            }
+        }
+    }
+    let plc = Plc {
+        points: all_pts.clone(),
+        facets: tris
+            .iter()
+            .enumerate()
+            .map(|(t, tri)| Facet {
+                polygons: vec![tri.to_vec()],
+                holes: vec![],
+                marker: t as i32 + 1,
+            })
+            .collect(),
+        holes,
+        regions,
+        point_sizes: sizes,
+    };
+    let switches = format!("pq{}/{}Ym", opts.radius_edge, opts.min_dihedral_deg);
+    let tg = backend.plc_tetrahedralizer()?;
+    let out = tg
+        .tetrahedralize(&plc, &switches)
+        .map_err(|e| Error::from(e).in_stage("gap", "3D fill tetrahedralization (TetGen)"))?;
+    let fill_tets: Vec<[u32; 4]> = out
+        .tetrahedra
+        .iter()
+        .zip(&out.attributes)
+        .filter(|(_, &a)| a == 1.0)
+        .map(|(t, _)| *t)
+        .collect();
+    check_fill_boundary(&fill_tets, &tris, &out.points)?;
+
+    // 4. Assembly. Combined numbering: background, overset, apexes, Steiner points.
+    let no = overset.points.len() as u32;
+    let plc_global = |v: u32| -> u32 {
+        if (v as usize) < nh {
+            global[v as usize]
+        } else {
+            nb + no + (v - nh as u32)
+        }
+    };
+    let plc_coord = |v: u32| out.points[v as usize];
+    let total = (nb + no) as usize + out.points.len() - nh;
+    let mut new_index = vec![u32::MAX; total];
+    let mut points: Vec<DVec3> = Vec::new();
+    let mut map = |g: u32, p: DVec3, points: &mut Vec<DVec3>| -> u32 {
+        let slot = &mut new_index[g as usize];
+        if *slot == u32::MAX {
+            *slot = points.len() as u32;
+            points.push(p);
+        }
+        *slot
+    };
+
+    let mut mesh = Mesh::new(3);
+    mesh.markers = background.markers.clone();
+    let ov_marker = merge_markers(&mut mesh.markers, &overset.markers);
+    let remap = |m: u32, k: usize| -> u32 {
+        if m == NO_MARKER || k == 0 {
+            m
+        } else {
+            ov_marker.get(m as usize).copied().unwrap_or(NO_MARKER)
+        }
+    };
+    let has_volume_marker = meshes.iter().any(|m| {
+        m.cell_marker
+            .iter()
+            .any(|&c| m.markers.get(c as usize).is_some_and(|mk| mk.dim == 3))
+    });
+    let fluid = if has_volume_marker {
+        let name = background
+            .markers
+            .iter()
+            .find(|m| m.dim == 3)
+            .map_or("fluid".to_string(), |m| m.name.clone());
+        mesh.marker_index(&name, 3)
+    } else {
+        NO_MARKER
+    };
+
+    let mut origin = Vec::new();
+    let mut sources = Vec::new();
+    let mut buf = Vec::new();
+    for k in 0..2 {
+        let m = meshes[k];
+        for (i, (kind, nodes)) in m.cells.iter().enumerate() {
+            if !keeps[k][i] {
+                continue;
+            }
+            buf.clear();
+            buf.extend(
+                nodes
+                    .iter()
+                    .map(|&v| map(v + offs[k], m.points[v as usize], &mut points)),
+            );
+            mesh.push_cell(kind, &buf, remap(m.cell_marker[i], k));
+            origin.push(k as f64);
+            sources.push(if k == 0 {
+                CellSource::Background(i as u32)
+            } else {
+                CellSource::Overset(i as u32)
+            });
+        }
+    }
+    let mut fill_id = 0u32;
+    for k in 0..quads.len() {
+        let py = pyramid_nodes(k).map(|v| map(plc_global(v), plc_coord(v), &mut points));
+        mesh.push_cell(CellKind::Pyramid, &py, fluid);
+        origin.push(ORIGIN_FILL);
+        sources.push(CellSource::Fill(fill_id));
+        fill_id += 1;
+    }
+    for t in &fill_tets {
+        let tet = t.map(|v| map(plc_global(v), plc_coord(v), &mut points));
+        mesh.push_cell(CellKind::Tetra, &tet, fluid);
+        origin.push(ORIGIN_FILL);
+        sources.push(CellSource::Fill(fill_id));
+        fill_id += 1;
+    }
+    // Boundary: every wall / far-field face, kept or covered by the fill, with its marker.
+    for k in 0..2 {
+        let m = meshes[k];
+        let mut marker_of: FastMap<FaceKey, u32> = FastMap::default();
+        for (b, (_, nodes)) in m.boundary.iter().enumerate() {
+            if nodes.len() == 3 || nodes.len() == 4 {
+                marker_of.insert(face_key(nodes), m.boundary_marker[b]);
+            }
+        }
+        let t = &topo[k];
+        for (i, (kind, nodes)) in m.cells.iter().enumerate() {
+            for (lf, face) in kind.faces().iter().enumerate() {
+                let j = t.off[i] + lf;
+                if t.across[j] != u32::MAX || !t.stays[j] {
+                    continue;
+                }
+                let f: Vec<u32> = face.iter().map(|&v| nodes[v]).collect();
+                let marker = marker_of
+                    .get(&face_key(&f))
+                    .map_or(NO_MARKER, |&mk| remap(mk, k));
+                let out_nodes: Vec<u32> = f
+                    .iter()
+                    .map(|&v| map(v + offs[k], m.points[v as usize], &mut points))
+                    .collect();
+                let kind = if f.len() == 3 {
+                    CellKind::Triangle
+                } else {
+                    CellKind::Quad
+                };
+                mesh.push_boundary(kind, &out_nodes, marker);
+            }
+        }
+    }
+    mesh.points = points;
+    mesh.cell_fields.push(Field {
+        name: "origin".into(),
+        components: 1,
+        data: origin,
+    });
+    stats.tetrahedra = fill_tets.len();
+    stats.steiner_points = out.points.len() - np;
+    quality_stats(&mesh, &sources, &mut stats);
+    Ok(Merged3 {
+        mesh,
+        sources,
+        stats,
+    })
+}
+
+/// Angle (radians, in (0, 2π)) of gap swept from triangle `t1` to triangle `t2` around their
+/// common edge (a, b), on the side `t1`'s normal points to.
+fn gap_angle(pts: &[DVec3], t1: [u32; 3], t2: [u32; 3], a: u32, b: u32) -> f64 {
+    let (pa, pb) = (pts[a as usize], pts[b as usize]);
+    let e = (pb - pa).normalize_or_zero();
+    let third = |t: [u32; 3]| {
+        let v = t.iter().copied().find(|&v| v != a && v != b).unwrap_or(a);
+        let d = pts[v as usize] - pa;
+        d - e * d.dot(e)
+    };
+    let [x, y, z] = t1.map(|v| pts[v as usize]);
+    let n1 = (y - x).cross(z - x);
+    let (u1, u2) = (third(t1), third(t2));
+    let w1 = n1 - e * n1.dot(e);
+    let phi = u2
+        .dot(w1.normalize_or_zero())
+        .atan2(u2.dot(u1.normalize_or_zero()));
+    if phi < 0.0 {
+        phi + std::f64::consts::TAU
+    } else {
+        phi
+    }
+}
+
+/// Labels the triangles by connected component through shared edges.
+fn components(tris: &[[u32; 3]], edges: &FastMap<(u32, u32), Vec<u32>>) -> Vec<usize> {
+    let mut comp = vec![usize::MAX; tris.len()];
+    let mut next = 0;
+    let mut stack = Vec::new();
+    for s in 0..tris.len() {
+        if comp[s] != usize::MAX {
+            continue;
+        }
+        comp[s] = next;
+        stack.push(s);
+        while let Some(t) = stack.pop() {
+            let tri = tris[t];
+            for i in 0..3 {
+                if let Some(ns) = edges.get(&edge_key(tri[i], tri[(i + 1) % 3])) {
+                    for &o in ns {
+                        if comp[o as usize] == usize::MAX {
+                            comp[o as usize] = next;
+                            stack.push(o as usize);
+                        }
+                    }
+                }
+            }
+        }
+        next += 1;
+    }
+    comp
+}
+
+/// The fill's own boundary must be the hull triangles, each once (TetGen's `Y` kept them).
+fn check_fill_boundary(tets: &[[u32; 4]], tris: &[[u32; 3]], pts: &[DVec3]) -> Result<()> {
+    let mut faces: FastMap<[u32; 3], u32> = FastMap::default();
+    for &[a, b, c, d] in tets {
+        for f in [[a, c, b], [a, b, d], [b, c, d], [a, d, c]] {
+            let mut k = f;
+            k.sort_unstable();
+            *faces.entry(k).or_default() += 1;
+        }
+    }
+    let mut hull: FastMap<[u32; 3], ()> = FastMap::default();
+    for t in tris {
+        let mut k = *t;
+        k.sort_unstable();
+        hull.insert(k, ());
+        if faces.get(&k) != Some(&1) {
+            let p = pts[t[0] as usize];
+            return Err(Error::Unsupported(format!(
+                "3D fill: hull triangle {t:?} (at ({}, {}, {})) is covered by {} fill \
+                 tetrahedra instead of one",
+                p.x,
+                p.y,
+                p.z,
+                faces.get(&k).copied().unwrap_or(0)
+            )));
+        }
+    }
+    if let Some((k, _)) = faces
+        .iter()
+        .find(|(k, &c)| c == 1 && !hull.contains_key(*k))
+    {
+        let p = pts[k[0] as usize];
+        return Err(Error::Unsupported(format!(
+            "3D fill: the fill has a boundary triangle {k:?} at ({}, {}, {}) that is not on the \
+             hull (the gap region leaks)",
+            p.x, p.y, p.z
+        )));
+    }
+    Ok(())
+}
+
+/// The thesis's hull adjustment, measured only: every kept hexahedron with a hull quad split
+/// into six pyramids around its centre, each checked with [`tau_min_volume`].
+fn thesis_split_measure(hull: &[HullFace], meshes: &[&Mesh; 2], stats: &mut Fill3Stats) {
+    let mut hexes: Vec<(usize, u32, FaceKey)> = hull
+        .iter()
+        .filter(|f| f.nodes.len() == 4)
+        .filter_map(|f| f.kept.map(|(k, c)| (k, c, f.nodes.clone())))
+        .filter(|&(k, c, _)| meshes[k].cells.kind(c as usize) == CellKind::Hexahedron)
+        .map(|(k, c, n)| {
+            let off = if k == 0 {
+                0
+            } else {
+                meshes[0].points.len() as u32
+            };
+            let local: Vec<u32> = n.iter().map(|&v| v - off).collect();
+            (k, c, face_key(&local))
+        })
+        .collect();
+    hexes.sort_unstable();
+    let mut last: Option<(usize, u32)> = None;
+    let mut hull_quads_of: FastMap<(usize, u32), Vec<FaceKey>> = FastMap::default();
+    for &(k, c, key) in &hexes {
+        hull_quads_of.entry((k, c)).or_default().push(key);
+    }
+    for &(k, c, _) in &hexes {
+        if last == Some((k, c)) {
+            continue;
+        }
+        last = Some((k, c));
+        let m = meshes[k];
+        let nodes = m.cells.nodes(c as usize);
+        let mut local: Vec<DVec3> = nodes.iter().map(|&v| m.points[v as usize]).collect();
+        local.push(local.iter().sum::<DVec3>() / 8.0);
+        stats.thesis_hexahedra += 1;
+        let mut failing = false;
+        for face in CellKind::Hexahedron.faces() {
+            // The face taken inward, so the centre is on the base's normal side.
+            let py = [
+                face[0] as u32,
+                face[3] as u32,
+                face[2] as u32,
+                face[1] as u32,
+                8,
+            ];
+            let tau = tau_min_volume(CellKind::Pyramid, &py, &local);
+            let vol = solid_signed_volume(CellKind::Pyramid, &py, &local);
+            stats.thesis_pyramids += 1;
+            stats.thesis_worst_tau_ratio = stats.thesis_worst_tau_ratio.min(tau / vol.abs());
+            if tau <= 0.0 {
+                failing = true;
+                stats.thesis_pyramid_tau_failures += 1;
+                let gkey = face_key(&face.iter().map(|&v| nodes[v]).collect::<Vec<_>>());
+                if hull_quads_of[&(k, c)].contains(&gkey) {
+                    stats.thesis_boundary_pyramid_tau_failures += 1;
+                }
+            }
+        }
+        if failing {
+            stats.thesis_hexahedra_failing += 1;
+        }
+    }
+    if stats.thesis_hexahedra == 0 {
+        stats.thesis_worst_tau_ratio = 0.0;
+    }
+}
+
+/// Dihedral angles of the fill tetrahedra, neighbour volume ratios, TAU failures.
+fn quality_stats(mesh: &Mesh, sources: &[CellSource], stats: &mut Fill3Stats) {
+    let pts = &mesh.points;
+    let is_fill = |i: usize| matches!(sources[i], CellSource::Fill(_));
+    let mut faces: FastMap<FaceKey, (u32, u32)> = FastMap::default();
+    let vol: Vec<f64> = (0..mesh.cells.len())
+        .map(|i| mesh.cell_measure(i))
+        .collect();
+    for (i, (kind, nodes)) in mesh.cells.iter().enumerate() {
+        if tau_min_volume(kind, nodes, pts) <= 0.0 {
+            stats.tau_failures += 1;
+        }
+        if kind == CellKind::Tetra && is_fill(i) {
+            for (a, b, c, d) in [
+                (0, 1, 2, 3),
+                (0, 2, 1, 3),
+                (0, 3, 1, 2),
+                (1, 2, 0, 3),
+                (1, 3, 0, 2),
+                (2, 3, 0, 1),
+            ] {
+                let p = |k: usize| pts[nodes[k] as usize];
+                let e = (p(b) - p(a)).normalize_or_zero();
+                let u = p(c) - p(a) - e * (p(c) - p(a)).dot(e);
+                let v = p(d) - p(a) - e * (p(d) - p(a)).dot(e);
+                let ang = u.angle_between(v).to_degrees();
+                stats.min_dihedral_deg = stats.min_dihedral_deg.min(ang);
+                stats.max_dihedral_deg = stats.max_dihedral_deg.max(ang);
+            }
+        }
+        for face in kind.faces() {
+            let f: Vec<u32> = face.iter().map(|&k| nodes[k]).collect();
+            let e = faces.entry(face_key(&f)).or_insert((u32::MAX, u32::MAX));
+            if e.0 == u32::MAX {
+                e.0 = i as u32;
+            } else {
+                e.1 = i as u32;
+            }
+        }
+    }
+    for &(a, b) in faces.values() {
+        if b == u32::MAX {
+            continue;
+        }
+        let (a, b) = (a as usize, b as usize);
+        let (fa, fb) = (is_fill(a), is_fill(b));
+        if !fa && !fb {
+            continue;
+        }
+        let r = vol[a].abs().max(vol[b].abs()) / vol[a].abs().min(vol[b].abs());
+        if fa && fb {
+            stats.max_volume_ratio_fill = stats.max_volume_ratio_fill.max(r);
+        } else {
+            stats.max_volume_ratio_hull = stats.max_volume_ratio_hull.max(r);
+        }
+    }
+    stats.max_volume_ratio = stats.max_volume_ratio_fill.max(stats.max_volume_ratio_hull);
+}
+
+/// Appends `other`'s markers to `markers` (merged by name and dimension, tags kept unless
+/// taken) and returns, per marker of `other`, its index in `markers`.
+fn merge_markers(markers: &mut Vec<Marker>, other: &[Marker]) -> Vec<u32> {
+    other
+        .iter()
+        .map(|m| {
+            if let Some(i) = markers
+                .iter()
+                .position(|o| o.name == m.name && o.dim == m.dim)
+            {
+                return i as u32;
+            }
+            let tag = if markers.iter().any(|o| o.tag == m.tag) {
+                markers.iter().map(|o| o.tag).max().unwrap_or(0) + 1
+            } else {
+                m.tag
+            };
+            markers.push(Marker {
+                name: m.name.clone(),
+                tag,
+                dim: m.dim,
+            });
+            (markers.len() - 1) as u32
+        })
+        .collect()
+}
+
+/// Points bucketed on a uniform grid.
+struct PointGrid {
+    cell: f64,
+    buckets: FastMap<(i64, i64, i64), Vec<u32>>,
+}
+
+impl PointGrid {
+    fn new(points: &[DVec3], cell: f64) -> Self {
+        let mut g = PointGrid {
+            cell,
+            buckets: FastMap::default(),
+        };
+        for (i, p) in points.iter().enumerate() {
+            let k = g.ijk(*p);
+            g.buckets.entry(k).or_default().push(i as u32);
+        }
+        g
+    }
+
+    fn ijk(&self, p: DVec3) -> (i64, i64, i64) {
+        let q = (p / self.cell).floor();
+        (q.x as i64, q.y as i64, q.z as i64)
+    }
+
+    /// True when a point other than `skip` lies closer than `r` to `p`.
+    fn any_within(&self, points: &[DVec3], p: DVec3, r: f64, skip: &[u32]) -> bool {
+        let (i0, j0, k0) = self.ijk(p - DVec3::splat(r));
+        let (i1, j1, k1) = self.ijk(p + DVec3::splat(r));
+        for i in i0..=i1 {
+            for j in j0..=j1 {
+                for k in k0..=k1 {
+                    if let Some(v) = self.buckets.get(&(i, j, k)) {
+                        if v.iter()
+                            .any(|&q| !skip.contains(&q) && (points[q as usize] - p).length() < r)
+                        {
+                            return true;
+                        }
+                    }
+                }
+            }
+        }
+        false
+    }
+}

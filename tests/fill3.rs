@@ -1,0 +1,410 @@
+//! The 3D gap fill: hull, pyramids on hull quads, TetGen fill, assembly (src/gapfill/fill3.rs).
+
+#![cfg(feature = "tetgen")]
+
+use glam::{DMat3, DVec3};
+use overmend::gapfill::fill3::{merge_pair3, tau_min_volume, Fill3Options, Merged3};
+use overmend::gapfill::{CellSource, ORIGIN_FILL};
+use overmend::kernels::tetgen::TetGen;
+use overmend::kernels::{Backend, Facet, Plc, PlcTetrahedralizer};
+use overmend::mesh::{validate, CellKind, Mesh, NO_MARKER};
+use overmend::KernelError;
+
+/// A structured hexahedral block of n³ cells on [lo, hi]³, every point mapped by `map`
+/// (orientation-preserving), cells where `skip(centre before mapping)` left out. Boundary
+/// quads: the block's sides get `outer`, the faces around skipped cells `inner`; cells carry
+/// the 3D marker `volume` if given.
+fn hex_block(
+    n: usize,
+    lo: f64,
+    hi: f64,
+    map: impl Fn(DVec3) -> DVec3,
+    skip: impl Fn(DVec3) -> bool,
+    outer: &str,
+    inner: &str,
+    volume: Option<&str>,
+) -> Mesh {
+    let h = (hi - lo) / n as f64;
+    let id = |i: usize, j: usize, k: usize| (i + (n + 1) * (j + (n + 1) * k)) as u32;
+    let mut m = Mesh::new(3);
+    for k in 0..=n {
+        for j in 0..=n {
+            for i in 0..=n {
+                let p = DVec3::new(i as f64, j as f64, k as f64) * h + DVec3::splat(lo);
+                m.points.push(map(p));
+            }
+        }
+    }
+    let outer_m = m.marker_index(outer, 2);
+    let inner_m = m.marker_index(inner, 2);
+    let vol_m = volume.map_or(NO_MARKER, |v| m.marker_index(v, 3));
+    let centre = |i: usize, j: usize, k: usize| {
+        DVec3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5) * h + DVec3::splat(lo)
+    };
+    let present = |i: i64, j: i64, k: i64| -> Option<bool> {
+        if i < 0 || j < 0 || k < 0 || i >= n as i64 || j >= n as i64 || k >= n as i64 {
+            return None;
+        }
+        Some(!skip(centre(i as usize, j as usize, k as usize)))
+    };
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                if present(i as i64, j as i64, k as i64) != Some(true) {
+                    continue;
+                }
+                let v = [
+                    id(i, j, k),
+                    id(i + 1, j, k),
+                    id(i + 1, j + 1, k),
+                    id(i, j + 1, k),
+                    id(i, j, k + 1),
+                    id(i + 1, j, k + 1),
+                    id(i + 1, j + 1, k + 1),
+                    id(i, j + 1, k + 1),
+                ];
+                m.push_cell(CellKind::Hexahedron, &v, vol_m);
+                let dirs = [
+                    (0, 0, -1),
+                    (0, 0, 1),
+                    (0, -1, 0),
+                    (1, 0, 0),
+                    (0, 1, 0),
+                    (-1, 0, 0),
+                ];
+                for (f, face) in CellKind::Hexahedron.faces().iter().enumerate() {
+                    let d = dirs[f];
+                    let nb = present(i as i64 + d.0, j as i64 + d.1, k as i64 + d.2);
+                    let marker = match nb {
+                        None => outer_m,
+                        Some(false) => inner_m,
+                        Some(true) => continue,
+                    };
+                    let q: Vec<u32> = face.iter().map(|&l| v[l]).collect();
+                    m.push_boundary(CellKind::Quad, &q, marker);
+                }
+            }
+        }
+    }
+    m
+}
+
+fn rotation() -> DMat3 {
+    DMat3::from_axis_angle(DVec3::new(1.0, 2.0, 3.0).normalize(), 25f64.to_radians())
+}
+
+fn background() -> Mesh {
+    hex_block(
+        16,
+        -1.0,
+        1.0,
+        |p| p,
+        |_| false,
+        "farfield",
+        "bg_wall",
+        Some("air"),
+    )
+}
+
+fn overset(body: bool) -> Mesh {
+    let r = rotation();
+    hex_block(
+        18,
+        -0.45,
+        0.45,
+        move |p| r * p,
+        move |c| body && c.abs().max_element() < 0.15,
+        "fringe",
+        "body",
+        None,
+    )
+}
+
+fn keep_by(m: &Mesh, f: impl Fn(DVec3) -> bool) -> Vec<bool> {
+    (0..m.cells.len())
+        .map(|i| m.cells.nodes(i).iter().all(|&v| f(m.points[v as usize])))
+        .collect()
+}
+
+fn face_area(m: &Mesh, i: usize) -> f64 {
+    let n = m.boundary.nodes(i);
+    let p = |k: usize| m.points[n[k] as usize];
+    match n.len() {
+        3 => 0.5 * (p(1) - p(0)).cross(p(2) - p(0)).length(),
+        _ => 0.5 * (p(2) - p(0)).cross(p(3) - p(1)).length(),
+    }
+}
+
+fn print_stats(name: &str, r: &Merged3) {
+    let s = &r.stats;
+    println!("{name}: {}", serde_json::to_string_pretty(s).unwrap());
+    println!(
+        "{name}: cells {} points {}; fill min dihedral {:.2}° max {:.2}°, max volume ratio {:.3} \
+         (hull {:.3}, fill {:.3}); erected pyramids: {} ({} lowered, min height {:.3}), TAU \
+         failures at requested height {}, as built {}, worst ratio {:.4}; thesis split: {} hexes, \
+         {} pyramids, {} failing ({} on the hull), {} hexes failing, worst ratio {:.4}",
+        r.mesh.cells.len(),
+        r.mesh.points.len(),
+        s.min_dihedral_deg,
+        s.max_dihedral_deg,
+        s.max_volume_ratio,
+        s.max_volume_ratio_hull,
+        s.max_volume_ratio_fill,
+        s.pyramids,
+        s.pyramids_lowered,
+        s.min_pyramid_height,
+        s.pyramid_tau_failures_requested,
+        s.pyramid_tau_failures,
+        s.pyramid_worst_tau_ratio,
+        s.thesis_hexahedra,
+        s.thesis_pyramids,
+        s.thesis_pyramid_tau_failures,
+        s.thesis_boundary_pyramid_tau_failures,
+        s.thesis_hexahedra_failing,
+        s.thesis_worst_tau_ratio,
+    );
+}
+
+/// Checks every invariant the merged mesh must have; `walls` is the expected area of the
+/// "body" boundary.
+fn check_merged(r: &Merged3, bg_keep: &[bool], ov_keep: &[bool], volume: f64, walls: f64) {
+    let m = &r.mesh;
+    let report = validate(m);
+    assert!(
+        report.findings.is_empty(),
+        "{} findings, first: {:?}",
+        report.findings.len(),
+        report.findings.iter().take(3).collect::<Vec<_>>()
+    );
+    assert_eq!(report.regions, 1);
+    assert_eq!(report.unmarked_boundary_facets, 0);
+    assert_eq!(report.boundary_facets, m.boundary.len());
+    let total = m.total_measure();
+    assert!(
+        ((total - volume) / volume).abs() < 1e-9,
+        "volume {total} against {volume}"
+    );
+    // Boundary: the box's sides (each face on one of them) and the walls, nothing else.
+    let mut far = 0.0;
+    let mut body = 0.0;
+    for i in 0..m.boundary.len() {
+        let a = face_area(m, i);
+        match m.marker_name(m.boundary_marker[i]) {
+            Some("farfield") => {
+                let n = m.boundary.nodes(i);
+                let on_side = (0..3).any(|ax| {
+                    n.iter()
+                        .all(|&v| (m.points[v as usize][ax].abs() - 1.0).abs() < 1e-12)
+                });
+                assert!(on_side, "far-field face {i} is not on a side of the box");
+                far += a;
+            }
+            Some("body") => body += a,
+            other => panic!("boundary face {i} has marker {other:?}"),
+        }
+    }
+    assert!((far - 24.0).abs() < 1e-9, "far-field area {far}");
+    assert!(
+        (body - walls).abs() < 1e-9,
+        "wall area {body} against {walls}"
+    );
+    // Every cell passes DLR-TAU's sub-tetrahedron check.
+    let failing: Vec<usize> = (0..m.cells.len())
+        .filter(|&i| tau_min_volume(m.cells.kind(i), m.cells.nodes(i), &m.points) <= 0.0)
+        .collect();
+    assert!(
+        failing.is_empty(),
+        "cells failing the TAU check: {failing:?}"
+    );
+    assert_eq!(r.stats.tau_failures, 0);
+    // Origins and sources against the keep flags.
+    let origin = &m.cell_field("origin").expect("origin field").data;
+    let count = |o: f64| origin.iter().filter(|&&x| x == o).count();
+    let kept = |k: &[bool]| k.iter().filter(|&&x| x).count();
+    assert_eq!(count(0.0), kept(bg_keep));
+    assert_eq!(count(1.0), kept(ov_keep));
+    assert_eq!(count(ORIGIN_FILL), r.stats.pyramids + r.stats.tetrahedra);
+    assert_eq!(count(ORIGIN_FILL) + count(0.0) + count(1.0), m.cells.len());
+    let pyramids = m
+        .cells
+        .kinds()
+        .iter()
+        .filter(|&&k| k == CellKind::Pyramid)
+        .count();
+    assert_eq!(pyramids, r.stats.pyramids);
+    assert_eq!(r.stats.pyramids, r.stats.hull_quads);
+    for (i, s) in r.sources.iter().enumerate() {
+        let fill = matches!(s, CellSource::Fill(_));
+        assert_eq!(fill, origin[i] == ORIGIN_FILL, "cell {i}");
+        if fill {
+            assert_eq!(
+                m.marker_name(m.cell_marker[i]),
+                Some("air"),
+                "fill cell {i}"
+            );
+        }
+    }
+    assert!(r.stats.tetrahedra > 0 && r.stats.min_dihedral_deg > 0.0);
+    assert!(r.stats.max_volume_ratio >= 1.0 && r.stats.max_volume_ratio.is_finite());
+}
+
+#[test]
+fn sphere_shell_gap_between_two_blocky_hex_surfaces() {
+    let bg = background();
+    let ov = overset(false);
+    let bk = keep_by(&bg, |p| p.length() > 0.62);
+    let ok = keep_by(&ov, |p| p.length() < 0.4);
+    let r = merge_pair3(&bg, &bk, &ov, &ok, &Fill3Options::default(), Backend::Cgal)
+        .unwrap_or_else(|e| panic!("{e}"));
+    print_stats("shell", &r);
+    check_merged(&r, &bk, &ok, 8.0, 0.0);
+    // Every hull face is a quad of a kept cell here: no wall or far field was removed.
+    assert_eq!(r.stats.hull_boundary_faces, 0);
+    assert_eq!(r.stats.hull_faces, r.stats.hull_quads);
+}
+
+#[test]
+fn overset_with_a_cube_body_whose_wall_cells_are_kept() {
+    let bg = background();
+    let ov = overset(true);
+    let bk = keep_by(&bg, |p| p.length() > 0.62);
+    let ok = keep_by(&ov, |p| p.length() < 0.4);
+    let r = merge_pair3(&bg, &bk, &ov, &ok, &Fill3Options::default(), Backend::Cgal)
+        .unwrap_or_else(|e| panic!("{e}"));
+    print_stats("body", &r);
+    let side = 0.3f64;
+    check_merged(&r, &bk, &ok, 8.0 - side.powi(3), 6.0 * side * side);
+}
+
+/// The body's wall cells are removed: its wall faces bound the gap (reversed hull faces
+/// carrying pyramids), the body's inside is enclosed by the hull with no kept cell in it.
+#[test]
+fn overset_body_wall_inside_the_gap() {
+    let bg = background();
+    let ov = overset(true);
+    let rt = rotation().transpose();
+    let bk = keep_by(&bg, |p| p.length() > 0.8);
+    // In the overset's own frame: a cube shell from 0.25 to 0.4, two cells off the body.
+    let ok = keep_by(&ov, |p| {
+        let q = (rt * p).abs().max_element();
+        q > 0.25 - 1e-9 && q < 0.4 + 1e-9
+    });
+    let r = merge_pair3(&bg, &bk, &ov, &ok, &Fill3Options::default(), Backend::Cgal)
+        .unwrap_or_else(|e| panic!("{e}"));
+    print_stats("wall in gap", &r);
+    let side = 0.3f64;
+    assert_eq!(r.stats.hull_boundary_faces, 6 * 36);
+    check_merged(&r, &bk, &ok, 8.0 - side.powi(3), 6.0 * side * side);
+}
+
+#[test]
+fn overlapping_kept_sets_are_an_error_not_an_abort() {
+    let bg = background();
+    let ov = overset(false);
+    // The background keeps cells down to radius 0.3, inside the overset's kept ball.
+    let bk = keep_by(&bg, |p| p.length() > 0.3);
+    let ok = keep_by(&ov, |p| p.length() < 0.4);
+    let err = merge_pair3(&bg, &bk, &ov, &ok, &Fill3Options::default(), Backend::Cgal)
+        .expect_err("overlapping kept sets must fail");
+    println!("overlap: {err}");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("TetGen") || msg.contains("pyramid") || msg.contains("3D fill"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn tau_check_accepts_convex_cells_and_refuses_a_flattened_pyramid() {
+    let hex: Vec<DVec3> = (0..8)
+        .map(|k| {
+            let b = [(0, 0), (1, 0), (1, 1), (0, 1)][k % 4];
+            DVec3::new(b.0 as f64, b.1 as f64, (k / 4) as f64)
+        })
+        .collect();
+    let nodes: Vec<u32> = (0..8).collect();
+    let t = tau_min_volume(CellKind::Hexahedron, &nodes, &hex);
+    // 48 congruent sub-tetrahedra of the unit cube.
+    assert!((t - 1.0 / 48.0).abs() < 1e-15, "{t}");
+    // A flat pyramid on a warped base: positive total volume (0.0117), yet sub-tetrahedra
+    // on the base go negative (thesis fig. 2.34).
+    let pyr = vec![
+        DVec3::new(0.0, 0.0, 0.0),
+        DVec3::new(1.0, 0.0, 0.06),
+        DVec3::new(1.0, 1.0, -0.06),
+        DVec3::new(0.0, 1.0, 0.06),
+        DVec3::new(0.5, 0.5, 0.005),
+    ];
+    let pn: Vec<u32> = (0..5).collect();
+    assert!(overmend::mesh::solid_signed_volume(CellKind::Pyramid, &pn, &pyr) > 0.0);
+    assert!(tau_min_volume(CellKind::Pyramid, &pn, &pyr) < 0.0);
+    let ok = vec![pyr[0], pyr[1], pyr[2], pyr[3], DVec3::new(0.5, 0.5, 0.5)];
+    assert!(tau_min_volume(CellKind::Pyramid, &pn, &ok) > 0.0);
+}
+
+fn cube_plc(size: f64) -> Plc {
+    let points: Vec<DVec3> = (0..8)
+        .map(|k| DVec3::new((k & 1) as f64, ((k >> 1) & 1) as f64, (k >> 2) as f64))
+        .collect();
+    let quads = [
+        [0, 2, 6, 4],
+        [1, 3, 7, 5],
+        [0, 1, 5, 4],
+        [2, 3, 7, 6],
+        [0, 1, 3, 2],
+        [4, 5, 7, 6],
+    ];
+    Plc {
+        point_sizes: if size > 0.0 { vec![size; 8] } else { vec![] },
+        points,
+        facets: quads
+            .iter()
+            .enumerate()
+            .map(|(m, q)| Facet {
+                polygons: vec![q.to_vec()],
+                holes: vec![],
+                marker: m as i32 + 1,
+            })
+            .collect(),
+        ..Plc::default()
+    }
+}
+
+#[test]
+fn point_sizes_grade_tetgen_and_need_switch_m() {
+    let coarse = TetGen.tetrahedralize(&cube_plc(0.5), "pq1.4m").unwrap();
+    let fine = TetGen.tetrahedralize(&cube_plc(0.1), "pq1.4m").unwrap();
+    let longest = |t: &overmend::kernels::Tetrahedralization| {
+        t.tetrahedra
+            .iter()
+            .flat_map(|tet| {
+                let p = |i: usize| t.points[tet[i] as usize];
+                [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+                    .map(|(a, b)| (p(a) - p(b)).length())
+            })
+            .fold(0.0, f64::max)
+    };
+    println!(
+        "cube with point sizes 0.5: {} tets, longest edge {:.3}; 0.1: {} tets, longest edge {:.3}",
+        coarse.tetrahedra.len(),
+        longest(&coarse),
+        fine.tetrahedra.len(),
+        longest(&fine)
+    );
+    assert!(fine.tetrahedra.len() > 20 * coarse.tetrahedra.len().max(1));
+    // Circumradius ≤ size keeps every edge below twice the size (cube edges excepted: they
+    // are split too, there is no Y).
+    assert!(longest(&fine) < 0.2 + 1e-9, "{}", longest(&fine));
+    for (plc, sw) in [(cube_plc(0.1), "pq1.4"), (cube_plc(0.0), "pq1.4m")] {
+        match TetGen.tetrahedralize(&plc, sw) {
+            Err(KernelError::InvalidInput(msg)) => assert!(msg.contains("'m'"), "{msg}"),
+            other => panic!("expected InvalidInput, got {other:?}"),
+        }
+    }
+    let mut bad = cube_plc(0.1);
+    bad.point_sizes[3] = -1.0;
+    match TetGen.tetrahedralize(&bad, "pm") {
+        Err(KernelError::InvalidInput(msg)) => assert!(msg.contains("point 3"), "{msg}"),
+        other => panic!("expected InvalidInput, got {other:?}"),
+    }
+}
