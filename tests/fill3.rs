@@ -184,6 +184,21 @@ fn check_merged(r: &Merged3, bg_keep: &[bool], ov_keep: &[bool], volume: f64, wa
         ((total - volume) / volume).abs() < 1e-9,
         "volume {total} against {volume}"
     );
+    // The same volume from the boundary alone (divergence theorem, quads fanned from their
+    // first vertex as the cells fan them): the boundary elements close the domain.
+    let enclosed: f64 = (0..m.boundary.len())
+        .map(|i| {
+            let n = m.boundary.nodes(i);
+            let p = |k: usize| m.points[n[k] as usize];
+            (1..n.len() - 1)
+                .map(|k| p(0).dot(p(k).cross(p(k + 1))) / 6.0)
+                .sum::<f64>()
+        })
+        .sum();
+    assert!(
+        ((enclosed - total) / total).abs() < 1e-9,
+        "volume {total}, enclosed by the boundary {enclosed}"
+    );
     // Boundary: the box's sides (each face on one of them) and the walls, nothing else.
     let mut far = 0.0;
     let mut body = 0.0;
@@ -295,6 +310,122 @@ fn overset_body_wall_inside_the_gap() {
     let side = 0.3f64;
     assert_eq!(r.stats.hull_boundary_faces, 6 * 36);
     check_merged(&r, &bk, &ok, 8.0 - side.powi(3), 6.0 * side * side);
+}
+
+/// A hexahedral boundary layer around a sphere (radius 0.3): a cubed sphere of n × n cells per
+/// cube face, one layer per thickness in `layers` (radial extrusion: the sphere-parallel faces
+/// are warped, the radial ones planar). Each point above the wall is moved radially by up to
+/// `jitter` × the thickness of the layer below it (a fixed pseudo-random pattern), as a
+/// real extrusion over a faceted wall leaves its layers uneven. Wall "body", outer shell
+/// "fringe".
+fn cubed_sphere_layers(n: i64, r0: f64, layers: &[f64], jitter: f64) -> Mesh {
+    let mut radii = vec![r0];
+    for t in layers {
+        radii.push(radii.last().unwrap() + t);
+    }
+    let mut m = Mesh::new(3);
+    let body = m.marker_index("body", 2);
+    let fringe = m.marker_index("fringe", 2);
+    let mut ids: std::collections::HashMap<(i64, i64, i64, usize), u32> = Default::default();
+    let mut id = |c: [i64; 3], l: usize, m: &mut Mesh| -> u32 {
+        *ids.entry((c[0], c[1], c[2], l)).or_insert_with(|| {
+            let d = DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) / n as f64 * 2.0 - DVec3::ONE;
+            let r = if l == 0 {
+                radii[0]
+            } else {
+                let h = (c[0] * 73_856_093 ^ c[1] * 19_349_663 ^ c[2] * 83_492_791 ^ l as i64 * 7)
+                    .rem_euclid(1_000_003) as f64
+                    / 1_000_003.0;
+                radii[l] + jitter * (2.0 * h - 1.0) * (radii[l] - radii[l - 1])
+            };
+            m.points.push(d.normalize() * r);
+            (m.points.len() - 1) as u32
+        })
+    };
+    for ax in 0..3 {
+        for side in [0, n] {
+            let (u, v) = ((ax + 1) % 3, (ax + 2) % 3);
+            for a in 0..n {
+                for b in 0..n {
+                    let corner = |da: i64, db: i64| {
+                        let mut c = [0i64; 3];
+                        c[ax] = side;
+                        c[u] = a + da;
+                        c[v] = b + db;
+                        c
+                    };
+                    let cs = [corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1)];
+                    for l in 0..layers.len() {
+                        let mut hex: Vec<u32> = cs.iter().map(|&c| id(c, l, &mut m)).collect();
+                        hex.extend(cs.iter().map(|&c| id(c, l + 1, &mut m)));
+                        if overmend::mesh::solid_signed_volume(
+                            CellKind::Hexahedron,
+                            &hex,
+                            &m.points,
+                        ) < 0.0
+                        {
+                            hex.swap(1, 3);
+                            hex.swap(5, 7);
+                        }
+                        m.push_cell(CellKind::Hexahedron, &hex, NO_MARKER);
+                        let faces = CellKind::Hexahedron.faces();
+                        let f = |k: usize| faces[k].iter().map(|&i| hex[i]).collect::<Vec<_>>();
+                        if l == 0 {
+                            m.push_boundary(CellKind::Quad, &f(0), body);
+                        }
+                        if l + 1 == layers.len() {
+                            m.push_boundary(CellKind::Quad, &f(1), fringe);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    m
+}
+
+/// Volume enclosed by the boundary faces with this marker (outward from the domain, so a
+/// body's wall gives minus the body's volume), quads fanned from their first vertex.
+fn enclosed_by(m: &Mesh, marker: &str) -> (f64, f64) {
+    let mut vol = 0.0;
+    let mut area = 0.0;
+    for i in 0..m.boundary.len() {
+        if m.marker_name(m.boundary_marker[i]) != Some(marker) {
+            continue;
+        }
+        let n = m.boundary.nodes(i);
+        let p = |k: usize| m.points[n[k] as usize];
+        for k in 1..n.len() - 1 {
+            vol += p(0).dot(p(k).cross(p(k + 1))) / 6.0;
+        }
+        area += face_area(m, i);
+    }
+    (vol, area)
+}
+
+/// Thin, curved hexahedral boundary-layer cells on the hull: where the thesis's split of
+/// hexahedra into pyramids is known to fail the TAU check (figs. 2.33-2.34).
+#[test]
+fn curved_hex_boundary_layer_on_the_hull() {
+    const JITTER: f64 = 0.3;
+    let bg = background();
+    let layers: Vec<f64> = (0..8).map(|k| 1e-5 * 1.25f64.powi(k)).collect();
+    let ov = cubed_sphere_layers(12, 0.3, &layers, JITTER);
+    assert!(
+        validate(&ov).findings.is_empty(),
+        "{:?}",
+        validate(&ov).findings.first()
+    );
+    let bk = keep_by(&bg, |p| p.length() > 0.62);
+    let ok = vec![true; ov.cells.len()];
+    let r = merge_pair3(&bg, &bk, &ov, &ok, &Fill3Options::default(), Backend::Cgal)
+        .unwrap_or_else(|e| panic!("{e}"));
+    print_stats("boundary layer", &r);
+    let (body_vol, body_area) = enclosed_by(&ov, "body");
+    assert!(body_vol < 0.0);
+    // The layer's outer hexahedra and the background's around the cavity.
+    assert!(r.stats.thesis_hexahedra > 6 * 12 * 12);
+    check_merged(&r, &bk, &ok, 8.0 + body_vol, body_area);
 }
 
 #[test]

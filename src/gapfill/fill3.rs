@@ -11,7 +11,7 @@
 //!
 //! **Hull adjustment.** A pyramid is erected on every hull quad, apex at the quad centre
 //! moved into the gap along the quad's normal by `pyramid_height` × the quad's size
-//! (√area). The height is reduced (× 0.7 a round, down to 1/20 of the request) for a pyramid
+//! (√area). The height is reduced (× 0.85 a round, down to 1/20 of the request) for a pyramid
 //! that fails the DLR-TAU check ([`tau_min_volume`]), whose apex comes closer to another hull
 //! point or apex than its own height, or one of whose triangles makes with a neighbouring hull
 //! triangle a gap angle below [`MIN_GAP_ANGLE_DEG`] (neighbouring pyramids on a concave edge
@@ -84,6 +84,12 @@ pub struct Fill3Stats {
     pub pyramids_lowered: usize,
     /// Smallest apex height over the pyramids, as a fraction of the quad size.
     pub min_pyramid_height: f64,
+    /// Lowering steps (one pyramid, one round) and their causes: the pyramid failed the TAU
+    /// check, made a gap angle below [`MIN_GAP_ANGLE_DEG`] with a neighbouring hull triangle,
+    /// or its apex came closer than its height to another hull point or apex.
+    pub lowered_for_tau: usize,
+    pub lowered_for_gap_angle: usize,
+    pub lowered_for_proximity: usize,
     /// Fill tetrahedra.
     pub tetrahedra: usize,
     /// Points TetGen added (all strictly inside the gap).
@@ -482,6 +488,7 @@ pub fn merge_pair3(
             let py = pyramid_nodes(k);
             if tau_min_volume(CellKind::Pyramid, &py, &all_pts) <= 0.0 {
                 *b = true;
+                stats.lowered_for_tau += 1;
             }
         }
         // Gap angle at each hull edge between two triangles, one at least of a pyramid.
@@ -498,6 +505,7 @@ pub fn merge_pair3(
                 for p in [p1, p2] {
                     if p != u32::MAX {
                         bad[p as usize] = true;
+                        stats.lowered_for_gap_angle += 1;
                     }
                 }
             }
@@ -509,6 +517,7 @@ pub fn merge_pair3(
             let own = pyramid_nodes(k);
             if grid.any_within(&all_pts, apex, height[k] * 0.999, &own) {
                 bad[k] = true;
+                stats.lowered_for_proximity += 1;
             }
         }
         if !bad.iter().any(|&b| b) {
@@ -527,7 +536,7 @@ pub fn merge_pair3(
                     c.x, c.y, c.z, quads[k]
                 )));
             }
-            height[k] = (height[k] * 0.7).max(floor);
+            height[k] = (height[k] * 0.85).max(floor);
         }
     }
     stats.pyramids = quads.len();
