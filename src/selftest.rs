@@ -208,6 +208,7 @@ fn tetgen(backend: Backend) -> Result<String, String> {
             .collect(),
         holes: vec![],
         regions: vec![],
+        point_sizes: vec![],
     };
     let out = k
         .tetrahedralize(&plc, "pq1.4a0.01")
