@@ -164,7 +164,9 @@ impl Component3 {
                 Error::from(e).in_stage(name, "medial-surface Delaunay (use --no-medial)")
             })?;
             let pts: Vec<DVec3> = pierce.iter().map(|p| p.point).collect();
-            let normals: Vec<DVec3> = pierce.iter().map(|p| p.normal).collect();
+            // Shell faces run outward from the cells, so a wall's normal points into its
+            // body; the medial filter takes them out of the body.
+            let normals: Vec<DVec3> = pierce.iter().map(|p| -p.normal).collect();
             let mopts = MedialOptions3 {
                 threshold: opts.alpha_threshold,
                 ..Default::default()

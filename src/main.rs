@@ -426,8 +426,8 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
             overmend::distance::feature::read_feature_file(pair[1].as_ref())?,
         ));
     }
-    let report = a.report.or(copt.report.clone());
-    let cache = a.cache.or(copt.cache.clone());
+    let report = a.report.clone().or(copt.report.clone());
+    let cache = a.cache.clone().or(copt.cache.clone());
     // Check the output's format before the work, so a typo costs nothing.
     let format = Format::from_path(&output)?;
 

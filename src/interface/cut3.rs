@@ -131,9 +131,6 @@ pub fn hole_region3(
         .map(|(t, &d_ov)| match *t {
             Transferred::Blanked => -big,
             Transferred::Outside => clamp(opts.criterion.claim(None, d_ov)),
-            Transferred::Value(d_bg) if d_bg.is_infinite() => {
-                clamp(opts.criterion.claim(None, d_ov))
-            }
             Transferred::Value(d_bg) => clamp(opts.criterion.claim(Some(d_bg), d_ov)),
         })
         .collect();
@@ -162,7 +159,8 @@ pub fn hole_region3(
 
 /// Every vertex of the overset's outer shell must lie inside the background's outer shell.
 fn check_inside(bg: &Component3, ov: &Component3) -> std::result::Result<(), String> {
-    let inside = InsideTest::new(&bg.mesh.points, &bg.outer.triangles);
+    let inside = InsideTest::new(&bg.mesh.points, &bg.outer.triangles)
+        .map_err(|e| format!("far field of '{}': {e}", bg.name))?;
     let mut seen = vec![false; ov.mesh.points.len()];
     for t in &ov.outer.triangles {
         for &v in t {
@@ -189,7 +187,8 @@ fn walls_apart(a: &Component3, b: &Component3) -> std::result::Result<(), String
         if !y.has_walls() || !x.has_walls() {
             continue;
         }
-        let body = InsideTest::new(&y.mesh.points, &y.wall_triangles());
+        let body = InsideTest::new(&y.mesh.points, &y.wall_triangles())
+            .map_err(|e| format!("walls of '{}': {e}", y.name))?;
         for t in x.wall_triangles() {
             for v in t {
                 let p = x.mesh.points[v as usize];
