@@ -4,6 +4,7 @@
 //! wall distance that decides priorities between components.
 
 pub mod medial;
+pub mod octree;
 pub mod piercing;
 pub mod quadtree;
 

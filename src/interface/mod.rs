@@ -19,6 +19,7 @@
 
 pub mod criterion;
 pub mod marching;
+pub mod marching3;
 pub mod region;
 
 use std::collections::{HashMap, HashSet};
