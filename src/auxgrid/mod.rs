@@ -5,6 +5,7 @@
 
 pub mod medial;
 pub mod medial3;
+pub mod octree;
 pub mod piercing;
 pub mod piercing3;
 pub mod quadtree;

@@ -20,6 +20,7 @@
 pub mod criterion;
 pub mod cut3;
 pub mod marching;
+pub mod marching3;
 pub mod region;
 
 use std::collections::{HashMap, HashSet};
