@@ -378,7 +378,7 @@ fn number(what: &str, s: &str) -> Result<f64, Error> {
 fn merge(a: MergeArgs) -> Result<i32, Error> {
     let case = a.case.as_deref().map(Case::load).transpose()?;
     let copt = case.as_ref().map(|c| c.options.clone()).unwrap_or_default();
-    let output = a.output.or(copt.output.clone()).ok_or_else(|| {
+    let output = a.output.clone().or(copt.output.clone()).ok_or_else(|| {
         Error::BadOption("no output: give -o OUT (or `output` in the case file)".into())
     })?;
     // Defaults, then the case file's global keys, then the flags given here.
