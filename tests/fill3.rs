@@ -333,7 +333,10 @@ fn cubed_sphere_layers(n: i64, r0: f64, layers: &[f64], jitter: f64) -> Mesh {
             let r = if l == 0 {
                 radii[0]
             } else {
-                let h = (c[0] * 73_856_093 ^ c[1] * 19_349_663 ^ c[2] * 83_492_791 ^ l as i64 * 7)
+                let h = ((c[0] * 73_856_093)
+                    ^ (c[1] * 19_349_663)
+                    ^ (c[2] * 83_492_791)
+                    ^ (l as i64 * 7))
                     .rem_euclid(1_000_003) as f64
                     / 1_000_003.0;
                 radii[l] + jitter * (2.0 * h - 1.0) * (radii[l] - radii[l - 1])

@@ -128,7 +128,8 @@ impl PlcTetrahedralizer for TetGen {
                     .into(),
             ));
         }
-        if parsed.metric != !plc.point_sizes.is_empty() {
+        let has_sizes = !plc.point_sizes.is_empty();
+        if parsed.metric != has_sizes {
             return Err(KernelError::InvalidInput(if parsed.metric {
                 "switch 'm' (point sizes) is given but the PLC has no point sizes".into()
             } else {
