@@ -410,9 +410,17 @@ pub fn solid_signed_volume(kind: CellKind, nodes: &[u32], points: &[DVec3]) -> f
     let mut v = 0.0;
     for face in kind.faces() {
         // Faces are listed outward (counter-clockwise seen from outside), so the tet
-        // (c, f0, fk, fk+1) from the inner centroid is positive.
-        for k in 1..face.len() - 1 {
-            v += tet_signed_volume(c, p(face[0]), p(face[k]), p(face[k + 1]));
+        // (c, a, b, d) from the inner centroid is positive. A quad is fanned from its centre,
+        // not from a corner: both cells sharing a (non-planar) quad then split it the same
+        // way, whatever their local numbering, and cell volumes add up exactly to the
+        // volume the boundary encloses (the 3D merge's volume identity).
+        if face.len() == 3 {
+            v += tet_signed_volume(c, p(face[0]), p(face[1]), p(face[2]));
+        } else {
+            let m = face.iter().map(|&k| p(k)).sum::<DVec3>() / face.len() as f64;
+            for k in 0..face.len() {
+                v += tet_signed_volume(c, m, p(face[k]), p(face[(k + 1) % face.len()]));
+            }
         }
     }
     v

@@ -38,8 +38,8 @@ pub struct Shell {
     pub markers: Vec<u32>,
     /// The outermost shell (far field or overset fringe); the others are walls.
     pub outer: bool,
-    /// Signed enclosed volume (divergence theorem over the faces as oriented, quads split
-    /// like [`Shell::triangles`]): positive for the outer shell (the volume it encloses,
+    /// Signed enclosed volume (divergence theorem over the faces as oriented, quads fanned
+    /// from their centre as [`solid_signed_volume`](super::solid_signed_volume) does): positive for the outer shell (the volume it encloses,
     /// walls' interiors included), negative for a wall (minus its body's volume). A second
     /// piece of mesh nested inside a wall's body (an island) has a positive volume too and
     /// `outer == false`.
@@ -62,9 +62,8 @@ impl Shell {
     }
 
     /// The faces as triangles, oriented as the faces; a quad (a, b, c, d) becomes (a, b, c)
-    /// and (a, c, d), the split [`solid_signed_volume`](super::solid_signed_volume) uses, so
-    /// volumes agree with the cells' for non-planar quads too. [`Shell::triangle_faces`]
-    /// gives the face of each triangle.
+    /// and (a, c, d) (for closest-point and inside tests; volumes fan quads from their
+    /// centre). [`Shell::triangle_faces`] gives the face of each triangle.
     pub fn triangles(&self) -> Vec<[u32; 3]> {
         let mut out = Vec::with_capacity(self.faces.len() * 2);
         for f in &self.faces {
@@ -200,8 +199,15 @@ pub fn shells(mesh: &Mesh) -> Result<Vec<Shell>, String> {
         faces_of[c].push(i);
         let (v, len) = facet_nodes(mesh, f.cell as usize, f.local as usize);
         let p = |k: usize| mesh.points[v[k] as usize] - o;
-        for k in 1..len - 1 {
-            volume[c] += p(0).dot(p(k).cross(p(k + 1))) / 6.0;
+        // Quads fanned from their centre, as `solid_signed_volume` does, so the enclosed
+        // volume equals the sum of the cells' volumes for non-planar quads too.
+        if len == 3 {
+            volume[c] += p(0).dot(p(1).cross(p(2))) / 6.0;
+        } else {
+            let m = (0..len).map(p).sum::<DVec3>() / len as f64;
+            for k in 0..len {
+                volume[c] += m.dot(p(k).cross(p((k + 1) % len))) / 6.0;
+            }
         }
     }
     let outer = (0..ncomp)
