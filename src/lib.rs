@@ -12,6 +12,7 @@ pub mod distance;
 pub mod error;
 pub mod foam;
 pub mod gapfill;
+pub mod geometry;
 pub mod holecut;
 pub mod interface;
 pub mod io;

@@ -14,6 +14,9 @@ use crate::auxgrid::{quadtree::QuadTree, LoopSet};
 use crate::kernels::{Closest, ClosestPrimitiveBuilder, ClosestPrimitiveIndex};
 use crate::Result;
 
+/// Distance from a point to a closed segment (one of the 2D predicates of `geometry`).
+pub use crate::geometry::plane::point_segment_distance;
+
 /// Queries per closest-primitive batch (one kernel call, one rayon task).
 const BATCH: usize = 4096;
 
@@ -124,17 +127,6 @@ pub fn brute_force_distance(loops: &[Vec<DVec2>], p: DVec2) -> f64 {
         }
     }
     best
-}
-
-pub fn point_segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
-    let e = b - a;
-    let l2 = e.length_squared();
-    let t = if l2 > 0.0 {
-        ((p - a).dot(e) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (a + e * t - p).length()
 }
 
 /// What a node of one component learns from another component's auxiliary grid.

@@ -31,17 +31,14 @@
 //! clean-up widens narrow gaps.
 
 use std::borrow::Cow;
-use std::collections::{HashSet, VecDeque};
+use std::collections::VecDeque;
 
 use glam::{DVec2, DVec3};
 
 use crate::error::{Error, Result};
-use crate::holecut::{
-    bbox, blank_topo, key, point_segment_distance, Blanked, CleanupOptions, EdgeKey, FastMap, Topo,
-};
-
-/// Hash set of the hot loops, with [`FastMap`]'s fixed-seed hasher.
-type FastSet<K> = HashSet<K, foldhash::fast::FixedState>;
+use crate::geometry::plane::{bbox, point_segment_distance};
+use crate::geometry::{key, EdgeKey, FastMap, FastSet};
+use crate::holecut::{blank_topo, Blanked, CleanupOptions, Topo};
 use crate::interface::HoleRegion;
 use crate::kernels::{Backend, Cdt2Input, CrossingPolicy};
 use crate::mesh::polysplit::{min_angle, split_polygons_with_stats};

@@ -1,0 +1,96 @@
+//! Blanking by the hole-cutting region D, then the clean-up sweeps until nothing changes.
+//!
+//! Blanking (thesis): a background cell with any vertex in D is removed; an overset cell
+//! with any vertex outside D is removed (D is closed: a vertex on its boundary is in D).
+
+use glam::DVec2;
+
+use super::cleanup::{conflicts, forbidden, topology};
+use super::{Blanked, CleanupOptions, ComponentCut, Topo};
+use crate::interface::HoleRegion;
+use crate::mesh::Mesh;
+
+/// Blanks and cleans with the default [`CleanupOptions`].
+pub fn blank(background: &Mesh, overset: &Mesh, d: &HoleRegion) -> Blanked {
+    blank_with(background, overset, d, &CleanupOptions::default())
+}
+
+/// Blanking by D, then the clean-up (forbidden regions, overlap and narrow gap, topology).
+pub fn blank_with(
+    background: &Mesh,
+    overset: &Mesh,
+    d: &HoleRegion,
+    opts: &CleanupOptions,
+) -> Blanked {
+    let tb = Topo::new(background, true);
+    let to = Topo::new(overset, false);
+    blank_topo(background, overset, &tb, &to, d, opts)
+}
+
+pub(crate) fn blank_topo(
+    bg: &Mesh,
+    ov: &Mesh,
+    tb: &Topo,
+    to: &Topo,
+    d: &HoleRegion,
+    opts: &CleanupOptions,
+) -> Blanked {
+    // D's point test, at most once per vertex (the cells sharing it ask again).
+    fn in_d(d: &HoleRegion, pts: &[DVec2], known: &mut [u8], n: u32) -> bool {
+        let k = &mut known[n as usize];
+        if *k == 0 {
+            *k = if d.contains(pts[n as usize]) { 1 } else { 2 };
+        }
+        *k == 1
+    }
+    let mut known = vec![0u8; tb.pts.len()];
+    // D's point test at most once per vertex (the cells sharing it would ask again).
+    let keep_b: Vec<bool> = (0..bg.cells.len())
+        .map(|i| {
+            !bg.cells
+                .nodes(i)
+                .iter()
+                .any(|&n| in_d(d, &tb.pts, &mut known, n))
+        })
+        .collect();
+    let mut known = vec![0u8; to.pts.len()];
+    let keep_o: Vec<bool> = (0..ov.cells.len())
+        .map(|i| {
+            ov.cells
+                .nodes(i)
+                .iter()
+                .all(|&n| in_d(d, &to.pts, &mut known, n))
+        })
+        .collect();
+    let mut cb = ComponentCut {
+        cells_in: bg.cells.len(),
+        blanked: keep_b.iter().filter(|&&k| !k).count(),
+        removed: Vec::new(),
+        keep: keep_b,
+    };
+    let mut co = ComponentCut {
+        cells_in: ov.cells.len(),
+        blanked: keep_o.iter().filter(|&&k| !k).count(),
+        removed: Vec::new(),
+        keep: keep_o,
+    };
+
+    forbidden(bg, tb, &mut cb, to, true);
+    forbidden(ov, to, &mut co, tb, false);
+
+    let mut passes = 0;
+    loop {
+        passes += 1;
+        let mut changed = conflicts(bg, ov, tb, to, &mut cb, &mut co, opts);
+        changed |= topology(bg, tb, &mut cb, opts);
+        changed |= topology(ov, to, &mut co, opts);
+        if !changed || passes >= opts.max_passes {
+            break;
+        }
+    }
+    Blanked {
+        background: cb,
+        overset: co,
+        passes,
+    }
+}
