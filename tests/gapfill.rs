@@ -6,11 +6,12 @@ mod common;
 use std::collections::{HashMap, HashSet};
 
 use glam::DVec2;
-use overmend::gapfill::{merge_pair, FillOptions, MergeOutcome, ORIGIN_FILL};
+use overmend::gapfill::{FillOptions, ORIGIN_FILL};
 use overmend::holecut::blank;
 use overmend::interface::HoleRegion;
 use overmend::io::read_mesh;
 use overmend::kernels::Backend;
+use overmend::merge::{merge_pair, MergeOutcome};
 use overmend::mesh::polysplit::split_polygons_with_stats;
 use overmend::mesh::{validate, CellKind, Mesh};
 
