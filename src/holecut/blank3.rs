@@ -51,7 +51,8 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use crate::holecut::{Blanked, ComponentCut, FastMap, Reason, Removal};
+use crate::geometry::FastMap;
+use crate::holecut::{Blanked, ComponentCut, Reason, Removal};
 use crate::mesh::Mesh;
 
 /// Clean-up parameters of [`blank3`].
