@@ -138,7 +138,13 @@ impl InsideTest {
         {
             return false;
         }
-        for d in DIRECTIONS {
+        self.contains_along(p, &DIRECTIONS)
+    }
+
+    /// [`InsideTest::contains`] with the ray directions `dirs` (tests force degeneracies
+    /// with axis directions).
+    fn contains_along(&self, p: DVec3, dirs: &[[f64; 3]]) -> bool {
+        for &d in dirs {
             match self.cast(p, DVec3::from(d)) {
                 Cast::Parity(odd) => return odd,
                 Cast::OnSurface => return true,
@@ -330,6 +336,39 @@ mod tests {
         // The fallback agrees away from the surface.
         assert!((test.winding_number(DVec3::splat(0.5)).abs() - 1.0).abs() < 1e-12);
         assert!(test.winding_number(DVec3::splat(1.5)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rays_through_edges_and_vertices_are_cast_again() {
+        let (p, t) = cube();
+        let test = InsideTest::new(&p, &t).unwrap();
+        // Along +x from the centre: through the diagonal of the face x = 1.
+        assert!(matches!(
+            test.cast(DVec3::splat(0.5), DVec3::X),
+            Cast::Degenerate
+        ));
+        // Along the cube's diagonal from below the corner 0: through two vertices.
+        assert!(matches!(
+            test.cast(DVec3::splat(-0.5), DVec3::ONE),
+            Cast::Degenerate
+        ));
+        assert!(matches!(
+            test.cast(DVec3::splat(0.5), DVec3::from(DIRECTIONS[0])),
+            Cast::Parity(true)
+        ));
+        // A grid of points on the faces' edge and diagonal lines, x first: every one
+        // degenerate along x, decided by the next direction.
+        let dirs = [[1.0, 0.0, 0.0], DIRECTIONS[0]];
+        for i in -2..=8 {
+            for j in -2..=8 {
+                for k in -2..=8 {
+                    let q = DVec3::new(i as f64, j as f64, k as f64) / 6.0;
+                    let on = q.min_element() >= 0.0 && q.max_element() <= 1.0;
+                    // On the surface: inside (closed); off it: exact.
+                    assert_eq!(test.contains_along(q, &dirs), on, "{q}");
+                }
+            }
+        }
     }
 
     #[test]
