@@ -555,37 +555,59 @@ fn signed_distance_to_a_sphere_mesh_is_within_the_chord_error() {
     }
 }
 
-/// Timing of shells on 10⁶ hexes (run with `--ignored --nocapture`, in release for the
-/// figure that matters).
+/// CPU seconds of the whole process (the machine may be shared: wall time says little).
+fn cpu_seconds() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer.
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut t) };
+    t.tv_sec as f64 + 1e-9 * t.tv_nsec as f64
+}
+
+/// Timing of shells on 10⁶ hexes, pierce3 and the inside test (run with `--ignored
+/// --nocapture`, in release for the figures that matter). Prints wall and CPU time.
 #[test]
 #[ignore]
 fn shells_of_a_million_hexes_timing() {
     let n = 100;
     let hole = |i, j, k| in_range(i, 40, 60) && in_range(j, 40, 60) && in_range(k, 40, 60);
     let m = hex_box(n, |i, j, k| !hole(i, j, k));
-    let t0 = std::time::Instant::now();
+    let (t0, c0) = (std::time::Instant::now(), cpu_seconds());
     let s = shells(&m).unwrap();
-    let dt = t0.elapsed();
-    println!("shells of {} hexes: {:?}", m.cells.len(), dt);
+    println!(
+        "shells of {} hexes: {:?} wall, {:.3} s CPU",
+        m.cells.len(),
+        t0.elapsed(),
+        cpu_seconds() - c0
+    );
     assert_eq!(s.len(), 2);
     assert!((s[0].volume - 1.0).abs() < 1e-10);
     assert!((s[1].volume + 0.008).abs() < 1e-12);
     let (p, t) = (m.points.clone(), s[0].triangles());
-    let t0 = std::time::Instant::now();
+    let (t0, c0) = (std::time::Instant::now(), cpu_seconds());
     let hits = pierce3(&p, &t, 0.005).unwrap();
     println!(
-        "pierce3 of {} triangles: {} hits in {:?}",
+        "pierce3 of {} triangles, h = 0.005: {} hits in {:?} wall, {:.3} s CPU",
         t.len(),
         hits.len(),
-        t0.elapsed()
+        t0.elapsed(),
+        cpu_seconds() - c0
     );
+    assert_eq!(hits.len(), 3 * 2 * 200 * 200);
+    let (t0, c0) = (std::time::Instant::now(), cpu_seconds());
     let test = InsideTest::new(&p, &t).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let qs: Vec<DVec3> = (0..1_000_000)
         .map(|_| DVec3::new(rng.gen(), rng.gen(), rng.gen()))
         .collect();
-    let t0 = std::time::Instant::now();
     let inside = test.contains_many(&qs);
-    println!("inside test of 1e6 points: {:?}", t0.elapsed());
+    println!(
+        "inside test of 1e6 points ({} triangles): {:?} wall, {:.3} s CPU",
+        t.len(),
+        t0.elapsed(),
+        cpu_seconds() - c0
+    );
     assert!(inside.iter().all(|&x| x));
 }

@@ -45,9 +45,6 @@ pub struct InsideTest {
     tree: TriangleTree,
     lo: DVec3,
     hi: DVec3,
-    centre: DVec3,
-    /// Length of the ray: from any point of the box, its end is out of the box.
-    diag: f64,
     /// Slab-test padding of the tree's boxes.
     pad: f64,
 }
@@ -122,8 +119,6 @@ impl InsideTest {
             tree,
             lo,
             hi,
-            centre: 0.5 * (lo + hi),
-            diag,
             pad: 1e-9 * scale,
         })
     }
@@ -171,10 +166,17 @@ impl InsideTest {
     }
 
     fn cast(&self, p: DVec3, dir: DVec3) -> Cast {
-        // From inside the box, a ray longer than twice the diagonal (plus the distance to the
-        // centre) ends outside it, where no triangle is: its end is never on one.
-        let reach = 2.0 * self.diag + (p - self.centre).length() + self.pad;
-        let q = p + dir * reach;
+        // The ray ends just past where it leaves the box (p is in it), far beyond round-off:
+        // no triangle is out there, so its end is never on one.
+        let mut exit = f64::INFINITY;
+        for a in 0..3 {
+            if dir[a] > 0.0 {
+                exit = exit.min((self.hi[a] - p[a]) / dir[a]);
+            } else if dir[a] < 0.0 {
+                exit = exit.min((self.lo[a] - p[a]) / dir[a]);
+            }
+        }
+        let q = p + dir * (exit.max(0.0) + 4.0 * self.pad / dir.length());
         let mut odd = false;
         let mut result = None;
         self.tree.stab(p, q, self.pad, |i| {
