@@ -105,7 +105,7 @@ pub fn pierce3_with_rays(
     let last = ((hi - o) / h).floor();
     let count = (last - first + DVec3::ONE).max(DVec3::ZERO);
     let rays = count.y * count.z + count.x * count.z + count.x * count.y;
-    if !(rays <= MAX_RAYS) {
+    if rays.is_nan() || rays > MAX_RAYS {
         return Err(format!(
             "pierce3: spacing h = {h} gives about {rays:.3e} rays over the walls' box {lo} – \
              {hi} (limit {MAX_RAYS:e}); use a larger spacing (at least {:.3e})",

@@ -135,13 +135,29 @@ impl Shell {
     }
 }
 
-/// One face of one cell: its sorted key (`key3`), the cell and `local << 1 | fwd`.
+/// One face of one cell in the bucket of its smallest vertex: the other sorted vertex ids
+/// of its key (`key3`, padded with `u32::MAX`), and `cell << 4 | local << 1 | fwd`. 16
+/// bytes, one array: the matching's peak memory is 96 MB for a million hexahedra.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 struct FaceRec {
-    key: [u32; 4],
-    cell: u32,
-    lf: u32,
+    rest: [u32; 3],
+    cl: u32,
 }
+
+impl FaceRec {
+    fn cell(&self) -> u32 {
+        self.cl >> 4
+    }
+    fn local(&self) -> u32 {
+        (self.cl >> 1) & 7
+    }
+    fn fwd(&self) -> bool {
+        self.cl & 1 == 1
+    }
+}
+
+/// Most cells [`FaceRec`] can number.
+const MAX_CELLS: usize = 1 << 28;
 
 /// A boundary face found by the matching: the cell and its local face.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -315,26 +331,21 @@ pub fn shells(mesh: &Mesh) -> Result<Vec<Shell>, String> {
 /// The faces of exactly one cell, ordered by (cell, local face).
 fn boundary_faces(mesh: &Mesh) -> Result<Vec<BFace>, String> {
     let n = mesh.cells.len();
-    let recs: Vec<FaceRec> = (0..n)
-        .into_par_iter()
-        .flat_map_iter(|i| {
-            (0..mesh.cells.kind(i).faces().len()).map(move |l| {
-                let (v, len) = facet_nodes(mesh, i, l);
-                let (key, fwd) = key3(&v[..len]);
-                FaceRec {
-                    key,
-                    cell: i as u32,
-                    lf: (l as u32) << 1 | fwd as u32,
-                }
-            })
-        })
-        .collect();
-    // Counting sort on the smallest vertex: each bucket then holds the few faces around
-    // one vertex.
+    if n > MAX_CELLS {
+        return Err(format!(
+            "boundary shells: {n} cells, more than the {MAX_CELLS} the face matching numbers"
+        ));
+    }
+    // Counting sort on the smallest vertex, written in place (count, then fill): each
+    // bucket then holds the few faces around one vertex.
     let np = mesh.points.len();
     let mut start = vec![0usize; np + 1];
-    for r in &recs {
-        start[r.key[0] as usize + 1] += 1;
+    for i in 0..n {
+        for l in 0..mesh.cells.kind(i).faces().len() {
+            let (v, len) = facet_nodes(mesh, i, l);
+            let m = v[..len].iter().copied().min().unwrap_or(0);
+            start[m as usize + 1] += 1;
+        }
     }
     for k in 0..np {
         start[k + 1] += start[k];
@@ -342,18 +353,24 @@ fn boundary_faces(mesh: &Mesh) -> Result<Vec<BFace>, String> {
     let mut fill = start.clone();
     let mut sorted = vec![
         FaceRec {
-            key: [0; 4],
-            cell: 0,
-            lf: 0
+            rest: [0; 3],
+            cl: 0
         };
-        recs.len()
+        start[np]
     ];
-    for r in &recs {
-        let k = r.key[0] as usize;
-        sorted[fill[k]] = *r;
-        fill[k] += 1;
+    for i in 0..n {
+        for l in 0..mesh.cells.kind(i).faces().len() {
+            let (v, len) = facet_nodes(mesh, i, l);
+            let (key, fwd) = key3(&v[..len]);
+            let k = key[0] as usize;
+            sorted[fill[k]] = FaceRec {
+                rest: [key[1], key[2], key[3]],
+                cl: (i as u32) << 4 | (l as u32) << 1 | fwd as u32,
+            };
+            fill[k] += 1;
+        }
     }
-    drop(recs);
+    drop(fill);
     // Disjoint slices of whole buckets, POINT_CHUNK vertices each.
     let mut slices = Vec::with_capacity(np / POINT_CHUNK + 1);
     let mut rest: &mut [FaceRec] = &mut sorted;
@@ -377,27 +394,28 @@ fn boundary_faces(mesh: &Mesh) -> Result<Vec<BFace>, String> {
                 let mut i = 0;
                 while i < b.len() {
                     let mut j = i + 1;
-                    while j < b.len() && b[j].key == b[i].key {
+                    while j < b.len() && b[j].rest == b[i].rest {
                         j += 1;
                     }
                     let g = &b[i..j];
                     match g.len() {
                         1 => out.push(BFace {
-                            cell: g[0].cell,
-                            local: g[0].lf >> 1,
+                            cell: g[0].cell(),
+                            local: g[0].local(),
                         }),
-                        2 if (g[0].lf & 1) != (g[1].lf & 1) => {}
+                        2 if g[0].fwd() != g[1].fwd() => {}
                         2 => {
                             return Err(format!(
                                 "cells {} and {} traverse their common face ({}) in the same \
                                  direction: one of them is inverted",
-                                g[0].cell,
-                                g[1].cell,
+                                g[0].cell(),
+                                g[1].cell(),
                                 face_points(mesh, &g[0])
                             ))
                         }
                         k => {
-                            let cells: Vec<String> = g.iter().map(|r| r.cell.to_string()).collect();
+                            let cells: Vec<String> =
+                                g.iter().map(|r| r.cell().to_string()).collect();
                             return Err(format!(
                                 "face ({}) is shared by {k} cells ({}); an interior face must \
                                  be shared by exactly two",
@@ -412,6 +430,7 @@ fn boundary_faces(mesh: &Mesh) -> Result<Vec<BFace>, String> {
             Ok(out)
         })
         .collect();
+    drop(sorted);
     let mut bfaces = Vec::new();
     for p in parts {
         bfaces.extend(p?);
@@ -421,7 +440,7 @@ fn boundary_faces(mesh: &Mesh) -> Result<Vec<BFace>, String> {
 }
 
 fn face_points(mesh: &Mesh, r: &FaceRec) -> String {
-    let (v, len) = facet_nodes(mesh, r.cell as usize, (r.lf >> 1) as usize);
+    let (v, len) = facet_nodes(mesh, r.cell() as usize, r.local() as usize);
     v[..len]
         .iter()
         .map(|p| p.to_string())
