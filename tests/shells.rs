@@ -555,6 +555,41 @@ fn signed_distance_to_a_sphere_mesh_is_within_the_chord_error() {
     }
 }
 
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let run = || {
+        let hole = |i, j, k| in_range(i, 2, 5) && in_range(j, 1, 6) && in_range(k, 3, 4);
+        let m = hex_box(12, |i, j, k| !hole(i, j, k));
+        let s = shells(&m).unwrap();
+        let hits = pierce3(&m.points, &s[1].triangles(), 1.0 / 24.0).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let qs: Vec<DVec3> = (0..10_000)
+            .map(|_| DVec3::new(rng.gen(), rng.gen(), rng.gen()))
+            .collect();
+        let cp = Backend::Native.closest_primitive().unwrap();
+        let d =
+            signed_distance_3d(&m.points, &s[1].triangles(), &qs, Inside::Negative, &*cp).unwrap();
+        (s, hits, d)
+    };
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(run);
+    let four = rayon::ThreadPoolBuilder::new()
+        .num_threads(4)
+        .build()
+        .unwrap()
+        .install(run);
+    assert_eq!(one.0, four.0);
+    assert_eq!(one.1, four.1);
+    assert_eq!(
+        one.2.iter().map(|d| d.to_bits()).collect::<Vec<_>>(),
+        four.2.iter().map(|d| d.to_bits()).collect::<Vec<_>>()
+    );
+    assert!(!one.1.is_empty() && one.2.iter().any(|d| *d < 0.0));
+}
+
 /// CPU seconds of the whole process (the machine may be shared: wall time says little).
 fn cpu_seconds() -> f64 {
     let mut t = libc::timespec {
