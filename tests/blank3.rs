@@ -656,3 +656,24 @@ fn d_touching_at_a_corner_is_cleaned() {
     assert!(r.overset.removed_by(Reason::Pinch) > 0, "{}", summary(&r));
     check_all(&bg, &ov, &in_d, &r, opts.gap_factor, &|_| false);
 }
+
+/// Timing on a million background cells (run by hand: `cargo test --release --test blank3
+/// -- --ignored --nocapture`).
+#[test]
+#[ignore]
+fn million_cells_timing() {
+    let bg = hex_block(100, -1.0, 1.0, DQuat::IDENTITY);
+    let rot = skew_rotation();
+    let ov = hex_block(50, -0.5, 0.5, rot);
+    let inv = rot.inverse();
+    let in_d = move |p: DVec3| (inv * p).abs().max_element() <= 0.4;
+    let t = std::time::Instant::now();
+    let r = run(&bg, &ov, &in_d, &Cleanup3Options::default());
+    println!(
+        "{} + {} cells: {:.2} s; {}",
+        bg.cells.len(),
+        ov.cells.len(),
+        t.elapsed().as_secs_f64(),
+        summary(&r)
+    );
+}

@@ -545,6 +545,9 @@ fn gap_sweep(
         hi: DVec3,
         /// The overset cell that may give way for it: its kept cell, or none (a body).
         owner: u32,
+        /// Bounding sphere.
+        centre: DVec3,
+        radius: f64,
     }
     let faces: Vec<HullFace> = slots
         .par_iter()
@@ -561,7 +564,20 @@ fn gap_sweep(
                 hi = hi.max(ov.points[v as usize]);
             }
             let r = DVec3::splat(gap * h);
+            let centre = f
+                .as_slice()
+                .iter()
+                .map(|&v| ov.points[v as usize])
+                .sum::<DVec3>()
+                / f.len() as f64;
+            let radius = f
+                .as_slice()
+                .iter()
+                .map(|&v| (ov.points[v as usize] - centre).length())
+                .fold(0.0, f64::max);
             HullFace {
+                centre,
+                radius,
                 tris: [t[0], *t.get(1).unwrap_or(&t[0])],
                 ntri: t.len(),
                 h,
@@ -604,6 +620,7 @@ fn gap_sweep(
             let mut out = Vec::new();
             let mut cand: Vec<u32> = Vec::new();
             let mut ctris: Vec<[DVec3; 3]> = Vec::new();
+            let mut cbox: Vec<(DVec3, DVec3)> = Vec::new();
             for &c in chunk {
                 if !cb.keep[c] {
                     continue;
@@ -642,6 +659,13 @@ fn gap_sweep(
                 }
                 let centre = nodes.iter().map(|&v| bg.points[v as usize]).sum::<DVec3>()
                     / nodes.len() as f64;
+                let rc = nodes
+                    .iter()
+                    .map(|&v| (bg.points[v as usize] - centre).length())
+                    .fold(0.0, f64::max);
+                let (clo, chi) = (lo + r, hi - r);
+                cbox.clear();
+                cbox.extend(ctris.iter().map(tri_box));
                 let mut dmin = f64::INFINITY;
                 let mut owners = Vec::new();
                 for &k in &cand {
@@ -650,16 +674,30 @@ fn gap_sweep(
                         continue;
                     }
                     let limit = gap * tb.h[c].max(f.h);
+                    // Bounding spheres farther apart than the limit: no conflict.
+                    if (centre - f.centre).length() - rc - f.radius >= limit {
+                        continue;
+                    }
                     let ft = &f.tris[..f.ntri];
-                    let inside = ft
-                        .iter()
-                        .any(|t| t.iter().any(|&p| in_star_cell(centre, &ctris, p)));
+                    let inside = ft.iter().any(|t| {
+                        t.iter().any(|&p| {
+                            p.cmpge(clo).all()
+                                && p.cmple(chi).all()
+                                && in_star_cell(centre, &ctris, p)
+                        })
+                    });
                     let d = if inside {
                         0.0
                     } else {
                         let mut d = f64::INFINITY;
-                        'outer: for a in &ctris {
-                            for b in ft {
+                        'outer: for b in ft {
+                            let (blo, bhi) = tri_box(b);
+                            for (a, (alo, ahi)) in ctris.iter().zip(&cbox) {
+                                // Box distance: a lower bound of the triangles' distance.
+                                let gapv = (*alo - bhi).max(blo - *ahi).max(DVec3::ZERO);
+                                if gapv.length() >= limit.min(d) {
+                                    continue;
+                                }
                                 d = d.min(tri_tri_distance(a, b));
                                 if d == 0.0 {
                                     break 'outer;
@@ -671,6 +709,11 @@ fn gap_sweep(
                     if d < limit {
                         dmin = dmin.min(d);
                         owners.push(f.owner);
+                        // An overlap settles an unprotected cell; a wall cell needs every
+                        // owner.
+                        if d == 0.0 && !tb.wall_cell[c] {
+                            break;
+                        }
                     }
                 }
                 if !owners.is_empty() {
@@ -711,6 +754,10 @@ fn gap_sweep(
         }
     }
     (chb, cho, fails)
+}
+
+fn tri_box(t: &[DVec3; 3]) -> (DVec3, DVec3) {
+    (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]))
 }
 
 fn orient(a: DVec3, b: DVec3, c: DVec3, d: DVec3) -> f64 {
@@ -981,7 +1028,10 @@ fn best_group(gs: &[&Group]) -> usize {
 }
 
 /// Hull edges with their hull-face counts, and hull vertices, of the current keep flags.
-fn hull_edges_vertices(t: &Topo3, keep: &[bool]) -> (Vec<((u32, u32), u32)>, Vec<u32>) {
+/// A hull edge (vertex pair, ascending) and the number of hull faces using it.
+type EdgeCount = ((u32, u32), u32);
+
+fn hull_edges_vertices(t: &Topo3, keep: &[bool]) -> (Vec<EdgeCount>, Vec<u32>) {
     let slots = t.hull_slots(keep);
     let mut edges: Vec<(u32, u32)> = Vec::with_capacity(slots.len() * 4);
     let mut verts: Vec<u32> = Vec::with_capacity(slots.len() * 4);
