@@ -45,6 +45,39 @@ fn hex_block(n: usize, lo: f64, hi: f64, rot: DQuat) -> Mesh {
     m
 }
 
+/// `hex_block` with every hex split into the six Kuhn tetrahedra of its 0–6 diagonal
+/// (conforming between neighbours), positively oriented.
+fn tet_block(n: usize, lo: f64, hi: f64, rot: DQuat) -> Mesh {
+    let hexes = hex_block(n, lo, hi, rot);
+    let mut m = Mesh::new(3);
+    m.points = hexes.points.clone();
+    // Hex corners by (x, y, z) bits: 0 (000), 1 (100), 2 (110), 3 (010), 4 (001), ...
+    let corner = |bits: usize| [0, 1, 3, 2, 4, 5, 7, 6][bits];
+    for c in 0..hexes.cells.len() {
+        let h = hexes.cells.nodes(c);
+        for perm in [
+            [0, 1, 2],
+            [0, 2, 1],
+            [1, 0, 2],
+            [1, 2, 0],
+            [2, 0, 1],
+            [2, 1, 0],
+        ] {
+            let (b1, b2) = (1 << perm[0], (1 << perm[0]) | (1 << perm[1]));
+            let mut t = [h[corner(0)], h[corner(b1)], h[corner(b2)], h[corner(7)]];
+            let p = |v: u32| m.points[v as usize];
+            let vol = (p(t[1]) - p(t[0]))
+                .cross(p(t[2]) - p(t[0]))
+                .dot(p(t[3]) - p(t[0]));
+            if vol < 0.0 {
+                t.swap(1, 2);
+            }
+            m.push_cell(CellKind::Tetra, &t, NO_MARKER);
+        }
+    }
+    m
+}
+
 /// A shell between the cube [-a, a]³ (the body, a wall) and the sphere of radius r: m × m
 /// quads per cube face, each split in two triangles, extruded radially as prisms through
 /// the layer parameters `s` (0 on the cube, 1 on the sphere). Cells go layer by layer;
@@ -574,6 +607,27 @@ fn rotated_hex_block_over_hex_box() {
         let again = pool.install(|| run(&bg, &ov, &in_d, &opts));
         assert_eq!(again, r, "{threads} threads");
     }
+}
+
+#[test]
+fn rotated_tet_block_over_hex_box() {
+    let bg = hex_block(24, -1.0, 1.0, DQuat::IDENTITY);
+    let rot = skew_rotation();
+    let ov = tet_block(12, -0.5, 0.5, rot);
+    let rep = validate(&ov);
+    assert!(
+        rep.is_valid(),
+        "{:?}",
+        &rep.findings[..rep.findings.len().min(3)]
+    );
+    let inv = rot.inverse();
+    // A ball: D's boundary cuts the tets irregularly.
+    let in_d = move |p: DVec3| (inv * p - DVec3::new(0.03, -0.02, 0.01)).length() <= 0.41;
+    let opts = Cleanup3Options::default();
+    let r = run(&bg, &ov, &in_d, &opts);
+    println!("{}", summary(&r));
+    let worst = check_all(&bg, &ov, &in_d, &r, opts.gap_factor, &|_| false);
+    println!("smallest gap / bound: {worst:.3}");
 }
 
 #[test]
