@@ -731,3 +731,52 @@ fn million_cells_timing() {
         summary(&r)
     );
 }
+
+/// A background with a body (a cubical hole, its wall cells protected) and an overset whose
+/// D comes up to the wall cells without containing their vertices: the overset gives way
+/// there, not the background's wall layer.
+#[test]
+fn background_wall_cells_make_the_overset_give_way() {
+    let full = hex_block(24, -1.0, 1.0, DQuat::IDENTITY);
+    let mut bg = Mesh::new(3);
+    bg.points = full.points.clone();
+    for c in 0..full.cells.len() {
+        let nodes = full.cells.nodes(c);
+        let centre = nodes
+            .iter()
+            .map(|&v| full.points[v as usize])
+            .sum::<DVec3>()
+            / 8.0;
+        if centre.abs().max_element() > 0.25 {
+            bg.push_cell(CellKind::Hexahedron, nodes, NO_MARKER);
+        }
+    }
+    let rot = skew_rotation();
+    let shift = DVec3::new(0.5, 0.0, 0.0);
+    let mut ov = hex_block(14, -0.35, 0.35, rot);
+    for p in &mut ov.points {
+        *p += shift;
+    }
+    let inv = rot.inverse();
+    // Clear of the wall cells' vertices (x ≤ 1/3 next to the body's +x face).
+    let in_d = move |p: DVec3| (inv * (p - shift)).abs().max_element() <= 0.27 && p.x >= 0.34;
+    let opts = Cleanup3Options::default();
+    let r = run(&bg, &ov, &in_d, &opts);
+    println!("{}", summary(&r));
+    let ov_gave_way =
+        r.overset.removed_by(Reason::Overlap) + r.overset.removed_by(Reason::NarrowGap);
+    assert!(ov_gave_way > 0, "{}", summary(&r));
+    // Every background cell with a face on the body is still there.
+    for c in 0..bg.cells.len() {
+        let on_body = bg
+            .cells
+            .nodes(c)
+            .iter()
+            .filter(|&&v| bg.points[v as usize].abs().max_element() <= 0.25 + 1e-12)
+            .count();
+        if on_body >= 4 {
+            assert!(r.background.keep[c], "background wall cell {c} removed");
+        }
+    }
+    check_all(&bg, &ov, &in_d, &r, opts.gap_factor, &|_| false);
+}
