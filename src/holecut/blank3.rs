@@ -599,9 +599,23 @@ fn gap_sweep(
         let q = ((p - glo) / bucket).floor();
         [q.x as i64, q.y as i64, q.z as i64]
     };
+    // Faces spanning more than BIG buckets (much larger than the median) are not bucketed
+    // but checked against every query, and a query spanning more than BIG buckets scans
+    // all faces: graded hulls cannot blow the grid up.
+    const BIG: i64 = 1 << 15;
+    let span = |a: [i64; 3], b: [i64; 3]| -> i64 {
+        (0..3)
+            .map(|i| (b[i] - a[i] + 1).max(1))
+            .fold(1i64, |acc, n| acc.saturating_mul(n))
+    };
     let mut grid: FastMap<[i64; 3], Vec<u32>> = FastMap::default();
+    let mut big: Vec<u32> = Vec::new();
     for (k, f) in faces.iter().enumerate() {
         let (a, b) = (ijk(f.lo), ijk(f.hi));
+        if span(a, b) > BIG {
+            big.push(k as u32);
+            continue;
+        }
         for x in a[0]..=b[0] {
             for y in a[1]..=b[1] {
                 for z in a[2]..=b[2] {
@@ -638,11 +652,16 @@ fn gap_sweep(
                 }
                 let (a, b) = (ijk(lo.max(glo)), ijk(hi.min(ghi)));
                 cand.clear();
-                for x in a[0]..=b[0] {
-                    for y in a[1]..=b[1] {
-                        for z in a[2]..=b[2] {
-                            if let Some(v) = grid.get(&[x, y, z]) {
-                                cand.extend_from_slice(v);
+                if span(a, b) > BIG {
+                    cand.extend(0..faces.len() as u32);
+                } else {
+                    cand.extend_from_slice(&big);
+                    for x in a[0]..=b[0] {
+                        for y in a[1]..=b[1] {
+                            for z in a[2]..=b[2] {
+                                if let Some(v) = grid.get(&[x, y, z]) {
+                                    cand.extend_from_slice(v);
+                                }
                             }
                         }
                     }
