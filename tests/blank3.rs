@@ -45,6 +45,39 @@ fn hex_block(n: usize, lo: f64, hi: f64, rot: DQuat) -> Mesh {
     m
 }
 
+/// `hex_block` with every hex split into the six Kuhn tetrahedra of its 0–6 diagonal
+/// (conforming between neighbours), positively oriented.
+fn tet_block(n: usize, lo: f64, hi: f64, rot: DQuat) -> Mesh {
+    let hexes = hex_block(n, lo, hi, rot);
+    let mut m = Mesh::new(3);
+    m.points = hexes.points.clone();
+    // Hex corners by (x, y, z) bits: 0 (000), 1 (100), 2 (110), 3 (010), 4 (001), ...
+    let corner = |bits: usize| [0, 1, 3, 2, 4, 5, 7, 6][bits];
+    for c in 0..hexes.cells.len() {
+        let h = hexes.cells.nodes(c);
+        for perm in [
+            [0, 1, 2],
+            [0, 2, 1],
+            [1, 0, 2],
+            [1, 2, 0],
+            [2, 0, 1],
+            [2, 1, 0],
+        ] {
+            let (b1, b2) = (1 << perm[0], (1 << perm[0]) | (1 << perm[1]));
+            let mut t = [h[corner(0)], h[corner(b1)], h[corner(b2)], h[corner(7)]];
+            let p = |v: u32| m.points[v as usize];
+            let vol = (p(t[1]) - p(t[0]))
+                .cross(p(t[2]) - p(t[0]))
+                .dot(p(t[3]) - p(t[0]));
+            if vol < 0.0 {
+                t.swap(1, 2);
+            }
+            m.push_cell(CellKind::Tetra, &t, NO_MARKER);
+        }
+    }
+    m
+}
+
 /// A shell between the cube [-a, a]³ (the body, a wall) and the sphere of radius r: m × m
 /// quads per cube face, each split in two triangles, extruded radially as prisms through
 /// the layer parameters `s` (0 on the cube, 1 on the sphere). Cells go layer by layer;
@@ -577,6 +610,27 @@ fn rotated_hex_block_over_hex_box() {
 }
 
 #[test]
+fn rotated_tet_block_over_hex_box() {
+    let bg = hex_block(24, -1.0, 1.0, DQuat::IDENTITY);
+    let rot = skew_rotation();
+    let ov = tet_block(12, -0.5, 0.5, rot);
+    let rep = validate(&ov);
+    assert!(
+        rep.is_valid(),
+        "{:?}",
+        &rep.findings[..rep.findings.len().min(3)]
+    );
+    let inv = rot.inverse();
+    // A ball: D's boundary cuts the tets irregularly.
+    let in_d = move |p: DVec3| (inv * p - DVec3::new(0.03, -0.02, 0.01)).length() <= 0.41;
+    let opts = Cleanup3Options::default();
+    let r = run(&bg, &ov, &in_d, &opts);
+    println!("{}", summary(&r));
+    let worst = check_all(&bg, &ov, &in_d, &r, opts.gap_factor, &|_| false);
+    println!("smallest gap / bound: {worst:.3}");
+}
+
+#[test]
 fn shell_with_prism_boundary_layer_keeps_it() {
     let bg = hex_block(24, -1.0, 1.0, DQuat::IDENTITY);
     let s = layers(0.01, 1.3, 6, 9);
@@ -654,5 +708,75 @@ fn d_touching_at_a_corner_is_cleaned() {
     let r = run(&bg, &ov, &in_d, &opts);
     println!("{}", summary(&r));
     assert!(r.overset.removed_by(Reason::Pinch) > 0, "{}", summary(&r));
+    check_all(&bg, &ov, &in_d, &r, opts.gap_factor, &|_| false);
+}
+
+/// Timing on a million background cells (run by hand: `cargo test --release --test blank3
+/// -- --ignored --nocapture`).
+#[test]
+#[ignore]
+fn million_cells_timing() {
+    let bg = hex_block(100, -1.0, 1.0, DQuat::IDENTITY);
+    let rot = skew_rotation();
+    let ov = hex_block(50, -0.5, 0.5, rot);
+    let inv = rot.inverse();
+    let in_d = move |p: DVec3| (inv * p).abs().max_element() <= 0.4;
+    let t = std::time::Instant::now();
+    let r = run(&bg, &ov, &in_d, &Cleanup3Options::default());
+    println!(
+        "{} + {} cells: {:.2} s; {}",
+        bg.cells.len(),
+        ov.cells.len(),
+        t.elapsed().as_secs_f64(),
+        summary(&r)
+    );
+}
+
+/// A background with a body (a cubical hole, its wall cells protected) and an overset whose
+/// D comes up to the wall cells without containing their vertices: the overset gives way
+/// there, not the background's wall layer.
+#[test]
+fn background_wall_cells_make_the_overset_give_way() {
+    let full = hex_block(24, -1.0, 1.0, DQuat::IDENTITY);
+    let mut bg = Mesh::new(3);
+    bg.points = full.points.clone();
+    for c in 0..full.cells.len() {
+        let nodes = full.cells.nodes(c);
+        let centre = nodes
+            .iter()
+            .map(|&v| full.points[v as usize])
+            .sum::<DVec3>()
+            / 8.0;
+        if centre.abs().max_element() > 0.25 {
+            bg.push_cell(CellKind::Hexahedron, nodes, NO_MARKER);
+        }
+    }
+    let rot = skew_rotation();
+    let shift = DVec3::new(0.5, 0.0, 0.0);
+    let mut ov = hex_block(14, -0.35, 0.35, rot);
+    for p in &mut ov.points {
+        *p += shift;
+    }
+    let inv = rot.inverse();
+    // Clear of the wall cells' vertices (x ≤ 1/3 next to the body's +x face).
+    let in_d = move |p: DVec3| (inv * (p - shift)).abs().max_element() <= 0.27 && p.x >= 0.34;
+    let opts = Cleanup3Options::default();
+    let r = run(&bg, &ov, &in_d, &opts);
+    println!("{}", summary(&r));
+    let ov_gave_way =
+        r.overset.removed_by(Reason::Overlap) + r.overset.removed_by(Reason::NarrowGap);
+    assert!(ov_gave_way > 0, "{}", summary(&r));
+    // Every background cell with a face on the body is still there.
+    for c in 0..bg.cells.len() {
+        let on_body = bg
+            .cells
+            .nodes(c)
+            .iter()
+            .filter(|&&v| bg.points[v as usize].abs().max_element() <= 0.25 + 1e-12)
+            .count();
+        if on_body >= 4 {
+            assert!(r.background.keep[c], "background wall cell {c} removed");
+        }
+    }
     check_all(&bg, &ov, &in_d, &r, opts.gap_factor, &|_| false);
 }
