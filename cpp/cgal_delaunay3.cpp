@@ -155,6 +155,13 @@ Delaunay3Result delaunay3(rust::Slice<const double> xyz) {
     }
   }
 
+  // Every finite cell has six edges, each of which lists it once: the ring size is exact.
+  const std::size_t ne = dt.number_of_finite_edges();
+  out.edges.reserve(2 * ne);
+  out.ring_start.reserve(ne + 1);
+  out.ring.reserve(6 * dt.number_of_finite_cells());
+  out.bounded.reserve(ne);
+  out.rays.reserve(6 * ne);
   out.ring_start.push_back(0);
   std::vector<Dt::Cell_handle> around;
   for (const Dt::Edge &e : dt.finite_edges()) {
