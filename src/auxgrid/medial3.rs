@@ -104,7 +104,6 @@ pub fn separates_wall_parts3(a: DVec3, na: DVec3, b: DVec3, nb: DVec3, threshold
 ///
 /// Errors: mismatched lengths, a non-finite point or normal or a zero normal (by index), a
 /// bad `h`, box or option, the kernel's own errors, and more than `opts.max_targets` targets.
-#[allow(clippy::too_many_arguments)]
 pub fn medial_targets(
     points: &[DVec3],
     normals: &[DVec3],
