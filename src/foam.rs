@@ -7,6 +7,9 @@
 //! `frontAndBack` set to `empty`, and `checkMesh` run on the result ([`check_mesh`]).
 //! `checkMesh` accepts disconnected pieces as long as each is valid, so [`FoamCheck::regions`]
 //! must be looked at too.
+//!
+//! A 3D mesh goes straight through `gmshToFoam -keepOrientation` and `checkMesh`
+//! ([`check_mesh_3d`]), in a temporary case folder.
 
 use std::path::Path;
 use std::process::Command;
@@ -14,7 +17,7 @@ use std::process::Command;
 use glam::DVec3;
 
 use crate::error::{Error, Result};
-use crate::io::{write_mesh_as, Format};
+use crate::io::{read_mesh, write_mesh_as, Format};
 use crate::mesh::{CellKind, Cells, Marker, Mesh};
 
 /// Marker of the slab's two caps (set to `empty` in OpenFOAM).
@@ -32,6 +35,12 @@ pub struct FoamCheck {
     pub cells: usize,
     pub faces: usize,
     pub points: usize,
+    /// `Mesh non-orthogonality Max: X average: Y` (degrees), when printed (not without
+    /// interior faces).
+    pub max_non_orthogonality: Option<f64>,
+    pub average_non_orthogonality: Option<f64>,
+    /// `Max skewness = X`, whether OK or flagged (`***Max skewness = X, N highly skew faces`).
+    pub max_skewness: Option<f64>,
     /// `checkMesh`'s whole output.
     pub log: String,
 }
@@ -170,20 +179,7 @@ const DEFAULT_PROJECT_DIR: &str = "/usr/share/openfoam";
 /// fails (the message holds the end of its output), [`Error::Io`] for the case files.
 pub fn check_mesh(mesh2d: &Mesh, workdir: &Path) -> Result<FoamCheck> {
     let slab = extrude_to_slab(mesh2d, typical_thickness(mesh2d))?;
-    let system = workdir.join("system");
-    std::fs::create_dir_all(&system).map_err(|e| Error::io(&system, e))?;
-    for (name, text) in [
-        ("controlDict", CONTROL_DICT),
-        ("fvSchemes", FV_SCHEMES),
-        ("fvSolution", FV_SOLUTION),
-    ] {
-        let p = system.join(name);
-        std::fs::write(&p, text).map_err(|e| Error::io(&p, e))?;
-    }
-    let poly = workdir.join("constant/polyMesh");
-    if poly.exists() {
-        std::fs::remove_dir_all(&poly).map_err(|e| Error::io(&poly, e))?;
-    }
+    prepare_case(workdir)?;
     let msh = workdir.join("slab.msh");
     write_mesh_as(&slab, &msh, Format::Gmsh22)?;
 
@@ -200,6 +196,82 @@ pub fn check_mesh(mesh2d: &Mesh, workdir: &Path) -> Result<FoamCheck> {
             "constant/polyMesh/boundary",
         ],
     )?;
+    run_check_mesh(workdir)
+}
+
+/// Runs `checkMesh` on a 3D mesh file (any format overmend reads) straight through
+/// `gmshToFoam -keepOrientation`, in a temporary case folder removed afterwards.
+///
+/// The mesh is rewritten as gmsh 2.2 ASCII first: OpenFOAM v1912's `gmshToFoam` refuses
+/// binary files ("Can only read ascii msh files"), and 2.2 is the version it has always
+/// read (it also reads 4.1 ASCII; a VTK or SU2 file it cannot read at all). Without
+/// `-keepOrientation` it would silently repair inverted cells. Boundary faces outside any
+/// marker go to OpenFOAM's `defaultFaces` patch.
+///
+/// Errors: [`Error::ToolUnavailable`] without OpenFOAM, [`Error::Unsupported`] for a 2D
+/// mesh or when an OpenFOAM step fails (with the end of its output), and the reader's and
+/// writer's errors.
+pub fn check_mesh_3d(msh: &Path) -> Result<FoamCheck> {
+    let mesh = read_mesh(msh)?;
+    if mesh.dim != 3 {
+        return Err(Error::Unsupported(format!(
+            "{} is a {}D mesh; check_mesh_3d runs checkMesh on 3D meshes (2D ones go through \
+             check_mesh, extruded to a slab)",
+            msh.display(),
+            mesh.dim
+        )));
+    }
+    let case = TempCase::new()?;
+    prepare_case(&case.0)?;
+    write_mesh_as(&mesh, &case.0.join("mesh.msh"), Format::Gmsh22)?;
+    run_foam(&case.0, "gmshToFoam", &["-keepOrientation", "mesh.msh"])?;
+    run_check_mesh(&case.0)
+}
+
+/// A case folder under the system's temporary directory, removed when dropped.
+struct TempCase(std::path::PathBuf);
+
+impl TempCase {
+    fn new() -> Result<Self> {
+        static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let k = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let dir =
+            std::env::temp_dir().join(format!("overmend-checkmesh-{}-{k}", std::process::id()));
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+        }
+        std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+        Ok(TempCase(dir))
+    }
+}
+
+impl Drop for TempCase {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// The `system/` dictionaries of a case in `workdir` (created); an old `constant/polyMesh`
+/// there is removed.
+fn prepare_case(workdir: &Path) -> Result<()> {
+    let system = workdir.join("system");
+    std::fs::create_dir_all(&system).map_err(|e| Error::io(&system, e))?;
+    for (name, text) in [
+        ("controlDict", CONTROL_DICT),
+        ("fvSchemes", FV_SCHEMES),
+        ("fvSolution", FV_SOLUTION),
+    ] {
+        let p = system.join(name);
+        std::fs::write(&p, text).map_err(|e| Error::io(&p, e))?;
+    }
+    let poly = workdir.join("constant/polyMesh");
+    if poly.exists() {
+        std::fs::remove_dir_all(&poly).map_err(|e| Error::io(&poly, e))?;
+    }
+    Ok(())
+}
+
+fn run_check_mesh(workdir: &Path) -> Result<FoamCheck> {
     let log = run_foam(workdir, "checkMesh", &[])?;
     parse_check_mesh(&log).ok_or_else(|| {
         Error::Unsupported(format!(
@@ -275,8 +347,21 @@ pub fn parse_check_mesh(log: &str) -> Option<FoamCheck> {
             .and_then(|w| w.trim_end_matches(['.', ',']).parse().ok())
     };
     let mut in_stats = false;
+    let (mut max_ortho, mut avg_ortho, mut max_skew) = (None, None, None);
+    let real = |rest: &str| -> Option<f64> {
+        rest.split_whitespace()
+            .next()
+            .and_then(|w| w.trim_end_matches(['.', ',']).parse().ok())
+    };
     for line in log.lines() {
         let t = line.trim();
+        if let Some(r) = t.strip_prefix("Mesh non-orthogonality Max:") {
+            max_ortho = real(r);
+            avg_ortho = r.split_once("average:").and_then(|(_, a)| real(a));
+        }
+        if let Some(i) = t.find("Max skewness =") {
+            max_skew = real(&t[i + "Max skewness =".len()..]);
+        }
         if t == "Mesh stats" {
             in_stats = true;
             continue;
@@ -315,6 +400,9 @@ pub fn parse_check_mesh(log: &str) -> Option<FoamCheck> {
         cells: cells?,
         faces: faces?,
         points: points?,
+        max_non_orthogonality: max_ortho,
+        average_non_orthogonality: avg_ortho,
+        max_skewness: max_skew,
         log: log.to_string(),
     })
 }
@@ -336,6 +424,18 @@ mod tests {
         assert_eq!(c.failed_checks.len(), 1);
         assert!(c.failed_checks[0].contains("face pyramids"));
         assert!(parse_check_mesh("Create time\n--> FOAM FATAL ERROR\n").is_none());
+        assert_eq!(c.max_non_orthogonality, None);
+        let log3 = "Mesh stats\n    points:           1223\n    faces:            10505\n    \
+                    cells:            4836\n\n    Number of regions: 1 (OK).\n    Mesh \
+                    non-orthogonality Max: 60.9383 average: 21.8005\n ***Max skewness = \
+                    4.5, 2 highly skew faces detected which may impair the quality of the \
+                    results\n\nFailed 1 mesh checks.\n";
+        let c = parse_check_mesh(log3).unwrap();
+        assert_eq!((c.regions, c.cells), (1, 4836));
+        assert_eq!(c.max_non_orthogonality, Some(60.9383));
+        assert_eq!(c.average_non_orthogonality, Some(21.8005));
+        assert_eq!(c.max_skewness, Some(4.5));
+        assert_eq!(c.failed_checks.len(), 1);
     }
 
     #[test]

@@ -52,9 +52,12 @@ enum Command {
     ///
     /// Validity: cell vertex counts, orientation (positive area/volume), conformity (every
     /// interior edge/face shared by exactly two cells, oppositely oriented), hanging nodes,
-    /// duplicate and unused points, boundary elements on the boundary, closed boundary loops.
-    /// Quality: cells by type, area/volume, angles, aspect ratios, worst cells. Exits with 1 if
-    /// the mesh is invalid.
+    /// duplicate and unused points, boundary elements on the boundary, closed boundary loops;
+    /// in 3D also no quad face against two triangles and DLR-TAU's sub-tetrahedron check.
+    /// Quality: cells by type, area/volume, angles, aspect ratios, worst cells; in 3D also
+    /// dihedral angles per cell type, OpenFOAM's non-orthogonality and skewness (as checkMesh
+    /// computes them) and the volume identity (sum of cell volumes against the outer shell
+    /// minus the bodies). Exits with 1 if the mesh is invalid.
     Check {
         /// The mesh file (.msh, .vtk, .vtu, .su2).
         mesh: PathBuf,
@@ -580,6 +583,16 @@ fn check(path: &std::path::Path, json: bool, max_findings: usize) -> Result<i32,
     println!("{}", path.display());
     print!("{q}");
     println!("connected regions: {}", report.regions);
+    if mesh.dim == 3 {
+        let tau = report
+            .of_kind(overmend::mesh::FindingKind::TauCheck)
+            .count();
+        if tau == 0 {
+            println!("DLR-TAU sub-tetrahedron check: every cell passes");
+        } else {
+            println!("DLR-TAU sub-tetrahedron check: {tau} cell(s) fail");
+        }
+    }
     if mesh.dim == 2 {
         println!("boundary loops: {}", report.loops.len());
         for (k, l) in report.loops.iter().enumerate() {

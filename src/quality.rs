@@ -23,6 +23,12 @@ use serde::Serialize;
 
 use crate::mesh::{solid_signed_volume, tet_signed_volume, CellKind, Mesh};
 
+mod solid;
+pub use solid::{
+    foam_cell_centres, foam_face_centre_and_area, NonOrthogonality, Skewness, SolidQuality,
+    VolumeIdentity, HIGH_SKEWNESS, SEVERE_NON_ORTHOGONALITY,
+};
+
 /// Length of each worst-cells list.
 pub const WORST: usize = 10;
 
@@ -56,6 +62,16 @@ pub struct Stats {
     pub min: f64,
     pub max: f64,
     pub mean: f64,
+}
+
+/// Smallest and largest angle over the cells of one kind.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct KindAngles {
+    pub kind: CellKind,
+    /// Measured cells of this kind.
+    pub cells: usize,
+    pub min: CellValue,
+    pub max: CellValue,
 }
 
 #[derive(Debug, Clone, PartialEq, Default, Serialize)]
@@ -97,6 +113,10 @@ pub struct QualityReport {
     /// The cell achieving the largest edge ratio.
     pub max_aspect_ratio: Option<CellValue>,
     pub worst: WorstCells,
+    /// 3D only: dihedral angles per kind, OpenFOAM's non-orthogonality and skewness, regions,
+    /// volume identity (see [`SolidQuality`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub solid: Option<SolidQuality>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -359,6 +379,30 @@ pub fn quality(mesh: &Mesh) -> QualityReport {
         mean: aspects.iter().map(|a| a.1).sum::<f64>() / aspects.len() as f64,
     });
 
+    let solid = (mesh.dim == 3).then(|| {
+        let mut by_kind: BTreeMap<CellKind, KindAngles> = BTreeMap::new();
+        for (i, m) in &measured {
+            let kind = mesh.cells.kind(*i);
+            if kind.dim() != 3 || m.min_angle.is_nan() || m.max_angle.is_nan() {
+                continue;
+            }
+            let e = by_kind.entry(kind).or_insert(KindAngles {
+                kind,
+                cells: 0,
+                min: cv(*i, m.min_angle),
+                max: cv(*i, m.max_angle),
+            });
+            e.cells += 1;
+            if m.min_angle < e.min.value {
+                e.min = cv(*i, m.min_angle);
+            }
+            if m.max_angle > e.max.value {
+                e.max = cv(*i, m.max_angle);
+            }
+        }
+        solid::solid_quality(mesh, by_kind.into_values().collect())
+    });
+
     QualityReport {
         dim: mesh.dim,
         points: mesh.points.len(),
@@ -384,6 +428,7 @@ pub fn quality(mesh: &Mesh) -> QualityReport {
             max_angle: worst(&maxs, mesh, |x| -x),
             measure: worst(&measures, mesh, |x| x),
         },
+        solid,
     }
 }
 
@@ -433,9 +478,69 @@ impl fmt::Display for QualityReport {
                 sig(s.min, 4),
                 sig(s.mean, 4),
                 cell(&self.max_aspect_ratio)
-            ),
-            None => writeln!(f, "edge ratio: -"),
+            )?,
+            None => writeln!(f, "edge ratio: -")?,
         }
+        if let Some(s) = &self.solid {
+            write!(f, "{s}")?;
+        }
+        Ok(())
+    }
+}
+
+impl fmt::Display for SolidQuality {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let cell = |c: &CellValue| format!("{} (cell {})", sig(c.value, 6), c.cell);
+        for k in &self.dihedral_by_kind {
+            writeln!(
+                f,
+                "  {} ({} cells): dihedral min {}, max {}",
+                k.kind.name(),
+                k.cells,
+                cell(&k.min),
+                cell(&k.max)
+            )?;
+        }
+        match &self.non_orthogonality {
+            Some(o) => writeln!(
+                f,
+                "non-orthogonality (OpenFOAM, degrees): max {} (cells {} and {}), average {} \
+                 over {} interior faces, {} above {SEVERE_NON_ORTHOGONALITY}",
+                sig(o.max, 6),
+                o.worst_cells[0],
+                o.worst_cells[1],
+                sig(o.average, 6),
+                o.faces,
+                o.severe
+            )?,
+            None => writeln!(
+                f,
+                "non-orthogonality (OpenFOAM, degrees): - (no interior face)"
+            )?,
+        }
+        if let Some(s) = &self.skewness {
+            let cells: Vec<String> = s.worst_cells.iter().map(|c| c.to_string()).collect();
+            writeln!(
+                f,
+                "skewness (OpenFOAM): max {} (face of cell(s) {}), {} faces above {HIGH_SKEWNESS}",
+                sig(s.max, 6),
+                cells.join(" and "),
+                s.high
+            )?;
+        }
+        let v = &self.volume;
+        writeln!(
+            f,
+            "volume identity: cells {}, outer shell(s) {} ({}) − bodies {} ({}) = {}, \
+             relative difference {:.2e}",
+            sig(v.cells, 12),
+            sig(v.outer, 12),
+            v.outer_shells,
+            sig(v.bodies, 12),
+            v.body_shells,
+            sig(v.outer - v.bodies, 12),
+            v.relative_difference
+        )
     }
 }
 

@@ -17,6 +17,9 @@
 //!    base corners) is negative, and `Degenerate` when one is flat.
 //!    tol = max([`MEASURE_RTOL`]·L^d, 64·ε·M·L^(d−1)), L the diagonal of the cell's bounding
 //!    box, M its largest absolute coordinate (the round-off of the coordinates themselves).
+//!    3D cells with no such finding then get DLR-TAU's sub-tetrahedron check ([`tau`]):
+//!    `TauCheck` when a tetrahedron on the cell centre, a face centre and half a face edge
+//!    is not above the same tolerance.
 //! 4. `UnusedPoint` (one finding listing every point no cell uses: solvers choke on them) and
 //!    `DuplicatePoint` (one finding per cluster of points closer than [`POINT_RTOL`] × the
 //!    bounding-box diagonal, found with a grid hash).
@@ -58,6 +61,7 @@ use rayon::prelude::*;
 use super::{solid_signed_volume, tet_signed_volume, CellKind, Mesh, NO_MARKER};
 
 mod spatial;
+pub mod tau;
 pub mod units;
 use spatial::{Dsu, Grid};
 
@@ -107,6 +111,9 @@ pub enum FindingKind {
     /// 2D: two boundary edges cross (a wall or the outer boundary crosses itself or another
     /// loop): the mesh folds over itself even where every cell is positively oriented.
     CrossingBoundary,
+    /// 3D: a sub-tetrahedron of DLR-TAU's dual-mesh check (cell centre, face centre, edge) is
+    /// not positive although the cell itself is (see [`tau`]).
+    TauCheck,
 }
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -200,11 +207,21 @@ pub fn validate(mesh: &Mesh) -> ValidationReport {
         .into_par_iter()
         .map(|i| structure_problem(mesh, i).is_none())
         .collect();
-    findings.par_extend(
-        (0..n)
-            .into_par_iter()
-            .filter_map(|i| check_cell(mesh, i, &point_ok)),
-    );
+    let cell_findings: Vec<Option<Finding>> = (0..n)
+        .into_par_iter()
+        .map(|i| check_cell(mesh, i, &point_ok))
+        .collect();
+    if mesh.dim == 3 {
+        // Only cells with no finding of their own: an inverted or flat cell fails TAU too,
+        // and saying so twice helps nobody.
+        findings.par_extend((0..n).into_par_iter().filter_map(|i| {
+            let usable = cell_ok[i]
+                && cell_findings[i].is_none()
+                && mesh.cells.nodes(i).iter().all(|&v| point_ok[v as usize]);
+            usable.then(|| tau::check(mesh, i)).flatten()
+        }));
+    }
+    findings.extend(cell_findings.into_iter().flatten());
     unused_points(mesh, &mut findings);
     duplicate_points(mesh, &point_ok, tol, &mut findings);
 
