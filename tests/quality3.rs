@@ -348,6 +348,23 @@ fn checkmesh_agrees_on_a_gmsh_3d_mesh() {
     let skew = s.skewness.unwrap().max;
     assert!((skew - c.max_skewness.unwrap()).abs() < 1e-4 * skew.max(1.0));
 
+    // Mixed hexahedra, prisms, pyramids and tetrahedra, from a binary gmsh 4.1 file (which
+    // gmshToFoam cannot read: the harness rewrites it as 2.2 ASCII).
+    let mixed = fixture("gmsh/box_v41_bin.msh");
+    let mm = read_mesh(&mixed).unwrap();
+    let ms = solid(&mm);
+    let mc = check_mesh_3d(&mixed).unwrap();
+    assert!(mc.is_ok_single_region(), "{}", mc.log);
+    assert_eq!(mc.cells, mm.cells.len());
+    let (o, t) = (
+        ms.non_orthogonality.unwrap().max,
+        mc.max_non_orthogonality.unwrap(),
+    );
+    eprintln!("mixed box: non-orthogonality ours {o:.4}, checkMesh {t}");
+    assert!((o - t).abs() < 0.1, "{o} vs {t}");
+    let (o, t) = (ms.skewness.unwrap().max, mc.max_skewness.unwrap());
+    assert!((o - t).abs() < 1e-4 * o.max(1.0), "{o} vs {t}");
+
     // An inverted cell: checkMesh must not say OK (the harness keeps the orientation).
     let mut bad = m.clone();
     let n = bad.cells.nodes(0).to_vec();
