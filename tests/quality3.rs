@@ -308,7 +308,10 @@ fn gmsh_box_with_sphere_hole() {
     // inscribed polyhedron (under 4/3 π 0.5³ = 0.5236; 0.4873 with 158 triangles).
     assert_eq!((v.outer_shells, v.body_shells), (1, 1));
     assert!(close(v.outer, 8.0, 1e-13), "{v:?}");
-    assert!(v.bodies > 0.45 && v.bodies < 0.5236, "{v:?}");
+    assert!(
+        v.bodies > 0.45 && v.bodies < std::f64::consts::FRAC_PI_6,
+        "{v:?}"
+    );
     assert!(v.relative_difference < 1e-13, "{v:?}");
     assert!(close(v.cells, m.total_measure(), 1e-12));
     assert_eq!(s.regions, 1);

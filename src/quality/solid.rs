@@ -323,7 +323,7 @@ pub(super) fn solid_quality(mesh: &Mesh, dihedral_by_kind: Vec<super::KindAngles
         severe,
         worst_cells: worst_ortho,
     });
-    let skewness = (max_skew > f64::NEG_INFINITY).then(|| Skewness {
+    let skewness = (max_skew > f64::NEG_INFINITY).then_some(Skewness {
         max: max_skew,
         high: high_skew,
         worst_cells: worst_skew,
