@@ -68,6 +68,19 @@ pub const HEX_FACES: [[usize; 4]; 6] = [
     [3, 0, 4, 7],
 ];
 
+/// Per face of [`HEX_FACES`]: the [`HEX_EDGES`] index of its edges (corner k to k + 1).
+pub const FACE_EDGES: [[usize; 4]; 6] = [
+    [3, 2, 1, 0],
+    [4, 5, 6, 7],
+    [0, 9, 4, 8],
+    [1, 10, 5, 9],
+    [2, 11, 6, 10],
+    [3, 8, 7, 11],
+];
+
+/// Per face of [`HEX_FACES`]: its normal axis.
+pub const FACE_AXIS: [usize; 6] = [2, 2, 1, 0, 1, 0];
+
 /// Packs lattice coordinates (each ≤ [`LATTICE`]) into one key, 21 bits per axis.
 pub fn pack(k: [u32; 3]) -> u64 {
     k[0] as u64 | (k[1] as u64) << 21 | (k[2] as u64) << 42
@@ -158,7 +171,7 @@ impl Octree {
             if !p.is_finite() {
                 return Err(format!("octree target {k}: point {p} is not finite"));
             }
-            if !(s > 0.0) {
+            if s.is_nan() || s <= 0.0 {
                 return Err(format!(
                     "octree target {k} at {p}: size {s} must be positive"
                 ));
@@ -718,6 +731,21 @@ mod tests {
                 }
             }
             assert!(used.iter().all(|&u| u));
+        }
+    }
+
+    #[test]
+    fn face_tables_agree_with_corners() {
+        for (f, q) in HEX_FACES.iter().enumerate() {
+            for k in 0..4 {
+                let (a, b) = (q[k], q[(k + 1) % 4]);
+                let e = HEX_EDGES[FACE_EDGES[f][k]];
+                assert!(e == [a, b] || e == [b, a], "face {f} edge {k}");
+            }
+            let ax = FACE_AXIS[f];
+            assert!(q
+                .iter()
+                .all(|&c| CORNER_OFFSETS[c][ax] == CORNER_OFFSETS[q[0]][ax]));
         }
     }
 

@@ -29,7 +29,7 @@ use std::collections::HashMap;
 
 use glam::DVec3;
 
-use crate::auxgrid::octree::{pack, unpack, Octree, HEX_EDGES, HEX_FACES, LATTICE};
+use crate::auxgrid::octree::{pack, unpack, Octree, FACE_AXIS, FACE_EDGES, HEX_FACES, LATTICE};
 
 /// A closed triangulated surface: the boundary of {φ > 0}, normals pointing out of it.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -109,18 +109,10 @@ impl Field {
     }
 }
 
-/// Which face of a leaf a tet belongs to; whether that face lies on the root's boundary.
+/// Where a tet lies: whether its face triangle (F, u, v) is on the root's boundary.
 #[derive(Debug, Clone, Copy)]
 struct TetInfo {
     on_root: bool,
-}
-
-/// Local edge index (in [`HEX_EDGES`]) of corners a–b.
-fn edge_index(a: usize, b: usize) -> usize {
-    HEX_EDGES
-        .iter()
-        .position(|e| (e[0] == a && e[1] == b) || (e[0] == b && e[1] == a))
-        .expect("face edges are hexahedron edges")
 }
 
 /// Face of a leaf a point at offset `d` from the leaf centre lies in the pyramid of.
@@ -210,12 +202,8 @@ fn for_each_tet(
             continue;
         }
         let quad = q.map(|c| cv[c]);
-        let mids: [Option<V>; 4] = [0, 1, 2, 3].map(|i| hang[edge_index(q[i], q[(i + 1) % 4])]);
-        // The face's normal axis is the one its four corners agree on.
-        let axis = (0..3)
-            .find(|&a| q.iter().all(|&c| keys[c][a] == keys[q[0]][a]))
-            .expect("a face is axis-aligned");
-        let plane = keys[q[0]][axis];
+        let mids: [Option<V>; 4] = FACE_EDGES[f].map(|e| hang[e]);
+        let plane = keys[q[0]][FACE_AXIS[f]];
         let on_root = plane == 0 || plane == LATTICE;
         match (hang[12 + f], mids) {
             (Some(m), [Some(m0), Some(m1), Some(m2), Some(m3)]) => {
@@ -771,6 +759,13 @@ mod tests {
         assert!(zero_level(&tree, &vec![-1.0; tree.node_count()])
             .triangles
             .is_empty());
+    }
+
+    #[test]
+    fn region_is_send_and_sync() {
+        fn check<T: Send + Sync + Clone + std::fmt::Debug>() {}
+        check::<Region3>();
+        check::<Octree>();
     }
 
     #[test]
