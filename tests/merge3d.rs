@@ -91,9 +91,15 @@ fn merge_and_check(inputs: &[PathBuf], what: &str) -> (Mesh, serde_json::Value) 
     let png = png::Decoder::new(std::fs::File::open(dir.path().join("slice.png")).unwrap());
     let info = png.read_info().unwrap().info().clone();
     assert!(info.width > 100 && info.height > 100);
-    for f in ["step1_octree.vtu", "step1_region_D.vtu", "step1_fill.vtu"] {
+    for f in ["step1_octree.vtu", "step1_fill.vtu", "step1_overset_blanked.vtu"] {
         let d = read_mesh(&dir.path().join("debug").join(f)).unwrap();
         assert!(!d.cells.is_empty(), "{what}: debug {f}");
+    }
+    // D's surface is a surface in space, which overmend's mesh model does not hold: meshio
+    // (what ParaView users would script) reads it.
+    if common::have_meshio() {
+        let d = common::meshio_summary(&dir.path().join("debug/step1_region_D.vtu"));
+        assert!(d.counts.get("triangle").is_some_and(|&n| n > 100), "{what}: {d:?}");
     }
     let mesh = read_mesh(&out).unwrap();
     let rep: serde_json::Value =
@@ -245,7 +251,7 @@ fn bad_3d_inputs_are_refused_with_named_errors() {
         m.cells.push(kind, &nodes);
         m.cell_marker.push(m.cell_marker[0]);
     });
-    refused(&bg, &dup, "sphere_overset");
+    refused(&bg, &dup, "shared by 3 cells");
     // An overset sticking out of the background's far field.
     let out = modified(&ov, dir.path(), "shifted.msh", |m| {
         m.points.iter_mut().for_each(|p| p.x += 1.5);
