@@ -185,11 +185,14 @@ impl Component3 {
             signed_distance_3d(points, &wall_tris, tree.nodes(), Inside::Negative, &*cp)
                 .map_err(|e| Error::from(e).in_stage(name, "wall distance (closest primitive)"))?
         };
-        let outer_distance =
-            signed_distance_3d(points, &outer.triangles, tree.nodes(), Inside::Positive, &*cp)
-                .map_err(|e| {
-                    Error::from(e).in_stage(name, "outer-shell distance (closest primitive)")
-                })?;
+        let outer_distance = signed_distance_3d(
+            points,
+            &outer.triangles,
+            tree.nodes(),
+            Inside::Positive,
+            &*cp,
+        )
+        .map_err(|e| Error::from(e).in_stage(name, "outer-shell distance (closest primitive)"))?;
         Ok(Component3 {
             name: name.to_string(),
             mesh,

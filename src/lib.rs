@@ -19,7 +19,6 @@ pub mod interface;
 pub mod io;
 pub mod kernels;
 pub mod merge;
-pub mod merge3;
 pub mod mesh;
 pub mod picture;
 pub mod quality;

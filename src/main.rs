@@ -576,7 +576,7 @@ fn merge3d(
     report: Option<PathBuf>,
     read_time: f64,
 ) -> Result<i32, Error> {
-    use overmend::merge3::{merge_many3, write_debug3, MergeReport3, StageTime3, VolumeOptions};
+    use overmend::merge::solid::{merge_many3, write_debug3, MergeReport3, StageTime3};
     // What the 3D merge does not do yet is refused, not silently ignored.
     let unsupported = [
         (!a.moves.is_empty(), "--move"),
@@ -594,17 +594,11 @@ fn merge3d(
              TetGen kernels, without motions, features or caches)"
         )));
     }
-    let mut volume = VolumeOptions::default();
+    let mut opts = opts.clone();
     if let Some(g) = a.grading {
-        volume.fill.grading = g;
+        opts.volume.fill.grading = g;
     }
-    let merged = merge_many3(
-        components,
-        &opts.cut,
-        &opts.prepare.grid,
-        &volume,
-        opts.backend,
-    )?;
+    let merged = merge_many3(components, &opts)?;
     let clock = Instant::now();
     if let Some(dir) = &a.debug_dir {
         write_debug3(dir, &merged)?;

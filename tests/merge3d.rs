@@ -91,7 +91,11 @@ fn merge_and_check(inputs: &[PathBuf], what: &str) -> (Mesh, serde_json::Value) 
     let png = png::Decoder::new(std::fs::File::open(dir.path().join("slice.png")).unwrap());
     let info = png.read_info().unwrap().info().clone();
     assert!(info.width > 100 && info.height > 100);
-    for f in ["step1_octree.vtu", "step1_fill.vtu", "step1_overset_blanked.vtu"] {
+    for f in [
+        "step1_octree.vtu",
+        "step1_fill.vtu",
+        "step1_overset_blanked.vtu",
+    ] {
         let d = read_mesh(&dir.path().join("debug").join(f)).unwrap();
         assert!(!d.cells.is_empty(), "{what}: debug {f}");
     }
@@ -99,7 +103,10 @@ fn merge_and_check(inputs: &[PathBuf], what: &str) -> (Mesh, serde_json::Value) 
     // (what ParaView users would script) reads it.
     if common::have_meshio() {
         let d = common::meshio_summary(&dir.path().join("debug/step1_region_D.vtu"));
-        assert!(d.counts.get("triangle").is_some_and(|&n| n > 100), "{what}: {d:?}");
+        assert!(
+            d.counts.get("triangle").is_some_and(|&n| n > 100),
+            "{what}: {d:?}"
+        );
     }
     let mesh = read_mesh(&out).unwrap();
     let rep: serde_json::Value =
@@ -124,7 +131,10 @@ fn merge_and_check(inputs: &[PathBuf], what: &str) -> (Mesh, serde_json::Value) 
     }
     walls_in.sort_by(f64::total_cmp);
     let (outer, walls, enclosed) = boundary_of(&mesh);
-    assert!(rel(outer, bg_outer) < 1e-12, "{what}: outer {outer} vs {bg_outer}");
+    assert!(
+        rel(outer, bg_outer) < 1e-12,
+        "{what}: outer {outer} vs {bg_outer}"
+    );
     assert_eq!(walls.len(), walls_in.len(), "{what}: walls");
     for (a, b) in walls.iter().zip(&walls_in) {
         assert!(rel(*a, *b) < 1e-12, "{what}: wall area {a} vs {b}");
@@ -133,8 +143,14 @@ fn merge_and_check(inputs: &[PathBuf], what: &str) -> (Mesh, serde_json::Value) 
     let (_, _, bg_enclosed) = boundary_of(&bg);
     let expect = bg_enclosed + bodies;
     let total = mesh.total_measure();
-    assert!(rel(total, expect) < 1e-9, "{what}: volume {total} vs {expect}");
-    assert!(rel(enclosed, expect) < 1e-9, "{what}: enclosed {enclosed} vs {expect}");
+    assert!(
+        rel(total, expect) < 1e-9,
+        "{what}: volume {total} vs {expect}"
+    );
+    assert!(
+        rel(enclosed, expect) < 1e-9,
+        "{what}: enclosed {enclosed} vs {expect}"
+    );
 
     // Boundary layers survive, and the fill's quality is reported.
     for st in rep["steps"].as_array().unwrap() {
@@ -142,11 +158,16 @@ fn merge_and_check(inputs: &[PathBuf], what: &str) -> (Mesh, serde_json::Value) 
             st["boundary_layer_kept"].as_f64().unwrap(),
             st["boundary_layer_in_d"].as_f64().unwrap(),
         );
-        assert!(inside > 0.0 && kept >= 0.95 * inside, "{what}: BL {kept}/{inside}");
+        assert!(
+            inside > 0.0 && kept >= 0.95 * inside,
+            "{what}: BL {kept}/{inside}"
+        );
         let dih = st["fill"]["min_dihedral_deg"].as_f64().unwrap();
         let ratio = st["fill"]["max_volume_ratio"].as_f64().unwrap();
         assert!(dih > 0.0 && ratio >= 1.0, "{what}: fill {dih} {ratio}");
-        eprintln!("{what}: BL kept {kept}/{inside}, fill min dihedral {dih:.2}°, max ratio {ratio:.1}");
+        eprintln!(
+            "{what}: BL kept {kept}/{inside}, fill min dihedral {dih:.2}°, max ratio {ratio:.1}"
+        );
     }
     // The origin field accounts for every cell.
     let origin = &mesh.cell_field("origin").expect("origin field").data;
@@ -157,7 +178,10 @@ fn merge_and_check(inputs: &[PathBuf], what: &str) -> (Mesh, serde_json::Value) 
         let fc = overmend::foam::check_mesh_3d(&out).unwrap_or_else(|e| panic!("{what}: {e}"));
         assert!(fc.is_ok_single_region(), "{what}: checkMesh: {fc:#?}");
     } else {
-        assert!(std::env::var_os("CI").is_none(), "OpenFOAM is missing under CI");
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "OpenFOAM is missing under CI"
+        );
     }
     (mesh, rep)
 }

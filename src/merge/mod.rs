@@ -14,6 +14,7 @@
 //! `merge_step`); `step` blanks and fills one pair of meshes ([`merge_pair`]); `session` keeps
 //! prepared components between merges ([`Session`]); `cache` keeps them across processes;
 //! `report` builds the [`MergeReport`]; `debug` writes the ParaView dump ([`write_debug`]).
+//! `solid` is the 3D merge (thesis §2.2): driver, report and debug dump of [`solid::merge_many3`].
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -29,6 +30,7 @@ mod cache;
 mod debug;
 mod report;
 mod session;
+pub mod solid;
 mod step;
 
 pub use debug::{write_debug, write_debug_many};
@@ -38,12 +40,15 @@ pub use report::{
 pub use session::{Progress, Session};
 pub use step::{merge_pair, MergeOutcome};
 
-/// Every option of a two-component merge.
+/// Every option of a merge (the 3D merge takes `prepare.grid`, `cut`, `backend` and
+/// `volume`).
 #[derive(Debug, Clone)]
 pub struct MergeOptions {
     pub prepare: PrepareOptions,
     pub cut: CutOptions,
     pub fill: FillOptions,
+    /// Blanking clean-up and gap fill of 3D merges.
+    pub volume: solid::VolumeOptions,
     pub backend: Backend,
     /// Feature-driven components (`--feature`, thesis §3.2), by component index: their
     /// distance is taken from the feature polylines (in the component's own coordinates, so
@@ -57,6 +62,7 @@ impl Default for MergeOptions {
             prepare: PrepareOptions::default(),
             cut: CutOptions::default(),
             fill: FillOptions::default(),
+            volume: Default::default(),
             backend: Backend::default_available(),
             features: Default::default(),
         }

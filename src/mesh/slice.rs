@@ -91,7 +91,10 @@ pub fn slice(mesh: &Mesh, plane: Plane) -> Mesh {
             if (s[a] >= 0.0) == (s[b] >= 0.0) {
                 continue;
             }
-            let (pa, pb) = (mesh.points[nodes[a] as usize], mesh.points[nodes[b] as usize]);
+            let (pa, pb) = (
+                mesh.points[nodes[a] as usize],
+                mesh.points[nodes[b] as usize],
+            );
             let t = s[a] / (s[a] - s[b]);
             poly.push(plane.project(pa + (pb - pa) * t));
         }
@@ -122,7 +125,11 @@ pub fn slice(mesh: &Mesh, plane: Plane) -> Mesh {
             components: f.components,
             data: kept
                 .iter()
-                .flat_map(|&i| f.data[i * f.components..(i + 1) * f.components].iter().copied())
+                .flat_map(|&i| {
+                    f.data[i * f.components..(i + 1) * f.components]
+                        .iter()
+                        .copied()
+                })
                 .collect(),
         });
     }
@@ -141,7 +148,8 @@ mod tests {
         for k in 0..=n {
             for j in 0..=n {
                 for i in 0..=n {
-                    m.points.push(DVec3::new(i as f64, j as f64, k as f64) / n as f64);
+                    m.points
+                        .push(DVec3::new(i as f64, j as f64, k as f64) / n as f64);
                 }
             }
         }
@@ -187,8 +195,25 @@ mod tests {
         }
         // On a grid plane each column is drawn once: by the cell below it (vertices on the
         // plane count as above), not also by the cell above.
-        assert_eq!(slice(&m, Plane { axis: 2, value: 0.5 }).cells.len(), 16);
-        assert_eq!(Plane::parse("y=-0.25"), Ok(Plane { axis: 1, value: -0.25 }));
+        assert_eq!(
+            slice(
+                &m,
+                Plane {
+                    axis: 2,
+                    value: 0.5
+                }
+            )
+            .cells
+            .len(),
+            16
+        );
+        assert_eq!(
+            Plane::parse("y=-0.25"),
+            Ok(Plane {
+                axis: 1,
+                value: -0.25
+            })
+        );
         assert!(Plane::parse("w=1").is_err() && Plane::parse("z=nan").is_err());
     }
 }

@@ -8,15 +8,14 @@
 use std::path::Path;
 use std::time::Instant;
 
+use super::MergeOptions;
 use crate::component3::Component3;
 use crate::gapfill::fill3::{merge_pair3, Fill3Options, Fill3Stats};
 use crate::gapfill::{CellSource, ORIGIN_FILL};
 use crate::holecut::blank3::{blank3, Cleanup3Options};
 use crate::holecut::{Blanked, Reason};
 use crate::interface::cut3::{hole_region3, HoleCut3};
-use crate::interface::CutOptions;
 use crate::io::write_mesh;
-use crate::kernels::Backend;
 use crate::mesh::{validate, CellKind, Field, Mesh};
 use crate::{Error, Result};
 
@@ -71,13 +70,8 @@ impl MergedMany3 {
 }
 
 /// Merges 3D `components` incrementally in the order given (the first is the background).
-pub fn merge_many3(
-    components: Vec<(String, Mesh)>,
-    cut: &CutOptions,
-    grid: &crate::auxgrid::GridOptions,
-    volume: &VolumeOptions,
-    backend: Backend,
-) -> Result<MergedMany3> {
+pub fn merge_many3(components: Vec<(String, Mesh)>, opts: &MergeOptions) -> Result<MergedMany3> {
+    let (cut, grid, volume, backend) = (&opts.cut, &opts.prepare.grid, &opts.volume, opts.backend);
     if components.len() < 2 {
         return Err(Error::BadOption(
             "merge needs a background and at least one overset mesh".into(),
@@ -109,13 +103,12 @@ pub fn merge_many3(
         let t = Instant::now();
         let region = &hole.region;
         let in_d = |p: glam::DVec3| region.contains(p);
-        let blanked = blank3(&result, &ov.mesh, &in_d, &volume.cleanup).map_err(|msg| {
-            Error::Components {
+        let blanked =
+            blank3(&result, &ov.mesh, &in_d, &volume.cleanup).map_err(|msg| Error::Components {
                 first: parts_name(&names[..k]),
                 second: names[k].clone(),
                 msg: format!("blanking: {msg}"),
-            }
-        })?;
+            })?;
         timed(format!("step {k}: blanking"), t);
         if blanked.overset.kept() == 0 {
             return Err(Error::Components {
@@ -299,7 +292,7 @@ impl MergeReport3 {
                     overset_removed: reasons(&s.blanked.overset),
                     boundary_layer_in_d: bl_in,
                     boundary_layer_kept: bl_kept,
-                    fill: s.fill.clone(),
+                    fill: s.fill,
                 }
             })
             .collect();
@@ -316,7 +309,11 @@ impl MergeReport3 {
     pub fn summary(&self) -> String {
         use std::fmt::Write as _;
         let mut s = String::new();
-        let _ = writeln!(s, "overmend: 3D merge of {} components", self.components.len());
+        let _ = writeln!(
+            s,
+            "overmend: 3D merge of {} components",
+            self.components.len()
+        );
         for c in &self.components {
             let _ = writeln!(
                 s,
@@ -424,7 +421,8 @@ pub fn write_debug3(dir: &Path, m: &MergedMany3) -> Result<()> {
     };
     for c in &m.components {
         let mut aux = c.tree.to_mesh();
-        aux.point_fields.push(field("distance", finite(&c.distance)));
+        aux.point_fields
+            .push(field("distance", finite(&c.distance)));
         aux.point_fields
             .push(field("outer_distance", finite(&c.outer_distance)));
         write_mesh(&aux, &dir.join(format!("{}_octree.vtu", c.name)))?;
