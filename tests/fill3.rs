@@ -3,10 +3,11 @@
 #![cfg(feature = "tetgen")]
 
 use glam::{DMat3, DVec3};
-use overmend::gapfill::fill3::{merge_pair3, tau_min_volume, Fill3Options, Merged3};
+use overmend::gapfill::fill3::{merge_pair3, Fill3Options, Merged3};
 use overmend::gapfill::{CellSource, ORIGIN_FILL};
 use overmend::kernels::tetgen::TetGen;
 use overmend::kernels::{Backend, Facet, Plc, PlcTetrahedralizer};
+use overmend::mesh::validate::tau::tau_min_volume;
 use overmend::mesh::{validate, CellKind, Mesh, NO_MARKER};
 use overmend::KernelError;
 
@@ -458,10 +459,12 @@ fn tau_check_accepts_convex_cells_and_refuses_a_flattened_pyramid() {
         .collect();
     let nodes: Vec<u32> = (0..8).collect();
     let t = tau_min_volume(CellKind::Hexahedron, &nodes, &hex);
-    // 48 congruent sub-tetrahedra of the unit cube.
-    assert!((t - 1.0 / 48.0).abs() < 1e-15, "{t}");
-    // A flat pyramid on a warped base: positive total volume (0.0117), yet sub-tetrahedra
-    // on the base go negative (thesis fig. 2.34).
+    // 48 congruent sub-tetrahedra of the unit cube: each is the mean one.
+    assert!((t - 1.0).abs() < 1e-12, "{t}");
+    // A flat pyramid on a warped base (thesis fig. 2.34): its apex lies below the base's
+    // centre, so sub-tetrahedra on the base go negative. (Its volume with the base fanned
+    // from a corner is positive, 0.0117; fanned from the base centre, the split cell volumes
+    // use so they add up, it is negative too.)
     let pyr = vec![
         DVec3::new(0.0, 0.0, 0.0),
         DVec3::new(1.0, 0.0, 0.06),
@@ -470,7 +473,7 @@ fn tau_check_accepts_convex_cells_and_refuses_a_flattened_pyramid() {
         DVec3::new(0.5, 0.5, 0.005),
     ];
     let pn: Vec<u32> = (0..5).collect();
-    assert!(overmend::mesh::solid_signed_volume(CellKind::Pyramid, &pn, &pyr) > 0.0);
+    assert!(overmend::mesh::solid_signed_volume(CellKind::Pyramid, &pn, &pyr) < 0.0);
     assert!(tau_min_volume(CellKind::Pyramid, &pn, &pyr) < 0.0);
     let ok = vec![pyr[0], pyr[1], pyr[2], pyr[3], DVec3::new(0.5, 0.5, 0.5)];
     assert!(tau_min_volume(CellKind::Pyramid, &pn, &ok) > 0.0);

@@ -35,9 +35,8 @@ use glam::DVec3;
 use crate::error::{Error, Result};
 use crate::gapfill::{CellSource, ORIGIN_FILL};
 use crate::kernels::{Backend, Facet, Plc, RegionSeed};
-use crate::mesh::{
-    solid_signed_volume, tet_signed_volume, CellKind, Field, Marker, Mesh, NO_MARKER,
-};
+use crate::mesh::validate::tau::tau_worst_sub_tet;
+use crate::mesh::{solid_signed_volume, CellKind, Field, Marker, Mesh, NO_MARKER};
 
 type FastMap<K, V> = HashMap<K, V, foldhash::fast::FixedState>;
 
@@ -133,26 +132,10 @@ pub struct Merged3 {
     pub stats: Fill3Stats,
 }
 
-/// DLR-TAU's check of one cell (thesis figs. 2.33-2.34): with C the mean of the cell's
-/// vertices, for every face (centre F, mean of its vertices) and every edge (a, b) of that
-/// face with midpoint M, the sub-tetrahedra (C, F, a, M) and (C, F, M, b), faces taken outward
-/// as the cell runs them, must have positive volume. Returns the smallest of those volumes
-/// (positive: the cell passes). 2D kinds return `f64::INFINITY`.
-pub fn tau_min_volume(kind: CellKind, nodes: &[u32], points: &[DVec3]) -> f64 {
-    let p = |k: usize| points[nodes[k] as usize];
-    let c = nodes.iter().map(|&n| points[n as usize]).sum::<DVec3>() / nodes.len() as f64;
-    let mut min = f64::INFINITY;
-    for face in kind.faces() {
-        let f = face.iter().map(|&k| p(k)).sum::<DVec3>() / face.len() as f64;
-        for i in 0..face.len() {
-            let (a, b) = (p(face[i]), p(face[(i + 1) % face.len()]));
-            let m = 0.5 * (a + b);
-            min = min
-                .min(tet_signed_volume(c, f, a, m))
-                .min(tet_signed_volume(c, f, m, b));
-        }
-    }
-    min
+/// The DLR-TAU check's smallest sub-tetrahedron volume of one cell (positive: it passes),
+/// from [`tau_worst_sub_tet`], the check `validate` runs.
+fn tau_min_volume(kind: CellKind, nodes: &[u32], points: &[DVec3]) -> f64 {
+    tau_worst_sub_tet(kind, nodes, points).map_or(f64::INFINITY, |t| t.volume)
 }
 
 /// Sorted vertex key of a triangle or quad face (triangles padded with `u32::MAX`).

@@ -13,7 +13,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use super::marching3::{zero_level, Region3, Surface3};
-use super::CutOptions;
+use super::{level_function, CutOptions};
 use crate::component3::Component3;
 use crate::distance::signed3::InsideTest;
 use crate::distance::Transferred;
@@ -124,21 +124,14 @@ pub fn hole_region3(
         .iter()
         .map(|b| b.tree.root_size())
         .fold(ov.tree.root_size(), f64::max);
-    let clamp = |v: f64| if v.is_nan() { -big } else { v.clamp(-big, big) };
-    let criterion: Vec<f64> = other
-        .iter()
-        .zip(&ov.distance)
-        .map(|(t, &d_ov)| match *t {
-            Transferred::Blanked => -big,
-            Transferred::Outside => clamp(opts.criterion.claim(None, d_ov)),
-            Transferred::Value(d_bg) => clamp(opts.criterion.claim(Some(d_bg), d_ov)),
-        })
-        .collect();
-    let phi: Vec<f64> = criterion
-        .iter()
-        .zip(&ov.outer_distance)
-        .map(|(&c, &d)| c.min(clamp(d - fringe)))
-        .collect();
+    let (criterion, phi) = level_function(
+        &opts.criterion,
+        &other,
+        &ov.distance,
+        &ov.outer_distance,
+        fringe,
+        big,
+    );
     let region = Region3::new(&ov.tree, &phi);
     if region.is_empty() {
         return Err(pair_err(format!(

@@ -145,21 +145,14 @@ pub fn hole_region_placed(
         .iter()
         .map(|b| b.component.grid.tree.root().size)
         .fold(ov.grid.tree.root().size, f64::max);
-    let clamp = |v: f64| if v.is_nan() { -big } else { v.clamp(-big, big) };
-    let ov_claim: Vec<f64> = ov_other
-        .iter()
-        .zip(&ov.distance)
-        .map(|(t, &d_ov)| match *t {
-            Transferred::Blanked => -big,
-            Transferred::Outside => clamp(opts.criterion.claim(None, d_ov)),
-            Transferred::Value(d_bg) => clamp(opts.criterion.claim(Some(d_bg), d_ov)),
-        })
-        .collect();
-    let phi: Vec<f64> = ov_claim
-        .iter()
-        .zip(&ov.outer_distance)
-        .map(|(&c, &d)| c.min(clamp(d - fringe)))
-        .collect();
+    let (ov_claim, phi) = level_function(
+        &opts.criterion,
+        &ov_other,
+        &ov.distance,
+        &ov.outer_distance,
+        fringe,
+        big,
+    );
     let contour = marching::positive_region(&ov.grid.tree, &phi);
     let place = |t: [DVec2; 3]| t.map(|p| overset.rigid.apply(p));
     let region = HoleRegion::from_triangles(contour.triangles.into_iter().map(place).collect());
@@ -183,6 +176,36 @@ pub fn hole_region_placed(
         },
         phi,
     })
+}
+
+/// The overset's claim c and the level function φ = min(c, d_outer − fringe) at its
+/// auxiliary nodes (2D and 3D alike), from the background's transferred distance `other`,
+/// the overset's own wall distance and its outer-boundary distance. Values are clamped to
+/// ±`big` (NaN counts as −`big`); a node blanked in the background never belongs to D.
+pub(crate) fn level_function(
+    criterion: &Criterion,
+    other: &[Transferred],
+    distance: &[f64],
+    outer_distance: &[f64],
+    fringe: f64,
+    big: f64,
+) -> (Vec<f64>, Vec<f64>) {
+    let clamp = |v: f64| if v.is_nan() { -big } else { v.clamp(-big, big) };
+    let claim: Vec<f64> = other
+        .iter()
+        .zip(distance)
+        .map(|(t, &d_ov)| match *t {
+            Transferred::Blanked => -big,
+            Transferred::Outside => clamp(criterion.claim(None, d_ov)),
+            Transferred::Value(d_bg) => clamp(criterion.claim(Some(d_bg), d_ov)),
+        })
+        .collect();
+    let phi = claim
+        .iter()
+        .zip(outer_distance)
+        .map(|(&c, &d)| c.min(clamp(d - fringe)))
+        .collect();
+    (claim, phi)
 }
 
 /// The wall distance of the union of `parts` (placed components) at world points `world`:

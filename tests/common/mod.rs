@@ -6,6 +6,8 @@ use std::process::Command;
 
 use overmend::mesh::{validate, Mesh};
 
+pub mod solid_checks;
+
 /// Runs the `overmend` binary with `args`: (exit code, None if killed by a signal; stdout;
 /// stderr). A panic message on stderr fails the test: bad input must get an error, not a panic.
 pub fn run_overmend<S: AsRef<std::ffi::OsStr>>(
