@@ -472,9 +472,20 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
                 ),
             });
         }
+        if let Some(k) = (0..session.len()).find(|&k| !session.motion(k).is_none()) {
+            return Err(Error::BadOption(format!(
+                "component '{}' has a motion: moves are not supported for 3D meshes yet",
+                inputs[k].0
+            )));
+        }
         let components = inputs
             .iter()
-            .map(|(n, m)| (n.to_string(), (*m).clone()))
+            .enumerate()
+            .map(|(k, (n, m))| overmend::merge::solid::Input3 {
+                name: n.to_string(),
+                mesh: (*m).clone(),
+                cut: session.cut_options(k).cloned(),
+            })
             .collect();
         let opts = session.options().clone();
         return merge3d(&a, &opts, components, &output, format, report, read_time);
@@ -570,7 +581,7 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
 fn merge3d(
     a: &MergeArgs,
     opts: &MergeOptions,
-    components: Vec<(String, overmend::mesh::Mesh)>,
+    components: Vec<overmend::merge::solid::Input3>,
     output: &std::path::Path,
     format: Format,
     report: Option<PathBuf>,
@@ -598,7 +609,24 @@ fn merge3d(
     if let Some(g) = a.grading {
         opts.volume.fill.grading = g;
     }
-    let merged = merge_many3(components, &opts)?;
+    // The bar shows up only once the merge has run for a second, as in 2D.
+    let bar = (!a.quiet && std::io::stderr().is_terminal()).then(progress_bar);
+    let started = Instant::now();
+    let mut tell = |p: overmend::merge::Progress| {
+        if let Some(bar) = &bar {
+            if started.elapsed() > Duration::from_secs(1) {
+                bar.set_draw_target(ProgressDrawTarget::stderr());
+            }
+            bar.set_length(p.total as u64);
+            bar.set_position(p.done as u64);
+            bar.set_message(p.stage.to_string());
+        }
+    };
+    let merged = merge_many3(components, &opts, Some(&mut tell));
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    let merged = merged?;
     let clock = Instant::now();
     if let Some(dir) = &a.debug_dir {
         write_debug3(dir, &merged)?;

@@ -142,3 +142,56 @@ fn unsupported_3d_options_are_refused_not_ignored() {
     assert!(err.contains("--move is not supported for 3D"), "{err}");
     assert!(!out.exists());
 }
+
+#[test]
+fn case_file_in_3d_orders_components_and_applies_their_own_fringe() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m.msh");
+    let report = dir.path().join("r.json");
+    let case = sphere("case.toml");
+    let (code, _, err) = run_overmend([
+        "merge",
+        "--case",
+        case.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, Some(0), "{err}");
+    common::assert_valid(&read_mesh(&out).unwrap(), "3D case file");
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let names: Vec<&str> = rep["components"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["box", "sphere", "sphere2"], "priority order");
+    let steps = rep["steps"].as_array().unwrap();
+    assert_eq!(steps[1]["overset"], "sphere2");
+    assert_eq!(steps[1]["fringe"].as_f64(), Some(0.1));
+    // The default fringe (one median edge of the outer shell) for the other.
+    assert!(steps[0]["fringe"].as_f64().unwrap() > 0.1);
+
+    // A motion in a 3D case file is refused, not ignored.
+    let moved = dir.path().join("moved.toml");
+    let text = std::fs::read_to_string(&case)
+        .unwrap()
+        .replace("fringe = 0.1", "motion = { angle = 4.0 }")
+        .replace("mesh = \"", &format!("mesh = \"{}/", sphere("").display()));
+    std::fs::write(&moved, text).unwrap();
+    let out2 = dir.path().join("m2.msh");
+    let (code, _, err) = run_overmend([
+        "merge",
+        "--case",
+        moved.to_str().unwrap(),
+        "-o",
+        out2.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("moves are not supported for 3D"), "{err}");
+    assert!(!out2.exists());
+}

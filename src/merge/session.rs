@@ -166,6 +166,11 @@ impl Session {
         self.entries[k].cut = Some(cut);
     }
 
+    /// Component `k`'s own hole-cutting options, if it has any.
+    pub fn cut_options(&self, k: usize) -> Option<&CutOptions> {
+        self.entries[k].cut.as_ref()
+    }
+
     /// How many times component `k` was prepared (computed, not read from the cache).
     pub fn prepare_count(&self, k: usize) -> usize {
         self.entries[k].prepares

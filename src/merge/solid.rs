@@ -8,13 +8,14 @@
 use std::path::Path;
 use std::time::Instant;
 
-use super::MergeOptions;
+use super::{MergeOptions, Progress};
 use crate::component3::Component3;
 use crate::gapfill::fill3::{merge_pair3, Fill3Options, Fill3Stats};
 use crate::gapfill::{CellSource, ORIGIN_FILL};
 use crate::holecut::blank3::{blank3, Cleanup3Options};
 use crate::holecut::{Blanked, Reason};
 use crate::interface::cut3::{hole_region3, HoleCut3};
+use crate::interface::CutOptions;
 use crate::io::write_mesh;
 use crate::mesh::{validate, CellKind, Field, Mesh};
 use crate::{Error, Result};
@@ -69,14 +70,38 @@ impl MergedMany3 {
     }
 }
 
+/// One component of a 3D merge: its name, mesh and, optionally, its own hole-cutting
+/// options for the step in which it is the overset (a case file's per-component criterion,
+/// offset or fringe).
+#[derive(Debug, Clone)]
+pub struct Input3 {
+    pub name: String,
+    pub mesh: Mesh,
+    pub cut: Option<CutOptions>,
+}
+
 /// Merges 3D `components` incrementally in the order given (the first is the background).
-pub fn merge_many3(components: Vec<(String, Mesh)>, opts: &MergeOptions) -> Result<MergedMany3> {
-    let (cut, grid, volume, backend) = (&opts.cut, &opts.prepare.grid, &opts.volume, opts.backend);
+/// `progress` hears of every stage as it starts.
+pub fn merge_many3(
+    components: Vec<Input3>,
+    opts: &MergeOptions,
+    mut progress: Option<&mut dyn FnMut(Progress)>,
+) -> Result<MergedMany3> {
+    let (grid, volume, backend) = (&opts.prepare.grid, &opts.volume, opts.backend);
     if components.len() < 2 {
         return Err(Error::BadOption(
             "merge needs a background and at least one overset mesh".into(),
         ));
     }
+    // Prepare each component, then cut, blank and fill per step.
+    let total = components.len() + 3 * (components.len() - 1);
+    let mut done = 0;
+    let mut tell = |stage: &str| {
+        if let Some(f) = progress.as_mut() {
+            f(Progress { done, total, stage });
+        }
+        done += 1;
+    };
     let mut times = Vec::new();
     let mut timed = |stage: String, t: Instant| {
         times.push(StageTime3 {
@@ -84,12 +109,15 @@ pub fn merge_many3(components: Vec<(String, Mesh)>, opts: &MergeOptions) -> Resu
             seconds: t.elapsed().as_secs_f64(),
         })
     };
-    let names: Vec<String> = components.iter().map(|(n, _)| n.clone()).collect();
+    let names: Vec<String> = components.iter().map(|c| c.name.clone()).collect();
+    let mut cuts = Vec::with_capacity(components.len());
     let mut prepared = Vec::with_capacity(components.len());
-    for (name, mesh) in components {
+    for c in components {
+        tell(&format!("prepare {}", c.name));
         let t = Instant::now();
-        prepared.push(Component3::prepare(mesh, &name, grid, backend)?);
-        timed(format!("prepare {name}"), t);
+        prepared.push(Component3::prepare(c.mesh, &c.name, grid, backend)?);
+        cuts.push(c.cut);
+        timed(format!("prepare {}", c.name), t);
     }
     let mut result = prepared[0].mesh.clone();
     let mut origin = vec![0.0; result.cells.len()];
@@ -97,9 +125,12 @@ pub fn merge_many3(components: Vec<(String, Mesh)>, opts: &MergeOptions) -> Resu
     for k in 1..prepared.len() {
         let ov = &prepared[k];
         let parts: Vec<&Component3> = prepared[..k].iter().collect();
+        let cut = cuts[k].as_ref().unwrap_or(&opts.cut);
+        tell(&format!("step {k}: hole cutting"));
         let t = Instant::now();
         let hole = hole_region3(&parts, ov, cut)?;
         timed(format!("step {k}: hole cutting"), t);
+        tell(&format!("step {k}: blanking"));
         let t = Instant::now();
         let region = &hole.region;
         let in_d = |p: glam::DVec3| region.contains(p);
@@ -117,6 +148,7 @@ pub fn merge_many3(components: Vec<(String, Mesh)>, opts: &MergeOptions) -> Resu
                 msg: "no overset cell lies inside the hole-cutting region D".into(),
             });
         }
+        tell(&format!("step {k}: gap fill"));
         let t = Instant::now();
         let merged = merge_pair3(
             &result,
