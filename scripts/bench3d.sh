@@ -5,7 +5,7 @@
 # merged by the release binary RUNS times each (best run kept). Per size: merge time without
 # I/O against read + write (both from the merge report), time per stage, peak resident memory
 # (GNU time) per million input cells, and gmsh meshing the same domain as ONE mesh with the
-# same prism layer (sphere_single.geo, timed when the meshes were made).
+# same prism layer (sphere_single.geo, timed in the same run).
 #   scripts/bench3d.sh [OUTDIR]        (default target/bench3d; RUNS=2)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,11 +27,23 @@ for s in $FACTORS; do
             -o "$OUT/merged_s$s.msh" --report "$OUT/report_s${s}_r$r.json" --quiet
     done
 done
+# The baseline in the same run: gmsh meshing the single domain (box + sphere + prism layer).
+printf 'mesh\tfactor\twall_s\tcpu_s\tmax_rss_mb\ttetrahedra\tprisms\ttriangles\tcells_3d\tbytes\n' \
+    > "$OUT/gmsh_single_now.tsv"
+for s in $FACTORS; do
+    /usr/bin/time -f '%e %U %M' -o "$OUT/.gtime" gmsh -3 -format msh22 -setnumber scale "$s" \
+        tests/fixtures/sphere/sphere_single.geo -o "$OUT/single_now.msh" > /dev/null 2>&1
+    read -r secs cpu kb < "$OUT/.gtime"
+    printf 'sphere_single\t%s\t%s\t%s\t%d\t0\t0\t0\t%d\t0\n' "$s" "$secs" "$cpu" $((kb / 1024)) \
+        "$(awk '/^\$Elements/{e=1; getline; next} /^\$EndElements/{e=0} e && ($2==4 || $2==6) {n++} END {print n}' "$OUT/single_now.msh")" \
+        >> "$OUT/gmsh_single_now.tsv"
+done
+rm -f "$OUT/single_now.msh" "$OUT/.gtime"
 python3 - "$OUT" "$RUNS" $FACTORS <<'EOF'
 import json, sys
 out, runs, factors = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
 gmsh = {}
-for line in open(f"{out}/gmsh_times.tsv").read().splitlines()[1:]:
+for line in open(f"{out}/gmsh_single_now.tsv").read().splitlines()[1:]:
     f = line.split("\t")
     gmsh[(f[0], f[1])] = (float(f[2]), float(f[3]), int(f[8]))
 rows = []

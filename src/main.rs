@@ -597,12 +597,11 @@ fn merge3d(
         (a.smooth_transition, "--smooth-transition"),
         (a.min_angle.is_some(), "--min-angle (a 2D fill option)"),
         (a.max_memory.is_some(), "--max-memory"),
-        (opts.backend == Backend::Native, "--kernel native"),
     ];
     if let Some((_, flag)) = unsupported.iter().find(|(on, _)| *on) {
         return Err(Error::BadOption(format!(
-            "{flag} is not supported for 3D meshes yet (3D merges run with the CGAL and \
-             TetGen kernels, without motions, features or caches)"
+            "{flag} is not supported for 3D meshes yet (3D merges run without motions, \
+             features or caches)"
         )));
     }
     let mut opts = opts.clone();

@@ -195,3 +195,33 @@ fn case_file_in_3d_orders_components_and_applies_their_own_fringe() {
     assert!(err.contains("moves are not supported for 3D"), "{err}");
     assert!(!out2.exists());
 }
+
+/// The native kernels have no 3D Delaunay: the medial-surface refinement says so and names
+/// the fix; without it the native closest-point kernel runs the 3D merge (TetGen fills).
+#[test]
+fn native_kernels_in_3d_need_no_medial_and_then_merge() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m.msh");
+    let base = [
+        "merge".to_string(),
+        sphere("box_tet.msh").display().to_string(),
+        sphere("sphere_overset.msh").display().to_string(),
+        "-o".into(),
+        out.display().to_string(),
+        "--kernel".into(),
+        "native".into(),
+        "--quiet".into(),
+    ];
+    let (code, _, err) = run_overmend(&base);
+    assert_eq!(code, Some(3), "{err}");
+    assert!(
+        err.contains("--no-medial") && err.contains("Delaunay"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    let mut args = base.to_vec();
+    args.push("--no-medial".into());
+    let (code, _, err) = run_overmend(&args);
+    assert_eq!(code, Some(0), "{err}");
+    common::assert_valid(&read_mesh(&out).unwrap(), "native 3D merge");
+}
