@@ -1,0 +1,143 @@
+//! The other real-generator cases of issue 10 through the command line: a finite NACA 0012
+//! wing with revolved tips and a gmsh prism boundary layer over an OpenFOAM blockMesh
+//! hexahedral box (tests/fixtures/wing/), and OpenFOAM v1912's overset tutorial
+//! `multiphase/overInterDyMFoam/floatingBody` meshed by its own commands, its body mesh over
+//! its background (tests/fixtures/openfoam/floatingBody/). Everything issue 10 asks of a
+//! merged mesh is checked by `merge_and_check`; the tests here add what is particular to each
+//! case (named boundaries carried over with their face counts, boundary layer kept).
+#![cfg(all(feature = "cgal", feature = "tetgen"))]
+
+mod common;
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use common::fixture;
+use common::solid_checks::merge_and_check;
+use overmend::io::read_mesh;
+use overmend::mesh::{CellKind, Mesh};
+
+/// Boundary elements of the marker called `name`.
+fn boundary_count(mesh: &Mesh, name: &str) -> usize {
+    mesh.boundary_marker
+        .iter()
+        .filter(|&&m| mesh.marker_name(m) == Some(name))
+        .count()
+}
+
+/// (kind, origin) of the cell behind each boundary element of marker `name`.
+fn cells_on(mesh: &Mesh, name: &str) -> Vec<(CellKind, f64)> {
+    let origin = &mesh.cell_field("origin").unwrap().data;
+    let mut by_face: HashMap<Vec<u32>, usize> = HashMap::new();
+    for i in 0..mesh.cells.len() {
+        let (kind, nodes) = (mesh.cells.kind(i), mesh.cells.nodes(i));
+        for f in kind.faces() {
+            let mut key: Vec<u32> = f.iter().map(|&l| nodes[l]).collect();
+            key.sort_unstable();
+            by_face.insert(key, i);
+        }
+    }
+    (0..mesh.boundary.len())
+        .filter(|&b| mesh.marker_name(mesh.boundary_marker[b]) == Some(name))
+        .map(|b| {
+            let mut key = mesh.boundary.nodes(b).to_vec();
+            key.sort_unstable();
+            let c = *by_face
+                .get(&key)
+                .unwrap_or_else(|| panic!("{name} element {b} on no cell"));
+            (mesh.cells.kind(c), origin[c])
+        })
+        .collect()
+}
+
+fn kind_count(mesh: &Mesh, kind: CellKind) -> usize {
+    mesh.cells.kinds().iter().filter(|&&k| k == kind).count()
+}
+
+/// Every named boundary of `input` is in `out` with the same number of faces.
+fn boundaries_carried(input: &PathBuf, out: &Mesh, names: &[(&str, usize)], what: &str) {
+    let m = read_mesh(input).unwrap();
+    for &(name, n) in names {
+        assert_eq!(boundary_count(&m, name), n, "{what}: input {name}");
+        assert_eq!(boundary_count(out, name), n, "{what}: output {name}");
+    }
+}
+
+#[test]
+fn naca0012_wing_with_prism_layer_over_blockmesh_box() {
+    let bg = fixture("wing/box_hex.msh");
+    let ov = fixture("wing/wing_overset.msh");
+    let what = "wing over blockMesh box";
+    let (mesh, _) = merge_and_check(&[bg.clone(), ov.clone()], what);
+    boundaries_carried(
+        &bg,
+        &mesh,
+        &[
+            ("xMin", 770),
+            ("xMax", 770),
+            ("yMin", 980),
+            ("yMax", 980),
+            ("zMin", 616),
+            ("zMax", 616),
+        ],
+        what,
+    );
+    boundaries_carried(&ov, &mesh, &[("wing", 2560)], what);
+    // The fringe is gone: the overset's outer shell is inside the background.
+    assert_eq!(boundary_count(&mesh, "fringe"), 0, "{what}");
+    // The wing's whole prism layer (12800 prisms, the only prisms of either input) survives:
+    // the fringe ellipsoid leaves D's boundary well clear of it.
+    assert_eq!(kind_count(&mesh, CellKind::Prism), 12800, "{what}: prisms");
+    let on_wall = cells_on(&mesh, "wing");
+    assert!(
+        on_wall.iter().all(|&c| c == (CellKind::Prism, 1.0)),
+        "{what}: every wing face on a prism of the overset"
+    );
+    let origin = &mesh.cell_field("origin").unwrap().data;
+    for k in [0.0, 1.0, -1.0] {
+        assert!(origin.contains(&k), "{what}: cells of origin {k}");
+    }
+}
+
+#[test]
+fn openfoam_floating_body_tutorial_body_mesh_over_its_background() {
+    let dir = "openfoam/floatingBody";
+    let bg = fixture(&format!("{dir}/background.msh"));
+    let ov = fixture(&format!("{dir}/floatingBody.msh"));
+    let what = "OpenFOAM floatingBody";
+    let (mesh, _) = merge_and_check(&[bg.clone(), ov.clone()], what);
+    boundaries_carried(
+        &bg,
+        &mesh,
+        &[("stationaryWalls", 3472), ("atmosphere", 784)],
+        what,
+    );
+    boundaries_carried(&ov, &mesh, &[("floatingObject", 544)], what);
+    assert_eq!(
+        boundary_count(&mesh, "sides"),
+        0,
+        "{what}: overset patch gone"
+    );
+    // Both inputs are all hexahedra: hexahedra of each origin, and the body's own hexahedra
+    // still on every one of its wall faces.
+    let on_wall = cells_on(&mesh, "floatingObject");
+    assert!(
+        on_wall.iter().all(|&c| c == (CellKind::Hexahedron, 1.0)),
+        "{what}: every floatingObject face on a hexahedron of the body mesh"
+    );
+    let origin = &mesh.cell_field("origin").unwrap().data;
+    let hex_from = |o: f64| {
+        (0..mesh.cells.len())
+            .filter(|&i| origin[i] == o && mesh.cells.kind(i) == CellKind::Hexahedron)
+            .count()
+    };
+    assert!(
+        hex_from(0.0) > 0 && hex_from(0.0) < 18816,
+        "{what}: background hexahedra"
+    );
+    assert!(
+        hex_from(1.0) >= 544 && hex_from(1.0) < 7968,
+        "{what}: body hexahedra"
+    );
+    assert!(origin.contains(&-1.0), "{what}: fill");
+}
