@@ -10,7 +10,7 @@
 mod common;
 
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::path::Path;
 
 use common::fixture;
 use common::solid_checks::merge_and_check;
@@ -55,7 +55,7 @@ fn kind_count(mesh: &Mesh, kind: CellKind) -> usize {
 }
 
 /// Every named boundary of `input` is in `out` with the same number of faces.
-fn boundaries_carried(input: &PathBuf, out: &Mesh, names: &[(&str, usize)], what: &str) {
+fn boundaries_carried(input: &Path, out: &Mesh, names: &[(&str, usize)], what: &str) {
     let m = read_mesh(input).unwrap();
     for &(name, n) in names {
         assert_eq!(boundary_count(&m, name), n, "{what}: input {name}");
