@@ -55,7 +55,9 @@ for s in factors:
         # Component names are file stems: drop the size suffix so stages line up.
         t = {x["stage"].replace(f"_s{s}", ""): x["seconds"] for x in rep["times"]}
         io = t["read"] + t["write"]
-        merge = sum(v for k, v in t.items() if k not in ("read", "write"))
+        # The merge proper: without I/O and without the report's validation of the output.
+        merge = sum(v for k, v in t.items() if k not in ("read", "write")
+                    and not k.startswith("report"))
         if best is None or merge < best[1]:
             best = (rep, merge, io, float(wall), int(kb), t)
     rep, merge, io, wall, kb, t = best

@@ -626,11 +626,23 @@ fn merge3d(
         bar.finish_and_clear();
     }
     let merged = merged?;
-    let clock = Instant::now();
+    // Stage times after the merge, each apart, so that "write" is the output mesh alone
+    // (the I/O floor the benchmarks compare against).
+    let mut after: Vec<StageTime3> = Vec::new();
+    let mut clock = Instant::now();
+    let mut lap = |stage: &str, clock: &mut Instant| {
+        after.push(StageTime3 {
+            stage: stage.into(),
+            seconds: clock.elapsed().as_secs_f64(),
+        });
+        *clock = Instant::now();
+    };
+    io::write_mesh_as(merged.mesh(), output, format)?;
+    lap("write", &mut clock);
     if let Some(dir) = &a.debug_dir {
         write_debug3(dir, &merged)?;
+        lap("debug dump", &mut clock);
     }
-    io::write_mesh_as(merged.mesh(), output, format)?;
     if let Some(png) = &a.picture {
         use overmend::mesh::slice::{slice, Plane};
         let plane = match &a.slice {
@@ -656,10 +668,12 @@ fn merge3d(
             Some(w) => picture::render_overview_and_zoom_png(&cut, png, w, &popts)?,
             None => picture::render_png(&cut, png, &popts)?,
         }
+        lap("picture", &mut clock);
     } else if a.slice.is_some() {
         return Err(Error::BadOption("--slice needs --picture".into()));
     }
     let mut summary = MergeReport3::new(&merged);
+    lap("report (output validated)", &mut clock);
     summary.times.insert(
         0,
         StageTime3 {
@@ -667,10 +681,7 @@ fn merge3d(
             seconds: read_time,
         },
     );
-    summary.times.push(StageTime3 {
-        stage: "write".into(),
-        seconds: clock.elapsed().as_secs_f64(),
-    });
+    summary.times.extend(after);
     if let Some(path) = &report {
         io::atomic_write(path, |w| {
             serde_json::to_writer_pretty(&mut *w, &summary)?;
