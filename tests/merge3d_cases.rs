@@ -141,3 +141,68 @@ fn openfoam_floating_body_tutorial_body_mesh_over_its_background() {
     );
     assert!(origin.contains(&-1.0), "{what}: fill");
 }
+
+/// A fringe surface closer to the wall than D's fringe margin (the wing's fringe ellipsoid
+/// shrunk to semi-axes 1.1 / 0.6 / 1.5, tests/fixtures/wing/README.md): the margin reaches into
+/// the prism layer at the tips, the D rule blanks prisms there and the fill replaces them.
+/// The merge stays valid, and the report says so instead of hiding it.
+#[test]
+fn fringe_inside_the_prism_layer_is_reported() {
+    if !common::have_gmsh() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let tight = dir.path().join("tight.msh");
+    let st = std::process::Command::new("gmsh")
+        .args([
+            "-3",
+            "-format",
+            "msh22",
+            "-setnumber",
+            "ae",
+            "1.1",
+            "-setnumber",
+            "be",
+            "0.6",
+        ])
+        .args(["-setnumber", "ce", "1.5"])
+        .arg(common::fixture("wing/wing_overset.geo"))
+        .arg("-o")
+        .arg(&tight)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let out = dir.path().join("m.msh");
+    let report = dir.path().join("r.json");
+    let (code, _, err) = common::run_overmend([
+        "merge",
+        common::fixture("wing/box_hex.msh").to_str().unwrap(),
+        tight.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(0), "{err}");
+    common::assert_valid(&overmend::io::read_mesh(&out).unwrap(), "tight wing");
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let st = &rep["steps"][0];
+    let (prisms, in_d) = (
+        st["prisms"].as_u64().unwrap(),
+        st["prisms_in_d"].as_u64().unwrap(),
+    );
+    assert_eq!(prisms, 12800);
+    assert!(in_d < prisms && in_d > 12000, "{in_d}/{prisms}");
+    assert!(
+        err.contains(&format!(
+            "{} of the {prisms} prisms of 'tight'",
+            prisms - in_d
+        )),
+        "{err}"
+    );
+}

@@ -244,6 +244,18 @@ pub struct StepReport3 {
     /// and how many of them the clean-up kept.
     pub boundary_layer_in_d: usize,
     pub boundary_layer_kept: usize,
+    /// Overset cells with a vertex on one of its walls, and how many were kept. A wall cell
+    /// blanked (by D, whose fringe margin may reach into the prism layer where the fringe
+    /// surface comes close to the wall, or by the clean-up) is replaced by fill cells standing
+    /// on the wall: the boundary-layer count above does not show it, this does.
+    pub wall_cells: usize,
+    pub wall_cells_kept: usize,
+    /// Prisms of the overset (its extruded boundary layer) and how many lie wholly in D. A
+    /// prism with a vertex outside D is blanked by the D rule itself, typically where the
+    /// fringe surface comes closer to the wall than the fringe margin, so that the margin
+    /// reaches into the layer: the fill then replaces part of the boundary layer.
+    pub prisms: usize,
+    pub prisms_in_d: usize,
     pub fill: Fill3Stats,
 }
 
@@ -294,12 +306,14 @@ impl MergeReport3 {
                     v.sort();
                     v
                 };
-                let (mut bl_in, mut bl_kept) = (0, 0);
+                let (mut bl_in, mut bl_kept, mut prisms, mut prisms_in) = (0, 0, 0, 0);
                 for i in 0..ov.mesh.cells.len() {
                     let kind = ov.mesh.cells.kind(i);
                     if !matches!(kind, CellKind::Prism | CellKind::Hexahedron) {
                         continue;
                     }
+                    let prism = kind == CellKind::Prism;
+                    prisms += usize::from(prism);
                     let all_in = ov
                         .mesh
                         .cells
@@ -307,8 +321,22 @@ impl MergeReport3 {
                         .iter()
                         .all(|&v| s.cut.region.contains(ov.mesh.points[v as usize]));
                     if all_in {
+                        prisms_in += usize::from(prism);
                         bl_in += 1;
                         bl_kept += usize::from(s.blanked.overset.keep[i]);
+                    }
+                }
+                let mut on_wall = vec![false; ov.mesh.points.len()];
+                for t in ov.wall_triangles() {
+                    for v in t {
+                        on_wall[v as usize] = true;
+                    }
+                }
+                let (mut wall, mut wall_kept) = (0, 0);
+                for i in 0..ov.mesh.cells.len() {
+                    if ov.mesh.cells.nodes(i).iter().any(|&v| on_wall[v as usize]) {
+                        wall += 1;
+                        wall_kept += usize::from(s.blanked.overset.keep[i]);
                     }
                 }
                 StepReport3 {
@@ -324,6 +352,10 @@ impl MergeReport3 {
                     overset_removed: reasons(&s.blanked.overset),
                     boundary_layer_in_d: bl_in,
                     boundary_layer_kept: bl_kept,
+                    wall_cells: wall,
+                    wall_cells_kept: wall_kept,
+                    prisms,
+                    prisms_in_d: prisms_in,
                     fill: s.fill,
                 }
             })
@@ -379,6 +411,31 @@ impl MergeReport3 {
                 st.fill.min_dihedral_deg,
                 st.fill.max_volume_ratio
             );
+            if st.prisms_in_d < st.prisms {
+                let _ = writeln!(
+                    s,
+                    "  warning: step {}: {} of the {} prisms of '{}' have a vertex outside D \
+                     and were blanked, so the fill replaces part of its boundary layer (is its \
+                     fringe surface closer to the wall than the fringe margin {:.3e}? a \
+                     smaller --fringe or a larger fringe surface keeps them)",
+                    st.overset,
+                    st.prisms - st.prisms_in_d,
+                    st.prisms,
+                    st.overset,
+                    st.fringe
+                );
+            }
+            if st.wall_cells_kept < st.wall_cells {
+                let _ = writeln!(
+                    s,
+                    "  warning: step {}: {} of the {} cells on the walls of '{}' were blanked, \
+                     so fill cells stand on its wall there",
+                    st.overset,
+                    st.wall_cells - st.wall_cells_kept,
+                    st.wall_cells,
+                    st.overset
+                );
+            }
         }
         let o = &self.output;
         let _ = writeln!(

@@ -158,6 +158,13 @@ pub fn merge_and_check(inputs: &[PathBuf], what: &str) -> (Mesh, serde_json::Val
             inside > 0.0 && kept >= 0.95 * inside,
             "{what}: BL {kept}/{inside}"
         );
+        // Every cell on an overset's wall survives: the fill never replaces a wall's own
+        // boundary layer in these cases.
+        assert_eq!(
+            st["wall_cells_kept"], st["wall_cells"],
+            "{what}: wall cells kept"
+        );
+        assert_eq!(st["prisms_in_d"], st["prisms"], "{what}: every prism in D");
         let dih = st["fill"]["min_dihedral_deg"].as_f64().unwrap();
         let ratio = st["fill"]["max_volume_ratio"].as_f64().unwrap();
         assert!(dih > 0.0 && ratio >= 1.0, "{what}: fill {dih} {ratio}");
