@@ -225,3 +225,27 @@ fn native_kernels_in_3d_need_no_medial_and_then_merge() {
     assert_eq!(code, Some(0), "{err}");
     common::assert_valid(&read_mesh(&out).unwrap(), "native 3D merge");
 }
+
+/// The same inputs give the same bytes whatever the thread count (the two-sphere case).
+#[test]
+fn output_does_not_depend_on_the_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut outs = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.path().join(format!("m{threads}.msh"));
+        let (code, _, err) = run_overmend([
+            "--threads",
+            threads,
+            "merge",
+            sphere("box_tet.msh").to_str().unwrap(),
+            sphere("sphere_overset.msh").to_str().unwrap(),
+            sphere("sphere2_overset.msh").to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert_eq!(code, Some(0), "{err}");
+        outs.push(std::fs::read(&out).unwrap());
+    }
+    assert!(outs[0] == outs[1], "1 and 2 threads give different meshes");
+}
