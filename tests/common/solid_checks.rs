@@ -114,16 +114,15 @@ pub fn merge_and_check(inputs: &[PathBuf], what: &str) -> (Mesh, serde_json::Val
 
     // The boundary is the background's outer shell plus every wall, exactly.
     let bg = read_mesh(&inputs[0]).unwrap();
-    let (bg_outer, _, _) = boundary_of(&bg);
+    let (bg_outer, _, bg_enclosed) = boundary_of(&bg);
     let mut walls_in: Vec<f64> = Vec::new();
     let mut bodies = 0.0;
     for p in &inputs[1..] {
-        let (_, w, _) = boundary_of(&read_mesh(p).unwrap());
         let m = read_mesh(p).unwrap();
         for s in shells(&m).unwrap().iter().filter(|s| !s.outer) {
             bodies += s.volume;
+            walls_in.push(s.area(&m.points));
         }
-        walls_in.extend(w);
     }
     walls_in.sort_by(f64::total_cmp);
     let (outer, walls, enclosed) = boundary_of(&mesh);
@@ -136,7 +135,6 @@ pub fn merge_and_check(inputs: &[PathBuf], what: &str) -> (Mesh, serde_json::Val
         assert!(rel(*a, *b) < 1e-12, "{what}: wall area {a} vs {b}");
     }
     // Volume identity: cells fill the outer shell minus the bodies.
-    let (_, _, bg_enclosed) = boundary_of(&bg);
     let expect = bg_enclosed + bodies;
     let total = mesh.total_measure();
     assert!(
