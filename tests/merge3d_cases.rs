@@ -142,12 +142,14 @@ fn openfoam_floating_body_tutorial_body_mesh_over_its_background() {
     assert!(origin.contains(&-1.0), "{what}: fill");
 }
 
-/// A fringe surface closer to the wall than D's fringe margin (the wing's fringe ellipsoid
-/// shrunk to semi-axes 1.1 / 0.6 / 1.5, tests/fixtures/wing/README.md): the margin reaches into
-/// the prism layer at the tips, the D rule blanks prisms there and the fill replaces them.
-/// The merge stays valid, and the report says so instead of hiding it.
+/// A fringe surface closer to the wall than twice D's fringe margin (the wing's fringe
+/// ellipsoid shrunk to semi-axes 1.1 / 0.6 / 1.5, tests/fixtures/wing/README.md: ~0.2 from the
+/// tips' leading edges against a margin of 0.227). The plain margin d_outer − fringe put D's
+/// boundary inside the prism layer there and the fill replaced 220 prisms; the level
+/// function's midway term keeps every point nearer the wall than the fringe in D, so the
+/// whole layer is kept and no warning is due.
 #[test]
-fn fringe_inside_the_prism_layer_is_reported() {
+fn fringe_closer_than_the_margin_keeps_the_prism_layer() {
     if !common::have_gmsh() {
         return;
     }
@@ -197,12 +199,14 @@ fn fringe_inside_the_prism_layer_is_reported() {
         st["prisms_in_d"].as_u64().unwrap(),
     );
     assert_eq!(prisms, 12800);
-    assert!(in_d < prisms && in_d > 12000, "{in_d}/{prisms}");
-    assert!(
-        err.contains(&format!(
-            "{} of the {prisms} prisms of 'tight'",
-            prisms - in_d
-        )),
-        "{err}"
-    );
+    assert_eq!(in_d, prisms, "every prism in D");
+    assert_eq!(st["boundary_layer_kept"], st["boundary_layer_in_d"]);
+    assert!(!err.contains("were blanked"), "{err}");
+    let merged = overmend::io::read_mesh(&out).unwrap();
+    let prisms_out = merged
+        .cells
+        .iter()
+        .filter(|(k, _)| *k == overmend::mesh::CellKind::Prism)
+        .count();
+    assert_eq!(prisms_out, 12800, "tight wing: every prism in the output");
 }

@@ -33,10 +33,10 @@ use std::collections::HashMap;
 use glam::DVec3;
 
 use crate::error::{Error, Result};
-use crate::gapfill::{CellSource, ORIGIN_FILL};
+use crate::gapfill::{fill_marker, merge_markers, CellSource, ORIGIN_FILL};
 use crate::kernels::{Backend, Facet, Plc, RegionSeed};
 use crate::mesh::validate::tau::tau_worst_sub_tet;
-use crate::mesh::{solid_signed_volume, CellKind, Field, Marker, Mesh, NO_MARKER};
+use crate::mesh::{solid_signed_volume, CellKind, Field, Mesh, NO_MARKER};
 
 type FastMap<K, V> = HashMap<K, V, foldhash::fast::FixedState>;
 
@@ -669,21 +669,7 @@ pub fn merge_pair3(
             ov_marker.get(m as usize).copied().unwrap_or(NO_MARKER)
         }
     };
-    let has_volume_marker = meshes.iter().any(|m| {
-        m.cell_marker
-            .iter()
-            .any(|&c| m.markers.get(c as usize).is_some_and(|mk| mk.dim == 3))
-    });
-    let fluid = if has_volume_marker {
-        let name = background
-            .markers
-            .iter()
-            .find(|m| m.dim == 3)
-            .map_or("fluid".to_string(), |m| m.name.clone());
-        mesh.marker_index(&name, 3)
-    } else {
-        NO_MARKER
-    };
+    let fluid = fill_marker(&mut mesh, meshes);
 
     let mut origin = Vec::new();
     let mut sources = Vec::new();
@@ -763,6 +749,7 @@ pub fn merge_pair3(
         components: 1,
         data: origin,
     });
+    mesh.drop_unused_markers();
     stats.tetrahedra = fill_tets.len();
     stats.steiner_points = out.points.len() - np;
     quality_stats(&mesh, &sources, &mut stats);
@@ -990,33 +977,6 @@ fn quality_stats(mesh: &Mesh, sources: &[CellSource], stats: &mut Fill3Stats) {
         }
     }
     stats.max_volume_ratio = stats.max_volume_ratio_fill.max(stats.max_volume_ratio_hull);
-}
-
-/// Appends `other`'s markers to `markers` (merged by name and dimension, tags kept unless
-/// taken) and returns, per marker of `other`, its index in `markers`.
-fn merge_markers(markers: &mut Vec<Marker>, other: &[Marker]) -> Vec<u32> {
-    other
-        .iter()
-        .map(|m| {
-            if let Some(i) = markers
-                .iter()
-                .position(|o| o.name == m.name && o.dim == m.dim)
-            {
-                return i as u32;
-            }
-            let tag = if markers.iter().any(|o| o.tag == m.tag) {
-                markers.iter().map(|o| o.tag).max().unwrap_or(0) + 1
-            } else {
-                m.tag
-            };
-            markers.push(Marker {
-                name: m.name.clone(),
-                tag,
-                dim: m.dim,
-            });
-            (markers.len() - 1) as u32
-        })
-        .collect()
 }
 
 /// Points bucketed on a uniform grid.

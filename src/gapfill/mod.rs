@@ -668,6 +668,54 @@ impl EdgeGrid {
     }
 }
 
+/// Appends `other`'s markers to `markers` (merged by name and dimension, tags kept unless
+/// taken) and returns, per marker of `other`, its index in `markers`.
+pub(crate) fn merge_markers(markers: &mut Vec<Marker>, other: &[Marker]) -> Vec<u32> {
+    other
+        .iter()
+        .map(|m| {
+            if let Some(i) = markers
+                .iter()
+                .position(|o| o.name == m.name && o.dim == m.dim)
+            {
+                return i as u32;
+            }
+            let tag = if markers.iter().any(|o| o.tag == m.tag) {
+                markers.iter().map(|o| o.tag).max().unwrap_or(0) + 1
+            } else {
+                m.tag
+            };
+            markers.push(Marker {
+                name: m.name.clone(),
+                tag,
+                dim: m.dim,
+            });
+            (markers.len() - 1) as u32
+        })
+        .collect()
+}
+
+/// The marker of the fill cells in `out` (an assembled step of dimension `out.dim`): the
+/// background's first cell group (its name added to `out` if absent) or `fluid`, when
+/// either input groups its cells; none when neither does.
+pub(crate) fn fill_marker(out: &mut Mesh, meshes: [&Mesh; 2]) -> u32 {
+    let dim = out.dim;
+    let has_cell_marker = meshes.iter().any(|m| {
+        m.cell_marker
+            .iter()
+            .any(|&c| m.markers.get(c as usize).is_some_and(|mk| mk.dim == dim))
+    });
+    if !has_cell_marker {
+        return NO_MARKER;
+    }
+    let name = meshes[0]
+        .markers
+        .iter()
+        .find(|m| m.dim == dim)
+        .map_or("fluid".to_string(), |m| m.name.clone());
+    out.marker_index(&name, dim)
+}
+
 /// Kept cells of both meshes plus the fill, with merged markers and the `origin` field, and
 /// per output cell its source.
 pub fn assemble(
@@ -724,30 +772,7 @@ pub(crate) fn assemble_topo(
 
     let mut out = Mesh::new(2);
     out.markers = bg.markers.clone();
-    let ov_marker: Vec<u32> = ov
-        .markers
-        .iter()
-        .map(|m| {
-            if let Some(i) = out
-                .markers
-                .iter()
-                .position(|o| o.name == m.name && o.dim == m.dim)
-            {
-                return i as u32;
-            }
-            let tag = if out.markers.iter().any(|o| o.tag == m.tag) {
-                out.markers.iter().map(|o| o.tag).max().unwrap_or(0) + 1
-            } else {
-                m.tag
-            };
-            out.markers.push(Marker {
-                name: m.name.clone(),
-                tag,
-                dim: m.dim,
-            });
-            (out.markers.len() - 1) as u32
-        })
-        .collect();
+    let ov_marker = merge_markers(&mut out.markers, &ov.markers);
     let remap_marker = |m: u32, is_ov: bool| -> u32 {
         if m == NO_MARKER || !is_ov {
             m
@@ -778,9 +803,10 @@ pub(crate) fn assemble_topo(
             });
         }
     }
+    let fluid = fill_marker(&mut out, [bg, ov]);
     for (k, t) in fill.triangles.iter().enumerate() {
         let tri = t.map(|v| map(fill_global(v), &mut points));
-        out.push_cell(CellKind::Triangle, &tri, NO_MARKER);
+        out.push_cell(CellKind::Triangle, &tri, fluid);
         origin.push(ORIGIN_FILL);
         sources.push(CellSource::Fill(k as u32));
     }
@@ -813,5 +839,6 @@ pub(crate) fn assemble_topo(
         components: 1,
         data: origin,
     });
+    out.drop_unused_markers();
     (out, sources)
 }

@@ -1,7 +1,7 @@
 //! Between 3D components: the criterion on the overset's octree and region D, the 3D sibling
 //! of [`super::hole_region_placed`]. The level function is the same as in 2D,
 //!
-//! φ = min(c, d_outer − fringe),
+//! φ = min(c, max(d_outer − fringe, (d_outer − d_ov)/2)),
 //!
 //! with c the overset's claim ([`super::Criterion`], dimension-free) from its own wall
 //! distance and the background's, transferred trilinearly from the background's octree, and

@@ -5,11 +5,13 @@
 //! the two auxiliary grids, the criterion at the overset's auxiliary nodes, and region D as
 //! the marching-squares region of the level function
 //!
-//! φ = min(c, d_outer − fringe)
+//! φ = min(c, max(d_outer − fringe, (d_outer − d_ov)/2))
 //!
 //! on the overset's quadtree, where c is the overset's claim ([`criterion`]) and d_outer the
-//! signed distance to the overset's outer boundary (positive inside). The second term keeps D
-//! inside the overset's domain with a margin `fringe` from its outer boundary: overset cells
+//! signed distance to the overset's outer boundary (positive inside), d_ov its wall
+//! distance. The second term keeps D inside the overset's domain with a margin `fringe` from
+//! its outer boundary, except within the midway surface between walls and outer boundary,
+//! which D always holds (see [`level_function`]): overset cells
 //! with a vertex outside D are blanked, so the overset's outermost cells go, and background
 //! cells with a vertex in D are blanked, so the gap left between the two meshes is about one
 //! cell of each wide and never empty. Nodes inside the overset's walls have d_ov < 0, hence a
@@ -178,10 +180,17 @@ pub fn hole_region_placed(
     })
 }
 
-/// The overset's claim c and the level function φ = min(c, d_outer − fringe) at its
-/// auxiliary nodes (2D and 3D alike), from the background's transferred distance `other`,
-/// the overset's own wall distance and its outer-boundary distance. Values are clamped to
-/// ±`big` (NaN counts as −`big`); a node blanked in the background never belongs to D.
+/// The overset's claim c and the level function φ = min(c, max(d_outer − fringe,
+/// (d_outer − d)/2)) at its auxiliary nodes (2D and 3D alike), from the background's
+/// transferred distance `other`, the overset's own wall distance d and its outer-boundary
+/// distance. Values are clamped to ±`big` (NaN counts as −`big`); a node blanked in the
+/// background never belongs to D.
+///
+/// The second term keeps in D every point nearer the overset's walls than its fringe
+/// surface: a fringe drawn closer to a wall than twice the margin (a wing tip's leading edge
+/// in a tight ellipsoid) would otherwise put D's boundary inside the boundary layer, and the
+/// fill would replace prisms. Where wall and fringe are more than twice the margin apart
+/// (d + d_outer ≥ 2·fringe everywhere, by the triangle inequality) it changes nothing.
 pub(crate) fn level_function(
     criterion: &Criterion,
     other: &[Transferred],
@@ -200,12 +209,26 @@ pub(crate) fn level_function(
             Transferred::Value(d_bg) => clamp(criterion.claim(Some(d_bg), d_ov)),
         })
         .collect();
-    let phi = claim
+    let phi: Vec<f64> = claim
         .iter()
         .zip(outer_distance)
-        .map(|(&c, &d)| c.min(clamp(d - fringe)))
+        .zip(distance)
+        .map(|((&c, &d_out), &d_wall)| c.min(clamp(fringe_term(d_wall, d_out, fringe))))
         .collect();
     (claim, phi)
+}
+
+/// The fringe side of φ at a node with wall distance `d_wall` and outer-boundary distance
+/// `d_out` (see [`level_function`]).
+fn fringe_term(d_wall: f64, d_out: f64, fringe: f64) -> f64 {
+    let margin = d_out - fringe;
+    // NaN or infinite wall distance (no walls): the plain margin.
+    let midway = 0.5 * (d_out - d_wall);
+    if midway.is_nan() {
+        margin
+    } else {
+        margin.max(midway)
+    }
 }
 
 /// The wall distance of the union of `parts` (placed components) at world points `world`:

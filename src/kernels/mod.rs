@@ -96,6 +96,26 @@ pub struct Delaunay2Output {
     pub vertex_of: Vec<u32>,
 }
 
+impl Delaunay2Output {
+    /// The same triangulation in a canonical order: each triangle rotated to start at its
+    /// smallest index, triangles sorted, edges (with their duals) sorted. CGAL's own order
+    /// follows its internal containers and was seen to change with the thread count of the
+    /// process (same input points), which reordered the medial-axis refinement of the
+    /// quadtree and so its node numbering in `--debug-dir` dumps.
+    pub fn canonical(mut self) -> Self {
+        for t in &mut self.triangles {
+            let k = (0..3).min_by_key(|&k| t[k]).unwrap_or(0);
+            t.rotate_left(k);
+        }
+        self.triangles.sort_unstable();
+        let mut order: Vec<usize> = (0..self.edges.len()).collect();
+        order.sort_unstable_by_key(|&k| self.edges[k]);
+        self.edges = order.iter().map(|&k| self.edges[k]).collect();
+        self.voronoi = order.iter().map(|&k| self.voronoi[k]).collect();
+        self
+    }
+}
+
 pub trait Delaunay2: Send + Sync {
     fn delaunay(&self, points: &[DVec2]) -> KernelResult<Delaunay2Output>;
 }
@@ -135,6 +155,26 @@ pub struct Delaunay3Output {
     /// For each input point, the index of the input point that represents it in the
     /// triangulation (itself unless it duplicates an earlier point).
     pub vertex_of: Vec<u32>,
+}
+
+impl Delaunay3Output {
+    /// The same triangulation in a canonical order (tetrahedra by their sorted vertex sets,
+    /// edges with their duals sorted), as [`Delaunay2Output::canonical`]; a tetrahedron's
+    /// vertex order (its orientation) is kept.
+    pub fn canonical(mut self) -> Self {
+        self.tetrahedra.sort_unstable_by_key(|t| {
+            let mut s = *t;
+            s.sort_unstable();
+            (s, *t)
+        });
+        let mut order: Vec<usize> = (0..self.edges.len()).collect();
+        order.sort_unstable_by_key(|&k| self.edges[k]);
+        self.edges = order.iter().map(|&k| self.edges[k]).collect();
+        let mut voronoi = std::mem::take(&mut self.voronoi);
+        let mut slots: Vec<Option<VoronoiFacet3>> = voronoi.drain(..).map(Some).collect();
+        self.voronoi = order.iter().filter_map(|&k| slots[k].take()).collect();
+        self
+    }
 }
 
 pub trait Delaunay3: Send + Sync {

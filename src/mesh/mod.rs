@@ -259,6 +259,38 @@ impl Mesh {
         self.boundary_marker.push(marker);
     }
 
+    /// Removes the markers that no cell or boundary element carries (a merged overset's
+    /// fringe, whose faces all became interior), keeping the others' order and tags.
+    pub fn drop_unused_markers(&mut self) {
+        let mut used = vec![false; self.markers.len()];
+        for &m in self.cell_marker.iter().chain(&self.boundary_marker) {
+            if let Some(u) = used.get_mut(m as usize) {
+                *u = true;
+            }
+        }
+        if used.iter().all(|&u| u) {
+            return;
+        }
+        let mut remap = vec![NO_MARKER; used.len()];
+        let mut next = 0u32;
+        for (r, &u) in remap.iter_mut().zip(&used) {
+            if u {
+                *r = next;
+                next += 1;
+            }
+        }
+        let mut k = 0;
+        self.markers.retain(|_| {
+            k += 1;
+            used[k - 1]
+        });
+        for m in self.cell_marker.iter_mut().chain(&mut self.boundary_marker) {
+            if let Some(&r) = remap.get(*m as usize) {
+                *m = r;
+            }
+        }
+    }
+
     /// Index of the marker with this name and dimension, adding it (with the next free tag)
     /// if absent.
     pub fn marker_index(&mut self, name: &str, dim: usize) -> u32 {

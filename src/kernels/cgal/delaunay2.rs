@@ -67,7 +67,8 @@ pub(super) fn delaunay(points: &[DVec2]) -> KernelResult<Delaunay2Output> {
         edges: res.edges.chunks_exact(2).map(|e| [e[0], e[1]]).collect(),
         voronoi,
         vertex_of: res.vertex_of,
-    })
+    }
+    .canonical())
 }
 
 /// [`delaunay`] without the input checks (tests provoke CGAL's own exceptions with it).
