@@ -17,6 +17,9 @@
 //! offset = 0.0                   # or criterion = "d_bg - d_ov"
 //! fringe = 0.002
 //! motion = { dx = 0.0, dy = 0.0, angle = -3.0, pivot = [0.0, 0.0] }
+//! # in 3D: motion = { translate = [0.1, 0.0, 0.0], axis = [0.0, 0.0, 1.0], angle = 5.0,
+//! #                   pivot = [0.0, 0.0, 0.0] }   (every key optional; pivot default: the
+//! #                   centroid of the component's bodies)
 //! # feature = "shock_outline.txt"  # a wall-less patch's distance from a feature (§3.2)
 //! ```
 //!
@@ -33,6 +36,7 @@ use serde::Deserialize;
 
 use crate::auxgrid::piercing::Spacing;
 use crate::component::Motion;
+use crate::component3::Motion3;
 use crate::interface::Criterion;
 use crate::kernels::Backend;
 use crate::merge::{MergeOptions, Session};
@@ -63,28 +67,103 @@ pub struct CaseOptions {
     pub components: Vec<CaseComponent>,
 }
 
-/// A component's rigid motion in a case file (degrees, counter-clockwise; `pivot` in the
-/// component's own coordinates, default the centroid of its bodies).
-#[derive(Debug, Clone, Copy, Default, Deserialize)]
+/// A component's rigid motion in a case file (degrees; `pivot` in the component's own
+/// coordinates, default the centroid of its bodies). 2D keys: `dx`, `dy`, `angle`
+/// (counter-clockwise), `pivot = [x, y]`. 3D keys: `translate = [dx, dy, dz]`,
+/// `axis = [ax, ay, az]` with `angle` (right-handed about the axis), `pivot = [x, y, z]`.
+#[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CaseMotion {
-    #[serde(default)]
-    pub dx: f64,
-    #[serde(default)]
-    pub dy: f64,
-    #[serde(default)]
-    pub angle: f64,
-    pub pivot: Option<[f64; 2]>,
+    pub dx: Option<f64>,
+    pub dy: Option<f64>,
+    pub angle: Option<f64>,
+    pub pivot: Option<Vec<f64>>,
+    pub translate: Option<Vec<f64>>,
+    pub axis: Option<Vec<f64>>,
 }
 
-impl From<CaseMotion> for Motion {
-    fn from(m: CaseMotion) -> Motion {
-        Motion {
-            dx: m.dx,
-            dy: m.dy,
-            angle_deg: m.angle,
-            pivot: m.pivot,
+/// A case motion sorted by its keys' dimension.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CaseMotionKind {
+    Planar(Motion),
+    Solid(Motion3),
+}
+
+impl CaseMotion {
+    /// The 2D or 3D motion the keys describe. Errors name the key: 2D and 3D keys mixed, a
+    /// vector of the wrong length, `angle` with a 3-value `pivot` but no `axis`.
+    pub fn kind(&self) -> std::result::Result<CaseMotionKind, String> {
+        let len_of = |key: &str, v: &Option<Vec<f64>>, n: usize| match v {
+            Some(v) if v.len() != n => Err(format!(
+                "motion key `{key}` has {} value(s); it takes {n}",
+                v.len()
+            )),
+            _ => Ok(()),
+        };
+        len_of("translate", &self.translate, 3)?;
+        len_of("axis", &self.axis, 3)?;
+        let pivot_dim = match self.pivot.as_ref().map(Vec::len) {
+            None => None,
+            Some(n @ (2 | 3)) => Some(n),
+            Some(n) => {
+                return Err(format!(
+                    "motion key `pivot` has {n} value(s); it takes 2 (2D: [x, y]) or 3 \
+                     (3D: [x, y, z])"
+                ))
+            }
+        };
+        let mut planar: Vec<&str> = Vec::new();
+        if self.dx.is_some() {
+            planar.push("dx");
         }
+        if self.dy.is_some() {
+            planar.push("dy");
+        }
+        if pivot_dim == Some(2) {
+            planar.push("pivot = [x, y]");
+        }
+        let mut solid: Vec<&str> = Vec::new();
+        if self.translate.is_some() {
+            solid.push("translate");
+        }
+        if self.axis.is_some() {
+            solid.push("axis");
+        }
+        if pivot_dim == Some(3) {
+            solid.push("pivot = [x, y, z]");
+        }
+        if !planar.is_empty() && !solid.is_empty() {
+            return Err(format!(
+                "motion mixes 2D keys ({}) with 3D keys ({}): a 2D motion is {{ dx, dy, \
+                 angle, pivot = [x, y] }}, a 3D one {{ translate = [dx, dy, dz], axis = \
+                 [ax, ay, az], angle, pivot = [x, y, z] }}",
+                planar.join(", "),
+                solid.join(", ")
+            ));
+        }
+        let angle = self.angle.unwrap_or(0.0);
+        if solid.is_empty() {
+            return Ok(CaseMotionKind::Planar(Motion {
+                dx: self.dx.unwrap_or(0.0),
+                dy: self.dy.unwrap_or(0.0),
+                angle_deg: angle,
+                pivot: self.pivot.as_ref().map(|p| [p[0], p[1]]),
+            }));
+        }
+        let v3 = |v: &Option<Vec<f64>>| v.as_ref().map(|v| [v[0], v[1], v[2]]);
+        if self.angle.is_some() && self.axis.is_none() {
+            return Err(
+                "motion key `angle` of a 3D motion needs `axis = [ax, ay, az]` (the rotation \
+                 axis)"
+                    .into(),
+            );
+        }
+        Ok(CaseMotionKind::Solid(Motion3 {
+            translate: v3(&self.translate).unwrap_or([0.0; 3]),
+            axis: v3(&self.axis).unwrap_or([0.0, 0.0, 1.0]),
+            angle_deg: angle,
+            pivot: v3(&self.pivot),
+        }))
     }
 }
 
@@ -117,7 +196,10 @@ pub struct ResolvedComponent {
     pub criterion: Option<Criterion>,
     pub offset: Option<f64>,
     pub fringe: Option<f64>,
+    /// The 2D motion (`dx`, `dy`, `angle`, `pivot = [x, y]`).
     pub motion: Option<Motion>,
+    /// The 3D motion (`translate`, `axis`, `angle`, `pivot = [x, y, z]`).
+    pub motion3: Option<Motion3>,
     /// The feature polylines, read at load.
     pub feature: Option<Vec<Vec<glam::DVec2>>>,
 }
@@ -219,6 +301,12 @@ impl Case {
                 Some(f) => Some(crate::distance::feature::read_feature_file(&dir.join(f))?),
                 None => None,
             };
+            let (motion, motion3) = match c.motion.as_ref().map(CaseMotion::kind).transpose() {
+                Err(e) => return Err(bad(format!("component '{name}': {e}"))),
+                Ok(None) => (None, None),
+                Ok(Some(CaseMotionKind::Planar(m))) => (Some(m), None),
+                Ok(Some(CaseMotionKind::Solid(m))) => (None, Some(m)),
+            };
             components.push(ResolvedComponent {
                 name,
                 mesh,
@@ -226,7 +314,8 @@ impl Case {
                 criterion,
                 offset: c.offset,
                 fringe: c.fringe,
-                motion: c.motion.map(Motion::from),
+                motion,
+                motion3,
                 feature,
             });
         }
@@ -300,7 +389,9 @@ impl Case {
         }
         let mut s = Session::new(opts);
         for c in &self.components {
-            let k = s.add(c.name.clone(), crate::io::read_mesh(&c.mesh)?);
+            let mesh = crate::io::read_mesh(&c.mesh)?;
+            self.check_motion_dimension(c, mesh.dim)?;
+            let k = s.add(c.name.clone(), mesh);
             if let Some(m) = c.motion {
                 s.set_motion(k, m);
             }
@@ -318,5 +409,31 @@ impl Case {
             }
         }
         Ok(s)
+    }
+}
+
+impl Case {
+    /// Refuses a component's motion written for the other dimension than its mesh's, naming
+    /// the keys to use instead.
+    pub fn check_motion_dimension(&self, c: &ResolvedComponent, dim: usize) -> Result<()> {
+        let bad = |msg: String| Error::parse(&self.file, None, msg);
+        if dim == 3 && c.motion.is_some_and(|m| !m.is_none() || m.pivot.is_some()) {
+            return Err(bad(format!(
+                "component '{}' is a 3D mesh, but its `motion` uses the 2D keys (`dx`, `dy`, \
+                 `angle` without `axis`, `pivot = [x, y]`): a 3D motion is motion = {{ \
+                 translate = [dx, dy, dz], axis = [ax, ay, az], angle = DEGREES, pivot = [x, \
+                 y, z] }}",
+                c.name
+            )));
+        }
+        if dim == 2 && c.motion3.is_some() {
+            return Err(bad(format!(
+                "component '{}' is a 2D mesh, but its `motion` uses the 3D keys (`translate`, \
+                 `axis`, `pivot = [x, y, z]`): a 2D motion is motion = {{ dx = .., dy = .., \
+                 angle = DEGREES, pivot = [x, y] }}",
+                c.name
+            )));
+        }
+        Ok(())
     }
 }

@@ -6,9 +6,14 @@
 //! to the walls and to the outer shell at its nodes.
 //!
 //! Everything here is in the component's own frame and depends on nothing but its mesh and
-//! the options, so a component is prepared once per session.
+//! the options, so a component is prepared once per session (or read from the prepare
+//! cache, [`PreparedData3`]). A rigid motion ([`Motion3`], resolved to a [`Rigid3`]) places
+//! it in the merge: every query against it maps the world point into its own frame
+//! ([`Placed3`]), and only the blanking and the gap fill see its moved mesh
+//! ([`transform_mesh3`]).
 
-use glam::DVec3;
+use glam::{DMat3, DVec3};
+use serde::{Deserialize, Serialize};
 
 use crate::auxgrid::medial3::{medial_targets, MedialOptions3};
 use crate::auxgrid::octree::Octree;
@@ -24,7 +29,7 @@ use crate::mesh::Mesh;
 use crate::{Error, Result};
 
 /// A closed boundary surface of a component, as triangles (quads split) over the mesh points.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Surface {
     /// Triangles into the component mesh's points, oriented out of the fluid.
     pub triangles: Vec<[u32; 3]>,
@@ -243,6 +248,321 @@ impl Component3 {
         self.tree
             .trilinear(&self.outer_distance, p)
             .is_some_and(|d| d > 0.0)
+    }
+}
+
+/// Everything [`Component3::prepare`] computes, without the mesh: what the prepare cache
+/// stores (`merge::session3::Session3::with_cache`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PreparedData3 {
+    pub walls: Vec<Surface>,
+    pub outer: Surface,
+    pub pierce: Vec<PiercePoint3>,
+    pub spacing: f64,
+    pub tree: Octree,
+    pub distance: Vec<f64>,
+    pub outer_distance: Vec<f64>,
+    pub medial_targets: usize,
+}
+
+impl Component3 {
+    /// The prepared work without the mesh (for the cache).
+    pub fn data(&self) -> PreparedData3 {
+        PreparedData3 {
+            walls: self.walls.clone(),
+            outer: self.outer.clone(),
+            pierce: self.pierce.clone(),
+            spacing: self.spacing,
+            tree: self.tree.clone(),
+            distance: self.distance.clone(),
+            outer_distance: self.outer_distance.clone(),
+            medial_targets: self.medial_targets,
+        }
+    }
+
+    /// A component from prepared work and its mesh. The mesh must be the one the work was
+    /// prepared from (the cache keys entries by the mesh's content); sizes that do not fit
+    /// (distances per octree node, triangle point ids) are refused.
+    pub fn from_data(mesh: Mesh, name: &str, data: PreparedData3) -> Result<Component3> {
+        let n = data.tree.node_count();
+        let np = mesh.points.len();
+        let fits = |s: &Surface| s.triangles.iter().flatten().all(|&v| (v as usize) < np);
+        if mesh.dim != 3
+            || data.distance.len() != n
+            || data.outer_distance.len() != n
+            || !fits(&data.outer)
+            || !data.walls.iter().all(fits)
+        {
+            return Err(Error::Component {
+                component: name.to_string(),
+                msg: "prepared 3D data does not match the mesh".into(),
+            });
+        }
+        Ok(Component3 {
+            name: name.to_string(),
+            mesh,
+            walls: data.walls,
+            outer: data.outer,
+            pierce: data.pierce,
+            spacing: data.spacing,
+            tree: data.tree,
+            distance: data.distance,
+            outer_distance: data.outer_distance,
+            medial_targets: data.medial_targets,
+        })
+    }
+
+    /// The default pivot of a rotation: the volume centroid of the component's bodies (the
+    /// solids inside its walls, all together), or of the domain inside its outer shell when
+    /// it has no walls. In the component's own frame.
+    pub fn default_pivot(&self) -> DVec3 {
+        let tris = if self.walls.is_empty() {
+            self.outer.triangles.clone()
+        } else {
+            self.wall_triangles()
+        };
+        let pts = &self.mesh.points;
+        // Tetrahedra from one shell vertex to each triangle (divergence theorem); relative
+        // to that vertex for less cancellation far from the origin. Every shell is oriented
+        // the same way, so the signs agree.
+        let o = tris.first().map(|t| pts[t[0] as usize]).unwrap_or_default();
+        let (mut v6, mut c) = (0.0, DVec3::ZERO);
+        for t in &tris {
+            let [a, b, d] = t.map(|v| pts[v as usize] - o);
+            let w = a.dot(b.cross(d));
+            v6 += w;
+            c += (a + b + d) * w;
+        }
+        if v6 != 0.0 {
+            o + c / (4.0 * v6)
+        } else {
+            o
+        }
+    }
+}
+
+/// A rigid motion of a 3D component as the user gives it: a rotation by `angle_deg` degrees
+/// about the axis of direction `axis` through `pivot` (right-handed: counter-clockwise seen
+/// from the tip of `axis`), then a translation by `translate`. `pivot` is in the component's
+/// own frame; None means [`Component3::default_pivot`] (the centroid of its bodies).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Motion3 {
+    pub translate: [f64; 3],
+    pub axis: [f64; 3],
+    pub angle_deg: f64,
+    pub pivot: Option<[f64; 3]>,
+}
+
+impl Default for Motion3 {
+    fn default() -> Self {
+        Motion3 {
+            translate: [0.0; 3],
+            axis: [0.0, 0.0, 1.0],
+            angle_deg: 0.0,
+            pivot: None,
+        }
+    }
+}
+
+impl Motion3 {
+    /// The transform of this motion for `component` (whose default pivot it may need).
+    /// Errors on a non-finite number and on a zero (or non-finite-length) axis of a rotation.
+    pub fn resolve(&self, component: &Component3) -> Result<Rigid3> {
+        let nums = self
+            .translate
+            .iter()
+            .chain(&self.axis)
+            .chain(std::iter::once(&self.angle_deg))
+            .chain(self.pivot.iter().flatten());
+        if nums.into_iter().any(|v| !v.is_finite()) {
+            return Err(Error::BadOption(format!(
+                "motion of '{}': every number must be finite ({self:?})",
+                component.name
+            )));
+        }
+        let pivot = match self.pivot {
+            Some(p) => DVec3::from_array(p),
+            None if self.angle_deg == 0.0 => DVec3::ZERO,
+            None => component.default_pivot(),
+        };
+        Rigid3::new(
+            DVec3::from_array(self.axis),
+            self.angle_deg,
+            pivot,
+            DVec3::from_array(self.translate),
+        )
+        .map_err(|msg| Error::BadOption(format!("motion of '{}': {msg}", component.name)))
+    }
+
+    /// The pivot the motion turns about, resolved as [`Motion3::resolve`] does.
+    pub fn resolved_pivot(&self, component: &Component3) -> [f64; 3] {
+        match self.pivot {
+            Some(p) => p,
+            None if self.angle_deg == 0.0 => [0.0; 3],
+            None => component.default_pivot().to_array(),
+        }
+    }
+
+    pub fn is_none(&self) -> bool {
+        self.translate == [0.0; 3] && self.angle_deg == 0.0
+    }
+}
+
+/// A rigid transform p ↦ pivot + R(p − pivot) + shift of space (R a rotation).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Rigid3 {
+    rot: DMat3,
+    pivot: DVec3,
+    shift: DVec3,
+}
+
+impl Default for Rigid3 {
+    fn default() -> Self {
+        Rigid3::IDENTITY
+    }
+}
+
+impl Rigid3 {
+    pub const IDENTITY: Rigid3 = Rigid3 {
+        rot: DMat3::IDENTITY,
+        pivot: DVec3::ZERO,
+        shift: DVec3::ZERO,
+    };
+
+    /// The rotation by `angle_deg` about `axis` (any length but zero) through `pivot`, then
+    /// the translation by `shift`. An angle of 0 gives exactly the identity rotation (and
+    /// then `axis` is not looked at), so a translated component's points move by one
+    /// addition.
+    pub fn new(
+        axis: DVec3,
+        angle_deg: f64,
+        pivot: DVec3,
+        shift: DVec3,
+    ) -> std::result::Result<Rigid3, String> {
+        if !(axis.is_finite() && pivot.is_finite() && shift.is_finite() && angle_deg.is_finite()) {
+            return Err(format!(
+                "axis {axis}, angle {angle_deg}, pivot {pivot} and translation {shift} must be \
+                 finite"
+            ));
+        }
+        let rot = if angle_deg == 0.0 {
+            DMat3::IDENTITY
+        } else {
+            let len = axis.length();
+            if !(len.is_finite() && len > 0.0) {
+                return Err(format!(
+                    "the rotation axis ({}, {}, {}) has zero length: give a direction",
+                    axis.x, axis.y, axis.z
+                ));
+            }
+            DMat3::from_axis_angle(axis / len, angle_deg.to_radians())
+        };
+        Ok(Rigid3 { rot, pivot, shift })
+    }
+
+    /// The translation alone.
+    pub fn translation(shift: DVec3) -> Rigid3 {
+        Rigid3 {
+            shift,
+            ..Rigid3::IDENTITY
+        }
+    }
+
+    pub fn is_identity(&self) -> bool {
+        self.rotation_free() && self.shift == DVec3::ZERO
+    }
+
+    fn rotation_free(&self) -> bool {
+        self.rot == DMat3::IDENTITY
+    }
+
+    /// The rotation matrix.
+    pub fn rotation(&self) -> DMat3 {
+        self.rot
+    }
+
+    /// Own frame → world.
+    #[inline]
+    pub fn apply(&self, p: DVec3) -> DVec3 {
+        if self.rotation_free() {
+            return p + self.shift;
+        }
+        self.pivot + self.rot * (p - self.pivot) + self.shift
+    }
+
+    /// World → own frame.
+    #[inline]
+    pub fn inverse_apply(&self, p: DVec3) -> DVec3 {
+        if self.rotation_free() {
+            return p - self.shift;
+        }
+        self.pivot + self.rot.transpose() * (p - self.shift - self.pivot)
+    }
+
+    pub fn apply_all(&self, pts: &[DVec3]) -> Vec<DVec3> {
+        pts.iter().map(|&p| self.apply(p)).collect()
+    }
+}
+
+/// overmend's own rigid transform of a 3D mesh: every point moved by `rigid`. Cells,
+/// boundary elements, markers and fields are carried unchanged (vector fields are not
+/// rotated). Rotations keep orientation, so a valid mesh stays valid.
+pub fn transform_mesh3(mesh: &Mesh, rigid: &Rigid3) -> Mesh {
+    let mut m = mesh.clone();
+    if !rigid.is_identity() {
+        for p in &mut m.points {
+            *p = rigid.apply(*p);
+        }
+    }
+    m
+}
+
+/// A 3D component placed in the merge: its prepared work (own frame) and its motion. Every
+/// query takes world points and maps them into the component's frame.
+#[derive(Debug, Clone, Copy)]
+pub struct Placed3<'a> {
+    pub component: &'a Component3,
+    pub rigid: Rigid3,
+}
+
+impl<'a> Placed3<'a> {
+    pub fn new(component: &'a Component3, rigid: Rigid3) -> Self {
+        Placed3 { component, rigid }
+    }
+
+    /// Unmoved.
+    pub fn fixed(component: &'a Component3) -> Self {
+        Placed3::new(component, Rigid3::IDENTITY)
+    }
+
+    pub fn name(&self) -> &str {
+        &self.component.name
+    }
+
+    /// `p` (world) into the component's frame.
+    #[inline]
+    pub fn to_own(&self, p: DVec3) -> DVec3 {
+        self.rigid.inverse_apply(p)
+    }
+
+    /// `p` (world) inside the component's outer shell ([`Component3::in_outer`]).
+    pub fn in_outer(&self, p: DVec3) -> bool {
+        self.component.in_outer(self.to_own(p))
+    }
+
+    /// The component's mesh points in world coordinates.
+    pub fn world_points(&self) -> Vec<DVec3> {
+        self.rigid.apply_all(&self.component.mesh.points)
+    }
+
+    /// The octree's nodes in world coordinates.
+    pub fn world_nodes(&self) -> Vec<DVec3> {
+        self.rigid.apply_all(self.component.tree.nodes())
+    }
+
+    /// The mesh in world coordinates.
+    pub fn mesh(&self) -> Mesh {
+        transform_mesh3(&self.component.mesh, &self.rigid)
     }
 }
 

@@ -323,11 +323,29 @@ struct MergeArgs {
           allow_hyphen_values = true, action = clap::ArgAction::Append)]
     moves: Vec<String>,
     /// The pivot of COMPONENT's rotation, in its own (mesh file) coordinates. Repeatable.
+    /// 2D meshes only (in 3D: --pivot3).
     #[arg(long, num_args = 3, value_names = ["COMPONENT", "X", "Y"],
           allow_hyphen_values = true, action = clap::ArgAction::Append)]
     pivot: Vec<String>,
-    /// Keep each component's prepared work (pierce points, auxiliary quadtree, wall
-    /// distance) in this folder, keyed by a hash of its mesh content, the prepare options,
+    /// 3D meshes: translate COMPONENT by (DX, DY, DZ), after its rotation (--rotate).
+    /// COMPONENT is its name or 0-based index, as for --move. Repeatable. (2D: --move.)
+    #[arg(long, num_args = 4, value_names = ["COMPONENT", "DX", "DY", "DZ"],
+          allow_hyphen_values = true, action = clap::ArgAction::Append)]
+    translate: Vec<String>,
+    /// 3D meshes: rotate COMPONENT by ANGLE degrees about the axis of direction (AX, AY, AZ)
+    /// through its pivot (right-handed: counter-clockwise seen from the axis's tip), before
+    /// its translation (--translate). The pivot defaults to the volume centroid of the
+    /// component's bodies (of its domain if it has no walls); see --pivot3. Repeatable.
+    #[arg(long, num_args = 5, value_names = ["COMPONENT", "AX", "AY", "AZ", "ANGLE"],
+          allow_hyphen_values = true, action = clap::ArgAction::Append)]
+    rotate: Vec<String>,
+    /// 3D meshes: the pivot of COMPONENT's rotation (--rotate), in its own (mesh file)
+    /// coordinates. Repeatable. (2D: --pivot.)
+    #[arg(long, num_args = 4, value_names = ["COMPONENT", "X", "Y", "Z"],
+          allow_hyphen_values = true, action = clap::ArgAction::Append)]
+    pivot3: Vec<String>,
+    /// Keep each component's prepared work (pierce points, auxiliary quadtree or octree,
+    /// wall distance; 2D and 3D entries apart) in this folder, keyed by a hash of its mesh content, the prepare options,
     /// the kernels and overmend's version; a later run with the same inputs (e.g. the next
     /// step of a moving-body loop, with another --move) skips the prepare. An unreadable or
     /// mismatching entry is recomputed and overwritten (the report says "stale").
@@ -431,6 +449,7 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
     }
     let report = a.report.clone().or(copt.report.clone());
     let cache = a.cache.clone().or(copt.cache.clone());
+    let cache3 = cache.clone();
     // Check the output's format before the work, so a typo costs nothing.
     let format = Format::from_path(&output)?;
 
@@ -453,6 +472,7 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
     if let Some(dir) = cache {
         session = session.with_cache(dir);
     }
+    let cache = cache3;
     // Repeats for one component add polylines; a flag adds to the case file's feature.
     for (spec, lines) in features {
         let k = session.find(&spec)?;
@@ -472,23 +492,42 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
                 ),
             });
         }
-        if let Some(k) = (0..session.len()).find(|&k| !session.motion(k).is_none()) {
-            return Err(Error::BadOption(format!(
-                "component '{}' has a motion: moves are not supported for 3D meshes yet",
-                inputs[k].0
-            )));
-        }
-        let components = inputs
+        let mut components: Vec<overmend::merge::solid::Input3> = inputs
             .iter()
             .enumerate()
             .map(|(k, (n, m))| overmend::merge::solid::Input3 {
                 name: n.to_string(),
                 mesh: (*m).clone(),
                 cut: session.cut_options(k).cloned(),
+                motion: case
+                    .as_ref()
+                    .and_then(|c| c.components[k].motion3)
+                    .unwrap_or_default(),
             })
             .collect();
+        motions3(&a, &session, &mut components)?;
         let opts = session.options().clone();
-        return merge3d(&a, &opts, components, &output, format, report, read_time);
+        return merge3d(
+            &a, &opts, components, &output, format, report, read_time, cache,
+        );
+    }
+    let only3 = [
+        (
+            !a.translate.is_empty(),
+            "--translate",
+            "--move COMPONENT DX DY ANGLE",
+        ),
+        (
+            !a.rotate.is_empty(),
+            "--rotate",
+            "--move COMPONENT DX DY ANGLE",
+        ),
+        (!a.pivot3.is_empty(), "--pivot3", "--pivot COMPONENT X Y"),
+    ];
+    if let Some((_, flag, two)) = only3.iter().find(|(on, _, _)| *on) {
+        return Err(Error::BadOption(format!(
+            "{flag} moves a 3D mesh; these meshes are 2D: use {two}"
+        )));
     }
     for m in a.moves.chunks(4) {
         let k = session.find(&m[0])?;
@@ -577,7 +616,9 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
     Ok(0)
 }
 
-/// The 3D merge (thesis §2.2) of `components`, all 3D, in merge order.
+/// The 3D merge (thesis §2.2) of `components`, all 3D, in merge order, each placed by its
+/// motion; prepared work through the `cache` folder when given.
+#[allow(clippy::too_many_arguments)]
 fn merge3d(
     a: &MergeArgs,
     opts: &MergeOptions,
@@ -586,22 +627,19 @@ fn merge3d(
     format: Format,
     report: Option<PathBuf>,
     read_time: f64,
+    cache: Option<PathBuf>,
 ) -> Result<i32, Error> {
-    use overmend::merge::solid::{merge_many3, write_debug3, MergeReport3, StageTime3};
+    use overmend::merge::solid::{write_debug3, MergeReport3, Session3, StageTime3};
     // What the 3D merge does not do yet is refused, not silently ignored.
     let unsupported = [
-        (!a.moves.is_empty(), "--move"),
-        (!a.pivot.is_empty(), "--pivot"),
         (!a.feature.is_empty(), "--feature"),
-        (a.cache.is_some(), "--cache"),
         (a.smooth_transition, "--smooth-transition"),
         (a.min_angle.is_some(), "--min-angle (a 2D fill option)"),
         (a.max_memory.is_some(), "--max-memory"),
     ];
     if let Some((_, flag)) = unsupported.iter().find(|(on, _)| *on) {
         return Err(Error::BadOption(format!(
-            "{flag} is not supported for 3D meshes yet (3D merges run without motions, \
-             features or caches)"
+            "{flag} is not supported for 3D meshes yet (3D merges run without features)"
         )));
     }
     let mut opts = opts.clone();
@@ -621,7 +659,18 @@ fn merge3d(
             bar.set_message(p.stage.to_string());
         }
     };
-    let merged = merge_many3(components, &opts, Some(&mut tell));
+    let mut session = Session3::new(opts);
+    if let Some(dir) = cache {
+        session = session.with_cache(dir);
+    }
+    for c in components {
+        let k = session.add(c.name, c.mesh);
+        session.set_motion(k, c.motion);
+        if let Some(cut) = c.cut {
+            session.set_cut_options(k, cut);
+        }
+    }
+    let merged = session.merge(Some(&mut tell));
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
@@ -649,7 +698,9 @@ fn merge3d(
             Some(t) => Plane::parse(t).map_err(Error::BadOption)?,
             None => Plane {
                 axis: 2,
-                value: merged.components[1].body_centre().z,
+                value: merged.placements[1]
+                    .apply(merged.components[1].body_centre())
+                    .z,
             },
         };
         let cut = slice(merged.mesh(), plane);
@@ -693,6 +744,65 @@ fn merge3d(
         eprintln!("overmend: wrote {}", output.display());
     }
     Ok(0)
+}
+
+/// The 3D motion flags (--translate, --rotate, --pivot3) over the case file's motions; the
+/// 2D ones (--move, --pivot) are refused with the 3D option to use.
+fn motions3(
+    a: &MergeArgs,
+    session: &Session,
+    components: &mut [overmend::merge::solid::Input3],
+) -> Result<(), Error> {
+    if !a.moves.is_empty() {
+        return Err(Error::BadOption(
+            "--move COMPONENT DX DY ANGLE is the 2D motion; these meshes are 3D: use \
+             --translate COMPONENT DX DY DZ and --rotate COMPONENT AX AY AZ ANGLE"
+                .into(),
+        ));
+    }
+    if !a.pivot.is_empty() {
+        return Err(Error::BadOption(
+            "--pivot COMPONENT X Y is the 2D pivot; these meshes are 3D: use --pivot3 \
+             COMPONENT X Y Z"
+                .into(),
+        ));
+    }
+    for t in a.translate.chunks(4) {
+        let k = session.find(&t[0])?;
+        let what = format!("--translate {}", t[0]);
+        components[k].motion.translate = [
+            number(&what, &t[1])?,
+            number(&what, &t[2])?,
+            number(&what, &t[3])?,
+        ];
+    }
+    for r in a.rotate.chunks(5) {
+        let k = session.find(&r[0])?;
+        let what = format!("--rotate {}", r[0]);
+        let axis = [
+            number(&what, &r[1])?,
+            number(&what, &r[2])?,
+            number(&what, &r[3])?,
+        ];
+        if axis == [0.0; 3] {
+            return Err(Error::BadOption(format!(
+                "{what}: the rotation axis (0, 0, 0) has zero length: give a direction"
+            )));
+        }
+        let m = &mut components[k].motion;
+        m.axis = axis;
+        m.angle_deg = number(&what, &r[4])?;
+    }
+    for p in a.pivot3.chunks(4) {
+        let k = session.find(&p[0])?;
+        let what = format!("--pivot3 {}", p[0]);
+        components[k].motion.pivot = Some([
+            number(&what, &p[1])?,
+            number(&what, &p[2])?,
+            number(&what, &p[3])?,
+        ]);
+    }
+    Ok(())
 }
 
 /// A bar drawn nowhere until `merge` gives it stderr.

@@ -8,24 +8,31 @@
 //! D = {φ > 0} under the piecewise-linear interpolation of φ on the conforming tetrahedral
 //! decomposition of the overset's octree ([`super::marching3`]), whose zero level is D's
 //! closed boundary surface.
+//!
+//! Components may be moved ([`Placed3`]): φ lives on the overset's octree in the overset's
+//! own frame, each node is placed in the world by the overset's motion and mapped from there
+//! into each background part's frame for its distances, so no prepared data is rebuilt.
 
 use glam::DVec3;
 use rayon::prelude::*;
 
 use super::marching3::{zero_level, Region3, Surface3};
 use super::{level_function, CutOptions};
-use crate::component3::Component3;
+use crate::component3::{Placed3, Rigid3};
 use crate::distance::signed3::InsideTest;
 use crate::distance::Transferred;
 use crate::{Error, Result};
 
-/// Region D between a (union of) background component(s) and an overset, all unmoved.
+/// Region D between a (union of) background component(s) and an overset.
 #[derive(Debug, Clone)]
 pub struct HoleCut3 {
-    /// D = {φ > 0}, in the overset's (= world) coordinates.
+    /// D = {φ > 0}, in the overset's OWN coordinates (its octree's frame); see
+    /// [`HoleCut3::contains_world`].
     pub region: Region3,
-    /// D's boundary: the zero level of φ (closed, normals out of D).
+    /// D's boundary: the zero level of φ (closed, normals out of D), overset's own frame.
     pub surface: Surface3,
+    /// The overset's motion: own frame → world.
+    pub placement: Rigid3,
     /// The fringe margin used.
     pub fringe: f64,
     /// Per overset octree node: the background's wall distance there.
@@ -36,19 +43,36 @@ pub struct HoleCut3 {
     pub phi: Vec<f64>,
 }
 
+impl HoleCut3 {
+    /// Whether the world point `p` lies in D.
+    pub fn contains_world(&self, p: DVec3) -> bool {
+        self.region.contains(self.placement.inverse_apply(p))
+    }
+
+    /// D's boundary surface in world coordinates.
+    pub fn world_surface(&self) -> Surface3 {
+        Surface3 {
+            points: self.placement.apply_all(&self.surface.points),
+            triangles: self.surface.triangles.clone(),
+        }
+    }
+}
+
 /// Chunk of the node loops: fixed, so results do not depend on the thread count.
 const CHUNK: usize = 4096;
 
 /// The background union's wall distance at world points: `Outside` outside the first part's
 /// domain; `Blanked` where the point's leaf in a part lies entirely inside that part's body;
-/// else the minimum over the parts whose domain holds the point (as in 2D).
-pub fn transfer_union3(world: &[DVec3], parts: &[&Component3]) -> Vec<Transferred> {
+/// else the minimum over the parts whose domain holds the point (as in 2D). Each part is
+/// queried in its own frame (the world point mapped through its motion's inverse).
+pub fn transfer_union3(world: &[DVec3], parts: &[Placed3]) -> Vec<Transferred> {
     world
         .par_chunks(CHUNK)
         .flat_map_iter(|chunk| {
-            chunk.iter().map(|&p| {
+            chunk.iter().map(|&w| {
                 let mut best: Option<f64> = None;
-                for (k, part) in parts.iter().enumerate() {
+                for (k, placed) in parts.iter().enumerate() {
+                    let (part, p) = (placed.component, placed.to_own(w));
                     if !part.in_outer(p) {
                         if k == 0 {
                             return Transferred::Outside;
@@ -82,10 +106,11 @@ pub fn transfer_union3(world: &[DVec3], parts: &[&Component3]) -> Vec<Transferre
 
 /// Hole cutting of `overset` against the union of `background` (items 5–8 of thesis §2.1,
 /// in 3D). Errors: the overset sticks out of the first background's far field; a wall of
-/// one crosses a wall of the other; they do not overlap; D is empty.
+/// one crosses a wall of the other; they do not overlap; D is empty. Every component is
+/// placed by its motion.
 pub fn hole_region3(
-    background: &[&Component3],
-    overset: &Component3,
+    background: &[Placed3],
+    overset: Placed3,
     opts: &CutOptions,
 ) -> Result<HoleCut3> {
     let first = background
@@ -93,20 +118,24 @@ pub fn hole_region3(
         .ok_or_else(|| Error::BadOption("hole cutting needs a background".into()))?;
     let bg_name = background
         .iter()
-        .map(|b| b.name.as_str())
+        .map(|b| b.name())
         .collect::<Vec<_>>()
         .join("+");
     let pair_err = |msg: String| Error::Components {
         first: bg_name.clone(),
-        second: overset.name.clone(),
+        second: overset.name().to_string(),
         msg,
     };
-    check_inside(first, overset).map_err(&pair_err)?;
+    check_inside(first, &overset).map_err(&pair_err)?;
     for part in background {
-        walls_apart(part, overset).map_err(&pair_err)?;
+        walls_apart(part, &overset).map_err(&pair_err)?;
     }
-    let ov = overset;
-    let other = transfer_union3(ov.tree.nodes(), background);
+    let ov = overset.component;
+    let other = if overset.rigid.is_identity() {
+        transfer_union3(ov.tree.nodes(), background)
+    } else {
+        transfer_union3(&overset.world_nodes(), background)
+    };
     let overlap = other
         .iter()
         .zip(&ov.outer_distance)
@@ -122,7 +151,7 @@ pub fn hole_region3(
     }
     let big = background
         .iter()
-        .map(|b| b.tree.root_size())
+        .map(|b| b.component.tree.root_size())
         .fold(ov.tree.root_size(), f64::max);
     let (criterion, phi) = level_function(
         &opts.criterion,
@@ -136,13 +165,14 @@ pub fn hole_region3(
     if region.is_empty() {
         return Err(pair_err(format!(
             "the hole-cutting region is empty: '{}' wins nowhere over '{bg_name}'",
-            overset.name
+            ov.name
         )));
     }
     let surface = zero_level(&ov.tree, &phi);
     Ok(HoleCut3 {
         region,
         surface,
+        placement: overset.rigid,
         fringe,
         distance_other: other,
         criterion,
@@ -150,23 +180,34 @@ pub fn hole_region3(
     })
 }
 
-/// Every vertex of the overset's outer shell must lie inside the background's outer shell.
-fn check_inside(bg: &Component3, ov: &Component3) -> std::result::Result<(), String> {
-    let inside = InsideTest::new(&bg.mesh.points, &bg.outer.triangles)
-        .map_err(|e| format!("far field of '{}': {e}", bg.name))?;
-    let mut seen = vec![false; ov.mesh.points.len()];
-    for t in &ov.outer.triangles {
+/// Every vertex of the overset's outer shell must lie inside the background's outer shell
+/// (both placed by their motions; the message gives world coordinates).
+fn check_inside(bg: &Placed3, ov: &Placed3) -> std::result::Result<(), String> {
+    let (b, o) = (bg.component, ov.component);
+    let inside = InsideTest::new(&b.mesh.points, &b.outer.triangles)
+        .map_err(|e| format!("far field of '{}': {e}", b.name))?;
+    let mut seen = vec![false; o.mesh.points.len()];
+    for t in &o.outer.triangles {
         for &v in t {
             if std::mem::replace(&mut seen[v as usize], true) {
                 continue;
             }
-            let p = ov.mesh.points[v as usize];
-            if !inside.contains(p) {
+            let p = ov.rigid.apply(o.mesh.points[v as usize]);
+            if !inside.contains(bg.to_own(p)) {
                 return Err(format!(
                     "'{}' sticks out of the far field of '{}': its outer-shell point {v} at \
                      ({:.6}, {:.6}, {:.6}) lies outside; an overset must lie inside the \
-                     background's domain",
-                    ov.name, bg.name, p.x, p.y, p.z
+                     background's domain{}",
+                    o.name,
+                    b.name,
+                    p.x,
+                    p.y,
+                    p.z,
+                    if bg.rigid.is_identity() && ov.rigid.is_identity() {
+                        ""
+                    } else {
+                        " (coordinates after the components' motions)"
+                    }
                 ));
             }
         }
@@ -174,23 +215,25 @@ fn check_inside(bg: &Component3, ov: &Component3) -> std::result::Result<(), Str
     Ok(())
 }
 
-/// Bodies must not intersect: no wall vertex of one lies inside a body of the other.
-fn walls_apart(a: &Component3, b: &Component3) -> std::result::Result<(), String> {
+/// Bodies must not intersect: no wall vertex of one lies inside a body of the other (each
+/// placed by its motion).
+fn walls_apart(a: &Placed3, b: &Placed3) -> std::result::Result<(), String> {
     for (x, y) in [(a, b), (b, a)] {
-        if !y.has_walls() || !x.has_walls() {
+        let (xc, yc) = (x.component, y.component);
+        if !yc.has_walls() || !xc.has_walls() {
             continue;
         }
-        let body = InsideTest::new(&y.mesh.points, &y.wall_triangles())
-            .map_err(|e| format!("walls of '{}': {e}", y.name))?;
-        for t in x.wall_triangles() {
+        let body = InsideTest::new(&yc.mesh.points, &yc.wall_triangles())
+            .map_err(|e| format!("walls of '{}': {e}", yc.name))?;
+        for t in xc.wall_triangles() {
             for v in t {
-                let p = x.mesh.points[v as usize];
-                if body.contains(p) {
+                let p = x.rigid.apply(xc.mesh.points[v as usize]);
+                if body.contains(y.to_own(p)) {
                     return Err(format!(
                         "a wall of '{}' crosses a wall of '{}': wall point {v} of '{}' at \
                          ({:.6}, {:.6}, {:.6}) lies inside a body of '{}'; bodies must not \
                          intersect",
-                        x.name, y.name, x.name, p.x, p.y, p.z, y.name
+                        xc.name, yc.name, xc.name, p.x, p.y, p.z, yc.name
                     ));
                 }
             }

@@ -76,7 +76,7 @@ pub(super) fn prepare_cached(
 /// the prepare options, the kernels, overmend's version and the cache layout. Two SipHash
 /// passes with different prefixes (std's hasher is stable for a given toolchain; a new one
 /// only costs a miss).
-fn cache_key(mesh: &Mesh, opts: &MergeOptions, feature: u64) -> [u64; 2] {
+pub(super) fn cache_key(mesh: &Mesh, opts: &MergeOptions, feature: u64) -> [u64; 2] {
     let mut out = [0u64; 2];
     for (k, o) in out.iter_mut().enumerate() {
         #[allow(deprecated)]

@@ -27,9 +27,11 @@ use crate::mesh::Mesh;
 use crate::{Error, Result};
 
 mod cache;
+mod cache3;
 mod debug;
 mod report;
 mod session;
+mod session3;
 pub mod solid;
 mod step;
 

@@ -6,10 +6,12 @@
 //! any step).
 
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 
-use super::{MergeOptions, Progress};
-use crate::component3::Component3;
+pub use super::session3::Session3;
+use super::{MergeOptions, PrepareInfo, Progress};
+use crate::component3::{transform_mesh3, Component3, Motion3, Placed3, Rigid3};
 use crate::gapfill::fill3::{merge_pair3, Fill3Options, Fill3Stats};
 use crate::gapfill::{CellSource, ORIGIN_FILL};
 use crate::holecut::blank3::{blank3, Cleanup3Options};
@@ -54,9 +56,26 @@ pub struct Step3 {
 #[derive(Debug, Clone)]
 pub struct MergedMany3 {
     pub names: Vec<String>,
-    pub components: Vec<Component3>,
+    /// The prepared components, in their own frames (shared with the [`Session3`]).
+    pub components: Vec<Arc<Component3>>,
+    /// Per component: its motion, own frame → world.
+    pub placements: Vec<Rigid3>,
     pub steps: Vec<Step3>,
     pub times: Vec<StageTime3>,
+    /// Per component: how its prepared work was obtained (computed, kept, cache).
+    pub prepare: Vec<PrepareInfo>,
+    /// Per component: its motion, when it has one.
+    pub motions: Vec<Option<MotionReport3>>,
+}
+
+/// The motion applied to a 3D component, resolved (the pivot filled in).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct MotionReport3 {
+    pub translate: [f64; 3],
+    /// The rotation axis as given (not normalised).
+    pub axis: [f64; 3],
+    pub angle_deg: f64,
+    pub pivot: [f64; 3],
 }
 
 impl MergedMany3 {
@@ -72,30 +91,49 @@ impl MergedMany3 {
 
 /// One component of a 3D merge: its name, mesh and, optionally, its own hole-cutting
 /// options for the step in which it is the overset (a case file's per-component criterion,
-/// offset or fringe).
+/// offset or fringe) and its rigid motion.
 #[derive(Debug, Clone)]
 pub struct Input3 {
     pub name: String,
     pub mesh: Mesh,
     pub cut: Option<CutOptions>,
+    pub motion: Motion3,
 }
 
-/// Merges 3D `components` incrementally in the order given (the first is the background).
-/// `progress` hears of every stage as it starts.
+/// Merges 3D `components` incrementally in the order given (the first is the background),
+/// each placed by its motion, in a one-off [`Session3`]. `progress` hears of every stage as
+/// it starts.
 pub fn merge_many3(
     components: Vec<Input3>,
     opts: &MergeOptions,
+    progress: Option<&mut dyn FnMut(Progress)>,
+) -> Result<MergedMany3> {
+    let mut session = Session3::new(opts.clone());
+    for c in components {
+        let k = session.add(c.name, c.mesh);
+        session.set_motion(k, c.motion);
+        if let Some(cut) = c.cut {
+            session.set_cut_options(k, cut);
+        }
+    }
+    session.merge(progress)
+}
+
+/// The steps of a 3D merge of prepared `components` placed by `rigids` (own frame → world):
+/// step k cuts component k against components 0..k-1, blanks the result so far and the moved
+/// component k, and fills the gap. `done` of `total` progress stages are behind.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn merge_placed3(
+    names: Vec<String>,
+    components: Vec<Arc<Component3>>,
+    rigids: Vec<Rigid3>,
+    cuts: Vec<Option<CutOptions>>,
+    opts: &MergeOptions,
+    mut done: usize,
+    total: usize,
     mut progress: Option<&mut dyn FnMut(Progress)>,
 ) -> Result<MergedMany3> {
-    let (grid, volume, backend) = (&opts.prepare.grid, &opts.volume, opts.backend);
-    if components.len() < 2 {
-        return Err(Error::BadOption(
-            "merge needs a background and at least one overset mesh".into(),
-        ));
-    }
-    // Prepare each component, then cut, blank and fill per step.
-    let total = components.len() + 3 * (components.len() - 1);
-    let mut done = 0;
+    let (volume, backend) = (&opts.volume, opts.backend);
     let mut tell = |stage: &str| {
         if let Some(f) = progress.as_mut() {
             f(Progress { done, total, stage });
@@ -109,33 +147,29 @@ pub fn merge_many3(
             seconds: t.elapsed().as_secs_f64(),
         })
     };
-    let names: Vec<String> = components.iter().map(|c| c.name.clone()).collect();
-    let mut cuts = Vec::with_capacity(components.len());
-    let mut prepared = Vec::with_capacity(components.len());
-    for c in components {
-        tell(&format!("prepare {}", c.name));
-        let t = Instant::now();
-        prepared.push(Component3::prepare(c.mesh, &c.name, grid, backend)?);
-        cuts.push(c.cut);
-        timed(format!("prepare {}", c.name), t);
-    }
-    let mut result = prepared[0].mesh.clone();
+    let placed: Vec<Placed3> = components
+        .iter()
+        .zip(&rigids)
+        .map(|(c, r)| Placed3::new(c, *r))
+        .collect();
+    let mut result = placed[0].mesh();
     let mut origin = vec![0.0; result.cells.len()];
-    let mut steps = Vec::with_capacity(prepared.len() - 1);
-    for k in 1..prepared.len() {
-        let ov = &prepared[k];
-        let parts: Vec<&Component3> = prepared[..k].iter().collect();
+    let mut steps = Vec::with_capacity(placed.len() - 1);
+    for k in 1..placed.len() {
+        let ov = placed[k];
         let cut = cuts[k].as_ref().unwrap_or(&opts.cut);
         tell(&format!("step {k}: hole cutting"));
         let t = Instant::now();
-        let hole = hole_region3(&parts, ov, cut)?;
+        let hole = hole_region3(&placed[..k], ov, cut)?;
         timed(format!("step {k}: hole cutting"), t);
         tell(&format!("step {k}: blanking"));
         let t = Instant::now();
-        let region = &hole.region;
-        let in_d = |p: glam::DVec3| region.contains(p);
+        // The blanking and the fill see the overset's mesh where it is; D stays in the
+        // overset's frame and is queried there.
+        let ov_mesh = ov.mesh();
+        let in_d = |p: glam::DVec3| hole.contains_world(p);
         let blanked =
-            blank3(&result, &ov.mesh, &in_d, &volume.cleanup).map_err(|msg| Error::Components {
+            blank3(&result, &ov_mesh, &in_d, &volume.cleanup).map_err(|msg| Error::Components {
                 first: parts_name(&names[..k]),
                 second: names[k].clone(),
                 msg: format!("blanking: {msg}"),
@@ -153,7 +187,7 @@ pub fn merge_many3(
         let merged = merge_pair3(
             &result,
             &blanked.background.keep,
-            &ov.mesh,
+            &ov_mesh,
             &blanked.overset.keep,
             &volume.fill,
             backend,
@@ -182,11 +216,15 @@ pub fn merge_many3(
             sources: merged.sources,
         });
     }
+    let n = components.len();
     Ok(MergedMany3 {
         names,
-        components: prepared,
+        components,
+        placements: rigids,
         steps,
         times,
+        prepare: Vec::new(),
+        motions: vec![None; n],
     })
 }
 
@@ -224,6 +262,11 @@ pub struct ComponentReport3 {
     pub octree_leaves: usize,
     pub octree_nodes: usize,
     pub medial_targets: usize,
+    /// How its prepared work was obtained: computed, kept from an earlier merge of the
+    /// session, or read from the cache.
+    pub prepare: Option<PrepareInfo>,
+    /// Its motion, when it has one.
+    pub motion: Option<MotionReport3>,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -278,7 +321,8 @@ impl MergeReport3 {
         let components = m
             .components
             .iter()
-            .map(|c| ComponentReport3 {
+            .enumerate()
+            .map(|(k, c)| ComponentReport3 {
                 name: c.name.clone(),
                 cells: c.mesh.cells.len(),
                 walls: c.walls.len(),
@@ -288,6 +332,8 @@ impl MergeReport3 {
                 octree_leaves: c.tree.leaf_count(),
                 octree_nodes: c.tree.node_count(),
                 medial_targets: c.medial_targets,
+                prepare: m.prepare.get(k).cloned(),
+                motion: m.motions.get(k).copied().flatten(),
             })
             .collect();
         let steps = m
@@ -391,6 +437,36 @@ impl MergeReport3 {
                 c.pierce_points,
                 c.medial_targets
             );
+            if let Some(p) = &c.prepare {
+                let how = match (p.source, p.cache) {
+                    ("kept", _) => "kept from the previous merge".to_string(),
+                    ("cache", _) => "read from the cache (hit)".to_string(),
+                    (_, Some(c)) => format!("computed (cache {c})"),
+                    _ => "computed".to_string(),
+                };
+                let _ = writeln!(
+                    s,
+                    "    prepare: {how}, {:.3} s (first prepare {:.3} s)",
+                    p.seconds, p.prepare_seconds
+                );
+            }
+            if let Some(mo) = &c.motion {
+                let _ = writeln!(
+                    s,
+                    "    motion: rotated {}° about axis ({}, {}, {}) through ({:.6}, {:.6}, \
+                     {:.6}), then translated by ({}, {}, {})",
+                    mo.angle_deg,
+                    mo.axis[0],
+                    mo.axis[1],
+                    mo.axis[2],
+                    mo.pivot[0],
+                    mo.pivot[1],
+                    mo.pivot[2],
+                    mo.translate[0],
+                    mo.translate[1],
+                    mo.translate[2]
+                );
+            }
         }
         for st in &self.steps {
             let _ = writeln!(
@@ -508,8 +584,9 @@ pub fn write_debug3(dir: &Path, m: &MergedMany3) -> Result<()> {
             .map(|&x| if x.is_finite() { x } else { f64::MAX.sqrt() })
             .collect()
     };
-    for c in &m.components {
-        let mut aux = c.tree.to_mesh();
+    // Everything in world coordinates: a moved component's octree is moved with it.
+    for (c, rigid) in m.components.iter().zip(&m.placements) {
+        let mut aux = transform_mesh3(&c.tree.to_mesh(), rigid);
         aux.point_fields
             .push(field("distance", finite(&c.distance)));
         aux.point_fields
@@ -519,7 +596,8 @@ pub fn write_debug3(dir: &Path, m: &MergedMany3) -> Result<()> {
     for (k, s) in m.steps.iter().enumerate() {
         let step = k + 1;
         let ov = &m.components[s.overset];
-        let mut aux = ov.tree.to_mesh();
+        let rigid = &m.placements[s.overset];
+        let mut aux = transform_mesh3(&ov.tree.to_mesh(), rigid);
         aux.point_fields
             .push(field("criterion", finite(&s.cut.criterion)));
         aux.point_fields.push(field("phi", finite(&s.cut.phi)));
@@ -535,14 +613,15 @@ pub fn write_debug3(dir: &Path, m: &MergedMany3) -> Result<()> {
         aux.point_fields.push(field("distance_background", other));
         write_mesh(&aux, &dir.join(format!("step{step}_octree.vtu")))?;
         let mut d = Mesh::new(2);
-        d.points = s.cut.surface.points.clone();
+        d.points = s.cut.world_surface().points;
         for t in &s.cut.surface.triangles {
             d.push_cell(CellKind::Triangle, t, crate::mesh::NO_MARKER);
         }
         write_mesh(&d, &dir.join(format!("step{step}_region_D.vtu")))?;
+        let ov_mesh = transform_mesh3(&ov.mesh, rigid);
         for (mesh, cut, name) in [
             (&s.background, &s.blanked.background, "background"),
-            (&ov.mesh, &s.blanked.overset, "overset"),
+            (&ov_mesh, &s.blanked.overset, "overset"),
         ] {
             let mut b = mesh.clone();
             b.cell_fields.push(field(
