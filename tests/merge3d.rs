@@ -138,8 +138,13 @@ fn unsupported_3d_options_are_refused_not_ignored() {
         "0",
         "0",
     ]);
+    // The 2D motion form on a 3D case names the 3D options (tests/motion3.rs has the rest).
     assert_eq!(code, Some(2), "{err}");
-    assert!(err.contains("--move is not supported for 3D"), "{err}");
+    assert!(
+        err.contains("--move COMPONENT DX DY ANGLE is the 2D motion")
+            && err.contains("--translate COMPONENT DX DY DZ"),
+        "{err}"
+    );
     assert!(!out.exists());
 }
 
@@ -176,7 +181,7 @@ fn case_file_in_3d_orders_components_and_applies_their_own_fringe() {
     // The default fringe (one median edge of the outer shell) for the other.
     assert!(steps[0]["fringe"].as_f64().unwrap() > 0.1);
 
-    // A motion in a 3D case file is refused, not ignored.
+    // A 2D motion (an angle without an axis) in a 3D case file is refused, not ignored.
     let moved = dir.path().join("moved.toml");
     let text = std::fs::read_to_string(&case)
         .unwrap()
@@ -192,7 +197,10 @@ fn case_file_in_3d_orders_components_and_applies_their_own_fringe() {
         out2.to_str().unwrap(),
     ]);
     assert_eq!(code, Some(2), "{err}");
-    assert!(err.contains("moves are not supported for 3D"), "{err}");
+    assert!(
+        err.contains("is a 3D mesh, but its `motion` uses the 2D keys") && err.contains("axis"),
+        "{err}"
+    );
     assert!(!out2.exists());
 }
 

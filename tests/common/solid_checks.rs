@@ -65,6 +65,16 @@ pub fn rel(a: f64, b: f64) -> f64 {
 /// Merges `inputs` through the CLI and checks everything issue 10 asks of the output.
 /// Returns the merged mesh and the report.
 pub fn merge_and_check(inputs: &[PathBuf], what: &str) -> (Mesh, serde_json::Value) {
+    merge_and_check_with(inputs, &[], what)
+}
+
+/// [`merge_and_check`] with more `merge` flags (e.g. motions: rigid, so the boundary and
+/// volume identities against the unmoved inputs still hold).
+pub fn merge_and_check_with(
+    inputs: &[PathBuf],
+    extra: &[&str],
+    what: &str,
+) -> (Mesh, serde_json::Value) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("merged.msh");
     let report = dir.path().join("report.json");
@@ -81,6 +91,7 @@ pub fn merge_and_check(inputs: &[PathBuf], what: &str) -> (Mesh, serde_json::Val
         "--debug-dir".into(),
         dir.path().join("debug").display().to_string(),
     ]);
+    args.extend(extra.iter().map(|s| s.to_string()));
     let (code, _, err) = run_overmend(&args);
     assert_eq!(code, Some(0), "{what}: {err}");
     // The slice picture decodes; the debug folder holds the octrees, D and the fill.
