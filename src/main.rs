@@ -318,7 +318,8 @@ struct MergeArgs {
     /// (counter-clockwise) about its pivot, then translate it by (DX, DY). COMPONENT is
     /// its name as in the report (the file stem, or the case file's name) or its 0-based
     /// index. Repeatable. The pivot defaults to the centroid of the component's bodies
-    /// (of its domain if it has no walls); see --pivot.
+    /// (of its domain if it has no walls); see --pivot. 2D meshes only (3D: --rotate,
+    /// --translate, --pivot3).
     #[arg(long = "move", num_args = 4, value_names = ["COMPONENT", "DX", "DY", "ANGLE"],
           allow_hyphen_values = true, action = clap::ArgAction::Append)]
     moves: Vec<String>,

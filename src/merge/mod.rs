@@ -14,7 +14,9 @@
 //! `merge_step`); `step` blanks and fills one pair of meshes ([`merge_pair`]); `session` keeps
 //! prepared components between merges ([`Session`]); `cache` keeps them across processes;
 //! `report` builds the [`MergeReport`]; `debug` writes the ParaView dump ([`write_debug`]).
-//! `solid` is the 3D merge (thesis §2.2): driver, report and debug dump of [`solid::merge_many3`].
+//! `solid` is the 3D merge (thesis §2.2): driver, report and debug dump of [`solid::merge_many3`];
+//! `session3` keeps prepared 3D components between merges ([`solid::Session3`], moves
+//! included) and `cache3` keeps them across processes (`.prep3` entries).
 
 use std::sync::Arc;
 use std::time::Instant;
