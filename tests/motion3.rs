@@ -309,6 +309,9 @@ fn a_merge_after_a_move_reuses_the_prepare_and_equals_a_fresh_merge() {
         "{}",
         rep.summary()
     );
+    assert_eq!(rep.reused, ["box_tet", OV]);
+    let saved: f64 = first.prepare.iter().map(|p| p.seconds).sum();
+    assert!((rep.time_saved_seconds - saved).abs() <= 1e-12 * saved.max(1.0));
 
     let mut fresh = session(Some(motion()));
     let (f, t_fresh) = timed_merge(&mut fresh);
@@ -397,6 +400,7 @@ fn cache_hits_on_the_second_run_and_gives_the_same_bytes() {
         .iter()
         .all(|c| c["prepare"]["source"] == "cache" && c["prepare"]["reused"] == true));
     assert!(b1 == b2, "cached run writes other bytes");
+    assert_eq!(r2["reused"], serde_json::json!(["box_tet", OV]));
     // Another motion, from the cache, against an uncached merge with it.
     let other = vec![
         "--rotate".to_string(),

@@ -249,6 +249,11 @@ pub struct MergeReport3 {
     pub steps: Vec<StepReport3>,
     pub output: OutputReport3,
     pub times: Vec<StageTime3>,
+    /// Names of the components whose prepared work was reused (kept or from the cache).
+    pub reused: Vec<String>,
+    /// Prepare time saved by the reuse: the sum of the reused components' prepare times
+    /// (as measured when they were prepared).
+    pub time_saved_seconds: f64,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -412,6 +417,19 @@ impl MergeReport3 {
             steps,
             output: output_report(m),
             times: m.times.clone(),
+            reused: m
+                .names
+                .iter()
+                .zip(&m.prepare)
+                .filter(|(_, p)| p.reused)
+                .map(|(n, _)| n.clone())
+                .collect(),
+            time_saved_seconds: m
+                .prepare
+                .iter()
+                .filter(|p| p.reused)
+                .map(|p| p.prepare_seconds)
+                .sum(),
         }
     }
 
@@ -512,6 +530,15 @@ impl MergeReport3 {
                     st.overset
                 );
             }
+        }
+        if !self.reused.is_empty() {
+            let _ = writeln!(
+                s,
+                "  prepare reused for {} ({}), {:.3} s saved",
+                self.reused.len(),
+                self.reused.join(", "),
+                self.time_saved_seconds
+            );
         }
         let o = &self.output;
         let _ = writeln!(
