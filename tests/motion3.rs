@@ -336,6 +336,43 @@ fn a_merge_after_a_move_reuses_the_prepare_and_equals_a_fresh_merge() {
     );
 }
 
+/// A refused motion (the overset moved out of the background, a zero axis) leaves the
+/// session as it was: the next merge, with a good motion, still reuses every prepare.
+#[test]
+fn a_refused_motion_leaves_the_session_ready_for_the_next_one() {
+    let mut s = session(None);
+    let first = s.merge(None).unwrap();
+    s.set_motion(
+        1,
+        Motion3 {
+            translate: [1.5, 0.0, 0.0],
+            ..Motion3::default()
+        },
+    );
+    let e = s.merge(None).unwrap_err().to_string();
+    assert!(
+        e.contains("sticks out of the far field of 'box_tet'"),
+        "{e}"
+    );
+    s.set_motion(
+        1,
+        Motion3 {
+            axis: [0.0; 3],
+            angle_deg: 5.0,
+            ..Motion3::default()
+        },
+    );
+    let e = s.merge(None).unwrap_err().to_string();
+    assert!(
+        e.contains("motion of 'sphere_overset'") && e.contains("zero length"),
+        "{e}"
+    );
+    s.set_motion(1, Motion3::default());
+    let again = s.merge(None).unwrap();
+    assert!((0..2).all(|k| s.prepare_count(k) == 1));
+    assert!(again.mesh() == first.mesh());
+}
+
 /// Runs `overmend merge` on the sphere inputs with `extra` flags; returns the output's bytes
 /// and the report.
 fn cli(dir: &Path, tag: &str, extra: &[String]) -> (Vec<u8>, serde_json::Value) {

@@ -429,7 +429,8 @@ impl MergeReport3 {
                 .iter()
                 .filter(|p| p.reused)
                 .map(|p| p.prepare_seconds)
-                .sum(),
+                // An empty f64 sum is -0.0; the report says 0.
+                .fold(0.0, |a, b| a + b),
         }
     }
 
