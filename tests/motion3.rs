@@ -149,9 +149,10 @@ fn translated_overset_merges_like_the_overset_translated_beforehand() {
 
 /// (a) A rotation and a translation. The moved overset's octree keeps its own axes while a
 /// mesh rotated beforehand gets a new octree aligned with the world's, so D is sampled
-/// differently near its boundary and a few cells of the fill region differ; everything
-/// else is checked equal: the walls placed exactly where overmend's transform puts them,
-/// the boundary layer kept whole in both, the volume identity, and cell counts close.
+/// differently near its boundary (the 2D slat test in tests/motion.rs shows cells that
+/// differ there); for this sphere and motion no vertex is near enough for that to matter,
+/// and the two merges give the same mesh. Also checked: the walls sit exactly where
+/// overmend's transform puts them, and the report gives the resolved pivot.
 #[test]
 fn rotated_and_translated_overset_merges_like_the_overset_moved_beforehand() {
     let dir = tempfile::tempdir().unwrap();
@@ -205,10 +206,14 @@ fn rotated_and_translated_overset_merges_like_the_overset_moved_beforehand() {
         step(&ra, "boundary_layer_kept"),
         step(&rb, "boundary_layer_kept")
     );
-    let (na, nb) = (a.cells.len() as f64, b.cells.len() as f64);
-    assert!((na - nb).abs() <= 0.03 * nb, "cells {na} vs {nb}");
+    // Here no mesh vertex lies close enough to D's boundary for the two samplings to
+    // disagree: the meshes are the same.
+    assert_same_mesh(&a, &b, 1e-12, "rotate+translate vs moved beforehand");
     eprintln!(
-        "rotate+translate: {na} cells vs {nb} moved beforehand; overset kept {} vs {}",
+        "rotate+translate: {} cells, {} points, the same as the merge of the mesh moved \
+         beforehand; overset kept {} vs {}",
+        a.cells.len(),
+        a.points.len(),
         step(&ra, "overset_kept"),
         step(&rb, "overset_kept")
     );
