@@ -2,7 +2,7 @@
 //! stage that first needed them: [`plane`] holds the 2D predicates (orientation with a static
 //! error bound, segment contact, point in polygon, distances, boxes) and [`index2`] the 2D
 //! spatial indexes (polygon edges bucketed by slabs or on a grid). 3D predicates and indexes
-//! join them beside these (`space`), never inside a 2D function.
+//! join them beside these ([`space`]), never inside a 2D function.
 //!
 //! Also here, because every stage's hot loops use them: [`FastMap`] / [`FastSet`] and the
 //! undirected edge key [`key`].
@@ -11,6 +11,7 @@ use std::collections::{HashMap, HashSet};
 
 pub mod index2;
 pub mod plane;
+pub mod space;
 
 /// Hash maps on integer keys in the hot loops: foldhash with a fixed seed (SipHash was 21 %
 /// of a merge's instructions). Nothing iterates these maps in an order that reaches the

@@ -51,6 +51,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
+use crate::geometry::space::closest_on_triangle;
 use crate::geometry::FastMap;
 use crate::holecut::{Blanked, ComponentCut, Reason, Removal};
 use crate::mesh::Mesh;
@@ -821,61 +822,7 @@ fn segment_hits_triangle(p: DVec3, q: DVec3, t: &[DVec3; 3]) -> bool {
     (a >= 0.0 && b >= 0.0 && c >= 0.0) || (a <= 0.0 && b <= 0.0 && c <= 0.0)
 }
 
-/// Closest point of triangle abc to p (Ericson 5.1.5).
-fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
-    let (ab, ac, ap) = (b - a, c - a, p - a);
-    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return a;
-    }
-    let bp = p - b;
-    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
-    if d3 >= 0.0 && d4 <= d3 {
-        return b;
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        return a + ab * (d1 / (d1 - d3));
-    }
-    let cp = p - c;
-    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
-    if d6 >= 0.0 && d5 <= d6 {
-        return c;
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        return a + ac * (d2 / (d2 - d6));
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
-    }
-    let denom = va + vb + vc;
-    if denom.abs() < f64::MIN_POSITIVE || !denom.is_finite() {
-        // Degenerate triangle: its edges.
-        let e = [(a, b), (b, c), (c, a)];
-        return e
-            .iter()
-            .map(|&(u, v)| closest_on_segment(p, u, v))
-            .min_by(|x, y| {
-                (*x - p)
-                    .length_squared()
-                    .total_cmp(&(*y - p).length_squared())
-            })
-            .unwrap_or(a);
-    }
-    let (v, w) = (vb / denom, vc / denom);
-    a + ab * v + ac * w
-}
 
-fn closest_on_segment(p: DVec3, a: DVec3, b: DVec3) -> DVec3 {
-    let ab = b - a;
-    let l = ab.length_squared();
-    if l <= 0.0 {
-        return a;
-    }
-    a + ab * ((p - a).dot(ab) / l).clamp(0.0, 1.0)
-}
 
 /// Distance between segments p1q1 and p2q2 (Ericson 5.1.9).
 fn segment_segment_distance(p1: DVec3, q1: DVec3, p2: DVec3, q2: DVec3) -> f64 {
