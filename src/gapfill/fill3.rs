@@ -33,6 +33,7 @@ use std::collections::HashMap;
 use glam::DVec3;
 
 use crate::error::{Error, Result};
+use crate::holecut::blank3::Topo3;
 use crate::gapfill::{fill_marker, merge_markers, CellSource, ORIGIN_FILL};
 use crate::kernels::{Backend, Facet, Plc, RegionSeed};
 use crate::mesh::validate::tau::tau_worst_sub_tet;
@@ -152,119 +153,6 @@ fn edge_key(a: u32, b: u32) -> (u32, u32) {
     (a.min(b), a.max(b))
 }
 
-/// Face adjacency of one 3D mesh and which boundary faces stay (walls, far field).
-struct FaceTopo {
-    /// Per cell, offset of its first face in `across` / `stays`.
-    off: Vec<usize>,
-    /// Per (cell, local face): the cell across, or `u32::MAX` on the boundary.
-    across: Vec<u32>,
-    /// Per (cell, local face): a boundary face that is a wall or far field.
-    stays: Vec<bool>,
-}
-
-impl FaceTopo {
-    fn new(m: &Mesh, is_background: bool, name: &str) -> Result<Self> {
-        let mut off = Vec::with_capacity(m.cells.len() + 1);
-        let mut keys: Vec<(FaceKey, u32)> = Vec::new();
-        for (i, (kind, nodes)) in m.cells.iter().enumerate() {
-            off.push(keys.len());
-            if kind.dim() != 3 || kind.vertex_count() != Some(nodes.len()) {
-                return Err(Error::InvalidMesh(format!(
-                    "{name}: cell {i} is a {} with {} vertices; the 3D fill needs tetrahedra, \
-                     pyramids, prisms and hexahedra",
-                    kind.name(),
-                    nodes.len()
-                )));
-            }
-            for face in kind.faces() {
-                let f: Vec<u32> = face.iter().map(|&k| nodes[k]).collect();
-                keys.push((face_key(&f), i as u32));
-            }
-        }
-        off.push(keys.len());
-        let n = keys.len();
-        let mut order: Vec<usize> = (0..n).collect();
-        order.sort_unstable_by_key(|&j| keys[j].0);
-        let mut across = vec![u32::MAX; n];
-        let mut s = 0;
-        while s < n {
-            let mut e = s + 1;
-            while e < n && keys[order[e]].0 == keys[order[s]].0 {
-                e += 1;
-            }
-            match e - s {
-                1 => {}
-                2 => {
-                    let (j, k) = (order[s], order[s + 1]);
-                    across[j] = keys[k].1;
-                    across[k] = keys[j].1;
-                }
-                c => {
-                    return Err(Error::InvalidMesh(format!(
-                        "{name}: a face with vertices {:?} is shared by {c} cells (first: cell \
-                         {})",
-                        keys[order[s]]
-                            .0
-                            .iter()
-                            .filter(|&&v| v != u32::MAX)
-                            .collect::<Vec<_>>(),
-                        keys[order[s]].1
-                    )))
-                }
-            }
-            s = e;
-        }
-        // Boundary shells: boundary faces connected through edges.
-        let bfaces: Vec<usize> = (0..n).filter(|&j| across[j] == u32::MAX).collect();
-        let mut dsu: Vec<usize> = (0..bfaces.len()).collect();
-        fn find(d: &mut [usize], mut x: usize) -> usize {
-            while d[x] != x {
-                d[x] = d[d[x]];
-                x = d[x];
-            }
-            x
-        }
-        let mut first_on_edge: FastMap<(u32, u32), usize> = FastMap::default();
-        let local_face = |j: usize| -> Vec<u32> {
-            let cell = keys[j].1 as usize;
-            let lf = j - off[cell];
-            let nodes = m.cells.nodes(cell);
-            m.cells.kind(cell).faces()[lf]
-                .iter()
-                .map(|&k| nodes[k])
-                .collect()
-        };
-        let mut top = (f64::NEG_INFINITY, usize::MAX);
-        for (b, &j) in bfaces.iter().enumerate() {
-            let f = local_face(j);
-            for i in 0..f.len() {
-                let p = m.points[f[i] as usize];
-                if p.x > top.0 {
-                    top = (p.x, b);
-                }
-                match first_on_edge.entry(edge_key(f[i], f[(i + 1) % f.len()])) {
-                    std::collections::hash_map::Entry::Occupied(o) => {
-                        let (x, y) = (find(&mut dsu, *o.get()), find(&mut dsu, b));
-                        dsu[x] = y;
-                    }
-                    std::collections::hash_map::Entry::Vacant(v) => {
-                        v.insert(b);
-                    }
-                }
-            }
-        }
-        let mut stays = vec![false; n];
-        if !bfaces.is_empty() {
-            // The shell through the point of largest x is the outermost one.
-            let outer = find(&mut dsu, top.1);
-            for (b, &j) in bfaces.iter().enumerate() {
-                stays[j] = is_background || find(&mut dsu, b) != outer;
-            }
-        }
-        Ok(FaceTopo { off, across, stays })
-    }
-}
-
 /// One face of the hull, nodes in the combined numbering (background points, then overset
 /// points offset by the background's count), normal into the gap.
 struct HullFace {
@@ -285,6 +173,22 @@ pub fn merge_pair3(
     opts: &Fill3Options,
     backend: Backend,
 ) -> Result<Merged3> {
+    let tb = Topo3::new(background, true, "background").map_err(Error::InvalidMesh)?;
+    let to = Topo3::new(overset, false, "overset").map_err(Error::InvalidMesh)?;
+    merge_pair3_with(&tb, bg_keep, &to, ov_keep, opts, backend)
+}
+
+/// [`merge_pair3`] on the topologies the blanking built
+/// ([`crate::holecut::blank3::blank3_with`]).
+pub fn merge_pair3_with(
+    tb: &Topo3,
+    bg_keep: &[bool],
+    to: &Topo3,
+    ov_keep: &[bool],
+    opts: &Fill3Options,
+    backend: Backend,
+) -> Result<Merged3> {
+    let (background, overset) = (tb.mesh(), to.mesh());
     let meshes = [background, overset];
     let keeps = [bg_keep, ov_keep];
     let names = ["background", "overset"];
@@ -310,10 +214,7 @@ pub fn merge_pair3(
             opts.pyramid_height
         )));
     }
-    let topo = [
-        FaceTopo::new(background, true, names[0])?,
-        FaceTopo::new(overset, false, names[1])?,
-    ];
+    let topo = [tb, to];
     let nb = background.points.len() as u32;
     let offs = [0u32, nb];
     let coord = |g: u32| -> DVec3 {
@@ -331,14 +232,13 @@ pub fn merge_pair3(
         let (m, t, keep) = (meshes[k], &topo[k], keeps[k]);
         for (i, (kind, nodes)) in m.cells.iter().enumerate() {
             for (lf, face) in kind.faces().iter().enumerate() {
-                let j = t.off[i] + lf;
-                let other = t.across[j];
+                let j = t.face_slot(i, lf);
+                let other = t.across_cell(j);
                 let f = || face.iter().map(|&v| nodes[v] + offs[k]);
                 if keep[i] {
-                    let open = if other == u32::MAX {
-                        !t.stays[j]
-                    } else {
-                        !keep[other as usize]
+                    let open = match other {
+                        None => !t.boundary_stays(j),
+                        Some(o) => !keep[o as usize],
                     };
                     if open {
                         hull.push(HullFace {
@@ -346,7 +246,7 @@ pub fn merge_pair3(
                             kept: Some((k, i as u32)),
                         });
                     }
-                } else if other == u32::MAX && t.stays[j] {
+                } else if other.is_none() && t.boundary_stays(j) {
                     let mut v: Vec<u32> = f().collect();
                     v.reverse();
                     hull.push(HullFace {
@@ -719,11 +619,11 @@ pub fn merge_pair3(
                 marker_of.insert(face_key(nodes), m.boundary_marker[b]);
             }
         }
-        let t = &topo[k];
+        let t = topo[k];
         for (i, (kind, nodes)) in m.cells.iter().enumerate() {
             for (lf, face) in kind.faces().iter().enumerate() {
-                let j = t.off[i] + lf;
-                if t.across[j] != u32::MAX || !t.stays[j] {
+                let j = t.face_slot(i, lf);
+                if !t.boundary_stays(j) {
                     continue;
                 }
                 let f: Vec<u32> = face.iter().map(|&v| nodes[v]).collect();

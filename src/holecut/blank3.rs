@@ -82,8 +82,9 @@ impl Default for Cleanup3Options {
 const VIRT: u32 = 1 << 31;
 const NONE: u32 = u32::MAX;
 
-/// Face connectivity of one 3D mesh.
-struct Topo3<'a> {
+/// Face connectivity of one 3D mesh and its boundary shells, built once per step and used by
+/// both the blanking here and the fill ([`crate::gapfill::fill3::merge_pair3_with`]).
+pub struct Topo3<'a> {
     mesh: &'a Mesh,
     /// First face slot of each cell (`len + 1` entries).
     face_off: Vec<u32>,
@@ -147,8 +148,22 @@ fn union(p: &mut [u32], a: u32, b: u32) {
     }
 }
 
+impl std::fmt::Debug for Topo3<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Topo3")
+            .field("cells", &self.mesh.cells.len())
+            .field("face_slots", &self.across.len())
+            .field("shells", &self.shell_in.len())
+            .field("background", &self.background)
+            .finish()
+    }
+}
+
 impl<'a> Topo3<'a> {
-    fn new(mesh: &'a Mesh, background: bool, what: &str) -> Result<Self, String> {
+    /// The topology of `mesh` (3D cells only, no face in more than two cells), `what` naming
+    /// it in errors. `background`: the exterior beyond its outer shell belongs to its region
+    /// (the far field stays a boundary), as opposed to an overset's fringe.
+    pub fn new(mesh: &'a Mesh, background: bool, what: &str) -> Result<Self, String> {
         check_mesh(mesh, what)?;
         let n = mesh.cells.len();
         let mut face_off = Vec::with_capacity(n + 1);
@@ -306,6 +321,29 @@ impl<'a> Topo3<'a> {
         })
     }
 
+    /// The mesh it describes.
+    pub fn mesh(&self) -> &'a Mesh {
+        self.mesh
+    }
+
+    /// The face slot of local face `lf` (in [`crate::mesh::CellKind::faces`] order) of `cell`.
+    pub fn face_slot(&self, cell: usize, lf: usize) -> usize {
+        self.face_off[cell] as usize + lf
+    }
+
+    /// The cell across face slot `slot`, `None` on the mesh boundary.
+    pub fn across_cell(&self, slot: usize) -> Option<u32> {
+        let o = self.across[slot];
+        (o & VIRT == 0).then_some(o)
+    }
+
+    /// Face slot `slot` is on the mesh boundary and stays one in a merge (a wall, or the
+    /// background's far field), as opposed to an overset's fringe.
+    pub fn boundary_stays(&self, slot: usize) -> bool {
+        let o = self.across[slot];
+        o & VIRT != 0 && self.shell_in[(o & !VIRT) as usize]
+    }
+
     fn star(&self, v: u32) -> &[u32] {
         &self.star_cells
             [self.star_start[v as usize] as usize..self.star_start[v as usize + 1] as usize]
@@ -443,6 +481,18 @@ pub fn blank3(
 ) -> Result<Blanked, String> {
     let tb = Topo3::new(background, true, "background")?;
     let to = Topo3::new(overset, false, "overset")?;
+    blank3_with(&tb, &to, in_d, opts)
+}
+
+/// [`blank3`] on topologies already built (the 3D driver builds them once for the blanking
+/// and the fill).
+pub fn blank3_with(
+    tb: &Topo3,
+    to: &Topo3,
+    in_d: &(dyn Fn(DVec3) -> bool + Sync),
+    opts: &Cleanup3Options,
+) -> Result<Blanked, String> {
+    let (background, overset) = (tb.mesh, to.mesh);
     let gap = if opts.gap_factor > 0.0 {
         opts.gap_factor
     } else {

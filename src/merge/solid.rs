@@ -1,7 +1,7 @@
 //! The 3D merge driver (thesis §2.2): the 3D sibling of the 2D session. Each component is
 //! prepared once ([`Component3::prepare`]); step k cuts component k against the union of
 //! components 0..k-1 ([`hole_region3`]), blanks the result so far and component k
-//! ([`blank3`]), and fills the gap between them ([`merge_pair3`]). The final mesh has the
+//! ([`blank3_with`]), and fills the gap between them ([`merge_pair3_with`]). The final mesh has the
 //! cell field `origin` (0 background, k the k-th overset, [`ORIGIN_FILL`] for fill cells of
 //! any step).
 
@@ -12,9 +12,9 @@ use std::time::Instant;
 pub use super::session3::Session3;
 use super::{MergeOptions, PrepareInfo, Progress};
 use crate::component3::{transform_mesh3, Component3, Motion3, Placed3, Rigid3};
-use crate::gapfill::fill3::{merge_pair3, Fill3Options, Fill3Stats};
+use crate::gapfill::fill3::{merge_pair3_with, Fill3Options, Fill3Stats};
 use crate::gapfill::{CellSource, ORIGIN_FILL};
-use crate::holecut::blank3::{blank3, Cleanup3Options};
+use crate::holecut::blank3::{blank3_with, Cleanup3Options, Topo3};
 use crate::holecut::{Blanked, Reason};
 use crate::interface::cut3::{hole_region3, HoleCut3};
 use crate::interface::CutOptions;
@@ -168,12 +168,15 @@ pub(super) fn merge_placed3(
         // overset's frame and is queried there.
         let ov_mesh = ov.mesh();
         let in_d = |p: glam::DVec3| hole.contains_world(p);
-        let blanked =
-            blank3(&result, &ov_mesh, &in_d, &volume.cleanup).map_err(|msg| Error::Components {
-                first: parts_name(&names[..k]),
-                second: names[k].clone(),
-                msg: format!("blanking: {msg}"),
-            })?;
+        let pair_err = |msg: String| Error::Components {
+            first: parts_name(&names[..k]),
+            second: names[k].clone(),
+            msg: format!("blanking: {msg}"),
+        };
+        // One face topology per mesh for the blanking and the fill.
+        let tb = Topo3::new(&result, true, "background").map_err(pair_err)?;
+        let to = Topo3::new(&ov_mesh, false, "overset").map_err(pair_err)?;
+        let blanked = blank3_with(&tb, &to, &in_d, &volume.cleanup).map_err(pair_err)?;
         timed(format!("step {k}: blanking"), t);
         if blanked.overset.kept() == 0 {
             return Err(Error::Components {
@@ -184,10 +187,10 @@ pub(super) fn merge_placed3(
         }
         tell(&format!("step {k}: gap fill"));
         let t = Instant::now();
-        let merged = merge_pair3(
-            &result,
+        let merged = merge_pair3_with(
+            &tb,
             &blanked.background.keep,
-            &ov_mesh,
+            &to,
             &blanked.overset.keep,
             &volume.fill,
             backend,
