@@ -102,7 +102,8 @@ pub struct Fill3Stats {
     pub max_volume_ratio: f64,
     pub max_volume_ratio_hull: f64,
     pub max_volume_ratio_fill: f64,
-    /// Output cells failing the DLR-TAU check (should be 0).
+    /// Fill cells (tetrahedra and pyramids) failing the DLR-TAU check (should be 0; the kept
+    /// cells are input cells, checked when their component was prepared).
     pub tau_failures: usize,
     /// Erected pyramids failing the TAU check at the requested height (before lowering).
     pub pyramid_tau_failures_requested: usize,
@@ -824,15 +825,28 @@ fn thesis_split_measure(hull: &[HullFace], meshes: &[&Mesh; 2], stats: &mut Fill
 fn quality_stats(mesh: &Mesh, sources: &[CellSource], stats: &mut Fill3Stats) {
     let pts = &mesh.points;
     let is_fill = |i: usize| matches!(sources[i], CellSource::Fill(_));
+    // Only faces of fill cells matter (fill–fill and fill–kept neighbours): a face all of
+    // whose vertices are fill vertices, looked up in fill cells and in the kept cells that
+    // touch the fill, so the kept mesh is scanned by vertex flags, not hashed face by face.
+    let mut on_fill = vec![false; pts.len()];
+    for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
+        if is_fill(i) {
+            for &v in nodes {
+                on_fill[v as usize] = true;
+            }
+        }
+    }
     let mut faces: FastMap<FaceKey, (u32, u32)> = FastMap::default();
-    let vol: Vec<f64> = (0..mesh.cells.len())
-        .map(|i| mesh.cell_measure(i))
-        .collect();
+    let mut vol: FastMap<u32, f64> = FastMap::default();
     for (i, (kind, nodes)) in mesh.cells.iter().enumerate() {
-        if tau_min_volume(kind, nodes, pts) <= 0.0 {
+        let fill = is_fill(i);
+        if !fill && !nodes.iter().any(|&v| on_fill[v as usize]) {
+            continue;
+        }
+        if fill && tau_min_volume(kind, nodes, pts) <= 0.0 {
             stats.tau_failures += 1;
         }
-        if kind == CellKind::Tetra && is_fill(i) {
+        if kind == CellKind::Tetra && fill {
             for (a, b, c, d) in [
                 (0, 1, 2, 3),
                 (0, 2, 1, 3),
@@ -850,7 +864,12 @@ fn quality_stats(mesh: &Mesh, sources: &[CellSource], stats: &mut Fill3Stats) {
                 stats.max_dihedral_deg = stats.max_dihedral_deg.max(ang);
             }
         }
+        let mut touched = false;
         for face in kind.faces() {
+            if !face.iter().all(|&k| on_fill[nodes[k] as usize]) {
+                continue;
+            }
+            touched = true;
             let f: Vec<u32> = face.iter().map(|&k| nodes[k]).collect();
             let e = faces.entry(face_key(&f)).or_insert((u32::MAX, u32::MAX));
             if e.0 == u32::MAX {
@@ -859,17 +878,21 @@ fn quality_stats(mesh: &Mesh, sources: &[CellSource], stats: &mut Fill3Stats) {
                 e.1 = i as u32;
             }
         }
+        if touched {
+            vol.insert(i as u32, mesh.cell_measure(i));
+        }
     }
     for &(a, b) in faces.values() {
         if b == u32::MAX {
             continue;
         }
+        let (va, vb) = (vol[&a].abs(), vol[&b].abs());
         let (a, b) = (a as usize, b as usize);
         let (fa, fb) = (is_fill(a), is_fill(b));
         if !fa && !fb {
             continue;
         }
-        let r = vol[a].abs().max(vol[b].abs()) / vol[a].abs().min(vol[b].abs());
+        let r = va.max(vb) / va.min(vb);
         if fa && fb {
             stats.max_volume_ratio_fill = stats.max_volume_ratio_fill.max(r);
         } else {
