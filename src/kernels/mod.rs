@@ -157,26 +157,6 @@ pub struct Delaunay3Output {
     pub vertex_of: Vec<u32>,
 }
 
-impl Delaunay3Output {
-    /// The same triangulation in a canonical order (tetrahedra by their sorted vertex sets,
-    /// edges with their duals sorted), as [`Delaunay2Output::canonical`]; a tetrahedron's
-    /// vertex order (its orientation) is kept.
-    pub fn canonical(mut self) -> Self {
-        self.tetrahedra.sort_unstable_by_key(|t| {
-            let mut s = *t;
-            s.sort_unstable();
-            (s, *t)
-        });
-        let mut order: Vec<usize> = (0..self.edges.len()).collect();
-        order.sort_unstable_by_key(|&k| self.edges[k]);
-        self.edges = order.iter().map(|&k| self.edges[k]).collect();
-        let mut voronoi = std::mem::take(&mut self.voronoi);
-        let mut slots: Vec<Option<VoronoiFacet3>> = voronoi.drain(..).map(Some).collect();
-        self.voronoi = order.iter().filter_map(|&k| slots[k].take()).collect();
-        self
-    }
-}
-
 pub trait Delaunay3: Send + Sync {
     fn delaunay3(&self, points: &[DVec3]) -> KernelResult<Delaunay3Output>;
 }

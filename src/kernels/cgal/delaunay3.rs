@@ -105,6 +105,5 @@ pub(super) fn delaunay(points: &[DVec3]) -> KernelResult<Delaunay3Output> {
         edges: res.edges.chunks_exact(2).map(|e| [e[0], e[1]]).collect(),
         voronoi,
         vertex_of: res.vertex_of,
-    }
-    .canonical())
+    })
 }
