@@ -705,8 +705,14 @@ fn progress_bar() -> ProgressBar {
     bar
 }
 
-/// A component's name in messages: its file name without extension.
+/// A component's name in messages: its file name without extension (a polyMesh folder: its
+/// case folder's name).
 fn stem(path: &std::path::Path) -> String {
+    if path.is_dir() {
+        if let Some(name) = io::foam::case_name(path) {
+            return name;
+        }
+    }
     path.file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| path.display().to_string())

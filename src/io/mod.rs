@@ -1,5 +1,6 @@
-//! Mesh formats: gmsh `.msh` (2.2 and 4.1), VTK legacy `.vtk` and XML `.vtu`, SU2 `.su2`.
-//! Formats are picked by extension. Writes go to a temporary file in the target folder that
+//! Mesh formats: gmsh `.msh` (2.2 and 4.1), VTK legacy `.vtk` and XML `.vtu`, SU2 `.su2`, and
+//! (read only) OpenFOAM polyMesh folders. Formats are picked by extension (a folder is a
+//! polyMesh). Writes go to a temporary file in the target folder that
 //! is renamed on success, so a failed run never leaves a half-written mesh; an
 //! [`OutputBatch`] makes several outputs all-or-nothing, and [`crate::signals`] removes the
 //! temporary files of a run interrupted by SIGINT/SIGTERM.
@@ -13,6 +14,7 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::signals;
 
+pub mod foam;
 pub mod gmsh;
 pub mod su2;
 pub mod vtk;
@@ -27,11 +29,16 @@ pub enum Format {
     VtkLegacy,
     Vtu,
     Su2,
+    /// OpenFOAM `constant/polyMesh` (or its case folder): a directory, read only.
+    FoamPolyMesh,
 }
 
 impl Format {
     /// `.msh` means gmsh 4.1 for writing; reading detects the version from the file.
     pub fn from_path(path: &Path) -> Result<Self> {
+        if path.is_dir() {
+            return Ok(Format::FoamPolyMesh);
+        }
         let ext = path
             .extension()
             .and_then(|e| e.to_str())
@@ -56,6 +63,7 @@ pub fn read_mesh(path: &Path) -> Result<Mesh> {
         Format::VtkLegacy => vtk::read_legacy(path)?,
         Format::Vtu => vtk::read_vtu(path)?,
         Format::Su2 => su2::read(path)?,
+        Format::FoamPolyMesh => foam::read(path)?,
     };
     mesh.check_consistency()
         .map_err(|msg| Error::parse(path, None, msg))?;
@@ -70,6 +78,13 @@ pub fn read_mesh_bytes(bytes: &[u8], path: &Path) -> Result<Mesh> {
         Format::VtkLegacy => vtk::read_legacy_bytes(bytes, path)?,
         Format::Vtu => vtk::read_vtu_bytes(bytes, path)?,
         Format::Su2 => su2::read_bytes(bytes, path)?,
+        // A folder of five files: foam::read_files takes them as bytes.
+        Format::FoamPolyMesh => {
+            return Err(Error::Unsupported(format!(
+                "{}: a polyMesh folder is read from disk (or by io::foam::read_files)",
+                path.display()
+            )))
+        }
     };
     mesh.check_consistency()
         .map_err(|msg| Error::parse(path, None, msg))?;
@@ -90,6 +105,10 @@ pub fn write_mesh_as(mesh: &Mesh, path: &Path, format: Format) -> Result<()> {
         Format::VtkLegacy => atomic_write(path, |w| vtk::write_legacy(mesh, w)),
         Format::Vtu => atomic_write(path, |w| vtk::write_vtu(mesh, w)),
         Format::Su2 => atomic_write(path, |w| su2::write(mesh, w)),
+        Format::FoamPolyMesh => Err(Error::Unsupported(format!(
+            "{}: writing OpenFOAM polyMesh is not supported",
+            path.display()
+        ))),
     }
 }
 
