@@ -221,6 +221,16 @@ pub fn check_mesh_3d(msh: &Path) -> Result<FoamCheck> {
             mesh.dim
         )));
     }
+    let mut mesh = mesh;
+    // gmshToFoam puts faces outside every physical surface into a last patch `defaultFaces`
+    // and fails ("Default patch defaultFaces already has faces in it or is not last") when a
+    // physical surface has that name, which meshes from OpenFOAM (blockMesh's default patch)
+    // often do.
+    for m in &mut mesh.markers {
+        if m.name == "defaultFaces" {
+            m.name = "defaultFaces_".into();
+        }
+    }
     let case = TempCase::new()?;
     prepare_case(&case.0)?;
     write_mesh_as(&mesh, &case.0.join("mesh.msh"), Format::Gmsh22)?;

@@ -1,0 +1,199 @@
+//! OpenFOAM polyMesh input: the v1912 overset tutorial `multiphase/overInterDyMFoam/
+//! boatAndPropeller` meshed by its own commands (tests/fixtures/openfoam/boatAndPropeller/),
+//! read straight from its four component polyMesh folders; the background's refineMesh
+//! polyhedra are split by `mesh::polysplit3`.
+#![cfg(all(feature = "cgal", feature = "tetgen"))]
+
+mod common;
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::process::Command;
+
+use common::solid_checks::{merge_and_check, regions};
+use common::{assert_valid, fixture, have_meshio};
+use overmend::io::foam::read_with_stats;
+use overmend::io::read_mesh;
+use overmend::mesh::Mesh;
+
+fn component(name: &str) -> PathBuf {
+    fixture(&format!("openfoam/boatAndPropeller/{name}"))
+}
+
+fn count(mesh: &Mesh, marker: &str) -> usize {
+    let Some(k) = mesh.markers.iter().position(|m| m.name == marker) else {
+        return 0;
+    };
+    mesh.boundary_marker
+        .iter()
+        .filter(|&&m| m as usize == k)
+        .count()
+}
+
+/// Every cell face in one or two cells; those in one are exactly the boundary elements.
+fn assert_conformal(mesh: &Mesh, what: &str) {
+    let mut n: HashMap<Vec<u32>, usize> = HashMap::new();
+    for (kind, nodes) in mesh.cells.iter() {
+        for f in kind.faces() {
+            let mut k: Vec<u32> = f.iter().map(|&l| nodes[l]).collect();
+            k.sort_unstable();
+            *n.entry(k).or_default() += 1;
+        }
+    }
+    assert!(n.values().all(|&c| c <= 2), "{what}: a face in 3 cells");
+    let mut open: Vec<Vec<u32>> = n
+        .into_iter()
+        .filter(|&(_, c)| c == 1)
+        .map(|(k, _)| k)
+        .collect();
+    let mut bnd: Vec<Vec<u32>> = mesh
+        .boundary
+        .iter()
+        .map(|(_, v)| {
+            let mut k = v.to_vec();
+            k.sort_unstable();
+            k
+        })
+        .collect();
+    open.sort();
+    bnd.sort();
+    assert_eq!(
+        open, bnd,
+        "{what}: open cell faces are the boundary elements"
+    );
+}
+
+#[test]
+fn refine_mesh_polyhedra_split_conformally() {
+    let (bg, stats) = read_with_stats(&component("background")).unwrap();
+    // checkMesh (log in regenerate.sh's work folder) counts 25760 cells, 24848 hexahedra and
+    // 912 polyhedra: the coarse cells beside the refined ones, with split faces.
+    assert_eq!(stats.cells, 25760);
+    assert_eq!(stats.polyhedra, 912);
+    assert_eq!(
+        bg.cells.len(),
+        stats.cells - stats.polyhedra + stats.pieces,
+        "pieces replace the polyhedra"
+    );
+    assert!(stats.pieces > 9 * stats.polyhedra, "{stats:?}");
+    eprintln!("background: {stats:?}");
+    // The block [-0.5, 1] × [-0.5, 0.5] × [-0.7, 0.7]: volume 2.1, exactly filled.
+    let v = bg.total_measure();
+    assert!((v - 2.1).abs() < 1e-12, "volume {v}");
+    assert_valid(&bg, "background");
+    assert_conformal(&bg, "background");
+    assert_eq!(regions(&bg), 1);
+    assert_eq!(count(&bg, "atmosphere"), 840);
+    // The block's other five sides (y = -0.5, x = -0.5 and 1, z = ±0.7).
+    let side_area: f64 = (0..bg.boundary.len())
+        .filter(|&i| bg.marker_name(bg.boundary_marker[i]) == Some("defaultFaces"))
+        .map(|i| {
+            let n = bg.boundary.nodes(i);
+            let p = |k: usize| bg.points[n[k] as usize];
+            (1..n.len() - 1)
+                .map(|k| 0.5 * (p(k) - p(0)).cross(p(k + 1) - p(0)).length())
+                .sum::<f64>()
+        })
+        .sum();
+    let expect = 1.5 * 1.4 + 2.0 * 1.4 + 2.0 * 1.5;
+    assert!(
+        (side_area - expect).abs() < 1e-12,
+        "{side_area} vs {expect}"
+    );
+}
+
+/// The hexahedra-only hull box read by overmend and by the fixture converter
+/// polymesh_to_msh.py (an independent reader): the same points and cells.
+#[test]
+fn hex_polymesh_matches_the_python_converter() {
+    if !have_meshio() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "meshio is missing under CI"
+        );
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let pm = dir.path().join("hullBox/constant/polyMesh");
+    std::fs::create_dir_all(&pm).unwrap();
+    let src = component("hullBox/constant/polyMesh");
+    for f in ["points", "faces", "owner", "neighbour"] {
+        let gz = std::fs::read(src.join(format!("{f}.gz"))).unwrap();
+        let mut out = Vec::new();
+        std::io::Read::read_to_end(&mut flate2::read::GzDecoder::new(gz.as_slice()), &mut out)
+            .unwrap();
+        std::fs::write(pm.join(f), out).unwrap();
+    }
+    std::fs::copy(src.join("boundary"), pm.join("boundary")).unwrap();
+    let base = dir.path().join("hull");
+    let st = Command::new("python3")
+        .arg(fixture("sphere/box_hex/polymesh_to_msh.py"))
+        .arg(dir.path().join("hullBox"))
+        .arg(&base)
+        .arg("--no-vtk")
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let theirs = read_mesh(&base.with_extension("msh")).unwrap();
+    let ours = read_mesh(&dir.path().join("hullBox")).unwrap();
+    assert_eq!(
+        ours,
+        read_mesh(&component("hullBox")).unwrap(),
+        "gz = plain"
+    );
+    assert_eq!(ours.points, theirs.points);
+    assert_eq!(ours.cells.len(), theirs.cells.len());
+    let vols = |m: &Mesh| {
+        let mut v: Vec<(Vec<u32>, u64)> = (0..m.cells.len())
+            .map(|i| {
+                let mut k = m.cells.nodes(i).to_vec();
+                k.sort_unstable();
+                (k, (m.cell_measure(i) * 1e12).round() as u64)
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(vols(&ours), vols(&theirs));
+    for w in ["hullWall", "overset1"] {
+        assert_eq!(count(&ours, w), count(&theirs, w), "{w}");
+        assert!(count(&ours, w) > 0);
+    }
+}
+
+#[test]
+fn boat_and_propeller_merges_from_polymesh_folders() {
+    let names = ["background", "hullBox", "propeller", "rudder"];
+    let inputs: Vec<PathBuf> = names.iter().map(|n| component(n)).collect();
+    let clock = std::time::Instant::now();
+    let (mesh, rep) = merge_and_check(&inputs, "OpenFOAM boatAndPropeller");
+    eprintln!(
+        "boatAndPropeller: merged and checked in {:.1} s, {} cells",
+        clock.elapsed().as_secs_f64(),
+        mesh.cells.len()
+    );
+    let comps: Vec<&str> = rep["components"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(comps, names, "components named after their case folders");
+    // Walls are carried over face for face; the overset patches disappear.
+    for (c, wall) in [
+        ("hullBox", "hullWall"),
+        ("propeller", "propellerWall"),
+        ("rudder", "rudderWall"),
+    ] {
+        let m = read_mesh(&component(c)).unwrap();
+        assert!(count(&m, wall) > 0);
+        assert_eq!(count(&mesh, wall), count(&m, wall), "{wall}");
+    }
+    let bg = read_mesh(&inputs[0]).unwrap();
+    for p in ["atmosphere", "defaultFaces"] {
+        assert_eq!(count(&mesh, p), count(&bg, p), "{p}");
+    }
+    for p in ["overset1", "overset2", "overset3"] {
+        assert_eq!(count(&mesh, p), 0, "{p}");
+    }
+}
