@@ -113,12 +113,18 @@ pub fn face_centre(points: &[DVec3], nodes: &[u32]) -> DVec3 {
 /// fanned as the split fans them (quads from their vertex mean, larger faces from
 /// [`face_centre`]); independent of any cell centre.
 pub fn polyhedron_volume(points: &[DVec3], faces: Faces, cell: &Polyhedron) -> f64 {
+    // Relative to one vertex: far from the origin the products would cancel badly.
+    let o = cell
+        .faces
+        .first()
+        .and_then(|&(f, _)| faces.face(f as usize).first())
+        .map_or(DVec3::ZERO, |&v| points[v as usize]);
     let mut v = 0.0;
     for &(f, out) in &cell.faces {
         let nodes = faces.face(f as usize);
         let n = nodes.len();
         let sign = if out { 1.0 } else { -1.0 };
-        let p = |k: usize| points[nodes[k] as usize];
+        let p = |k: usize| points[nodes[k] as usize] - o;
         if n == 3 {
             v += sign * p(0).dot(p(1).cross(p(2))) / 6.0;
             continue;
@@ -126,7 +132,7 @@ pub fn polyhedron_volume(points: &[DVec3], faces: Faces, cell: &Polyhedron) -> f
         let c = if n == 4 {
             (0..4).map(p).sum::<DVec3>() / 4.0
         } else {
-            face_centre(points, nodes)
+            face_centre(points, nodes) - o
         };
         for k in 0..n {
             v += sign * c.dot(p(k).cross(p((k + 1) % n))) / 6.0;
@@ -331,4 +337,283 @@ fn check_pieces(points: &[DVec3], pieces: &[(CellKind, Vec<u32>)]) -> Result<(),
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::{validate, Mesh, NO_MARKER};
+    use rand::{Rng, SeedableRng};
+
+    /// Faces (vertex loops, any orientation) of cells to [`Faces`] storage and
+    /// [`Polyhedron`]s, orienting each face out of the first cell that lists it.
+    fn assemble(
+        points: &[DVec3],
+        cells: &[Vec<Vec<u32>>],
+    ) -> (Vec<usize>, Vec<u32>, Vec<Polyhedron>) {
+        let mut offsets = vec![0];
+        let mut nodes = Vec::new();
+        let mut index: std::collections::HashMap<Vec<u32>, u32> = Default::default();
+        let mut polys = Vec::new();
+        for (ci, c) in cells.iter().enumerate() {
+            let mut vs: Vec<u32> = c.iter().flatten().copied().collect();
+            vs.sort_unstable();
+            vs.dedup();
+            let cc = vs.iter().map(|&v| points[v as usize]).sum::<DVec3>() / vs.len() as f64;
+            let mut faces = Vec::new();
+            for f in c {
+                let mut key = f.clone();
+                key.sort_unstable();
+                if let Some(&k) = index.get(&key) {
+                    faces.push((k, false));
+                    continue;
+                }
+                let fc = f.iter().map(|&v| points[v as usize]).sum::<DVec3>() / f.len() as f64;
+                let n: DVec3 = (0..f.len())
+                    .map(|k| points[f[k] as usize].cross(points[f[(k + 1) % f.len()] as usize]))
+                    .sum();
+                let mut l = f.clone();
+                if n.dot(fc - cc) < 0.0 {
+                    l.reverse();
+                }
+                let k = offsets.len() as u32 - 1;
+                nodes.extend(l);
+                offsets.push(nodes.len());
+                index.insert(key, k);
+                faces.push((k, true));
+            }
+            polys.push(Polyhedron { id: 10 + ci, faces });
+        }
+        (offsets, nodes, polys)
+    }
+
+    /// Two unit cubes side by side at x = 0..1 and 1..2: the first has its top face split
+    /// into four quads (a refined neighbour above) and a hanging node at the middle of the
+    /// edge x = 1, z = 0 it shares with the second, so both have a pentagon at x = 1 and one
+    /// at z = 0.
+    fn refined_pair() -> (Vec<DVec3>, Vec<Vec<Vec<u32>>>) {
+        let p = DVec3::new;
+        let points = vec![
+            p(0., 0., 0.),
+            p(1., 0., 0.),
+            p(1., 1., 0.),
+            p(0., 1., 0.), // 0-3
+            p(0., 0., 1.),
+            p(1., 0., 1.),
+            p(1., 1., 1.),
+            p(0., 1., 1.), // 4-7
+            p(0.5, 0., 1.),
+            p(1., 0.5, 1.),
+            p(0.5, 1., 1.),
+            p(0., 0.5, 1.),
+            p(0.5, 0.5, 1.), // 8-12
+            p(1., 0.5, 0.),  // 13: hanging node on edge 1-2
+            p(2., 0., 0.),
+            p(2., 1., 0.),
+            p(2., 0., 1.),
+            p(2., 1., 1.), // 14-17
+        ];
+        let a = vec![
+            vec![0, 3, 7, 11, 4],
+            vec![1, 13, 2, 6, 9, 5],
+            vec![0, 1, 5, 8, 4],
+            vec![3, 2, 6, 10, 7],
+            vec![0, 1, 13, 2, 3],
+            vec![4, 8, 12, 11],
+            vec![8, 5, 9, 12],
+            vec![12, 9, 6, 10],
+            vec![11, 12, 10, 7],
+        ];
+        let b = vec![
+            vec![1, 13, 2, 6, 9, 5],
+            vec![14, 15, 17, 16],
+            vec![1, 14, 16, 5],
+            vec![2, 15, 17, 6],
+            vec![1, 14, 15, 2, 13],
+            vec![5, 16, 17, 6, 9],
+        ];
+        (points, vec![a, b])
+    }
+
+    fn as_mesh(points: &[DVec3], split: &PolySplit) -> Mesh {
+        let mut m = Mesh::new(3);
+        m.points = points.to_vec();
+        m.points.extend_from_slice(&split.new_points);
+        for (kind, nodes) in split.pieces.iter() {
+            m.push_cell(kind, nodes, NO_MARKER);
+        }
+        m
+    }
+
+    fn check(points: &[DVec3], cells: &[Vec<Vec<u32>>], expect_total: Option<f64>) -> PolySplit {
+        let (offsets, nodes, polys) = assemble(points, cells);
+        let faces = Faces {
+            offsets: &offsets,
+            nodes: &nodes,
+        };
+        let split = split_polyhedra(points, faces, &polys).unwrap();
+        let mesh = as_mesh(points, &split);
+        // Round-off of coordinates of size M on cells of size 1: ~ε·M.
+        let m = points
+            .iter()
+            .map(|p| p.abs().max_element())
+            .fold(1.0, f64::max);
+        let tol = 16.0 * f64::EPSILON * m;
+        let mut total = 0.0;
+        for c in &polys {
+            let v: f64 = (0..mesh.cells.len())
+                .filter(|&i| split.piece_cell[i] == c.id)
+                .map(|i| mesh.cell_measure(i))
+                .sum();
+            let exact = polyhedron_volume(points, faces, c);
+            assert!(
+                (v - exact).abs() <= tol * exact.abs(),
+                "cell {}: {v} vs {exact}",
+                c.id
+            );
+            total += v;
+        }
+        if let Some(t) = expect_total {
+            assert!((total - t).abs() < 1e-14, "{total}");
+        }
+        // Conformity: each piece face in one or two pieces; the ones in one are the
+        // polyhedra's outer faces as `face_pieces` splits them.
+        let mut count: std::collections::HashMap<Vec<u32>, usize> = Default::default();
+        for (kind, n) in mesh.cells.iter() {
+            for f in kind.faces() {
+                let mut k: Vec<u32> = f.iter().map(|&l| n[l]).collect();
+                k.sort_unstable();
+                *count.entry(k).or_default() += 1;
+            }
+        }
+        assert!(count.values().all(|&c| c <= 2));
+        let mut used: std::collections::HashMap<u32, usize> = Default::default();
+        for c in &polys {
+            for &(f, _) in &c.faces {
+                *used.entry(f).or_default() += 1;
+            }
+        }
+        let mut outer: Vec<Vec<u32>> = Vec::new();
+        for (&f, &n) in &used {
+            if n == 1 {
+                for (_, v) in split.face_pieces(f, faces.face(f as usize)) {
+                    let mut k = v;
+                    k.sort_unstable();
+                    outer.push(k);
+                }
+            }
+        }
+        let mut once: Vec<Vec<u32>> = count
+            .into_iter()
+            .filter(|&(_, c)| c == 1)
+            .map(|(k, _)| k)
+            .collect();
+        once.sort();
+        outer.sort();
+        assert_eq!(once, outer);
+        let report = validate(&mesh);
+        let bad: Vec<_> = report
+            .findings
+            .iter()
+            .filter(|f| !f.message.contains("marker") && !f.message.contains("boundary"))
+            .collect();
+        assert!(bad.is_empty(), "{bad:#?}");
+        split
+    }
+
+    #[test]
+    fn hanging_node_cubes_split_into_conformal_positive_pieces() {
+        let (points, cells) = refined_pair();
+        let split = check(&points, &cells, Some(2.0));
+        // A: 4 pentagons → 20 tetrahedra, 4 quads → 4 pyramids; B: 2 pentagons (its z = 1
+        // face has the top's node 9), 3 quads. The hexagon x = 1 is shared: 6 tetrahedra on
+        // each side.
+        let tets = split
+            .pieces
+            .kinds()
+            .iter()
+            .filter(|&&k| k == CellKind::Tetra)
+            .count();
+        let pyrs = split.pieces.len() - tets;
+        assert_eq!((tets, pyrs), (4 * 5 + 6 + 6 + 2 * 5, 4 + 3));
+        // Face centres: A's 4 pentagons, the shared hexagon once, B's 2 pentagons; and the
+        // 2 cell centres.
+        assert_eq!(split.face_centre.len(), 4 + 1 + 2);
+        assert_eq!(split.new_points.len(), 7 + 2);
+    }
+
+    #[test]
+    fn perturbed_and_shifted_cells_keep_their_volume() {
+        let (base, cells) = refined_pair();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for trial in 0..20 {
+            let shift = if trial % 2 == 0 {
+                DVec3::ZERO
+            } else {
+                DVec3::new(1e3, -2e3, 5e2)
+            };
+            let points: Vec<DVec3> = base
+                .iter()
+                .map(|&p| {
+                    p + shift
+                        + DVec3::new(
+                            rng.gen_range(-0.04..0.04),
+                            rng.gen_range(-0.04..0.04),
+                            rng.gen_range(-0.04..0.04),
+                        )
+                })
+                .collect();
+            check(&points, &cells, None);
+        }
+    }
+
+    #[test]
+    fn bad_polyhedra_are_named() {
+        let (points, mut cells) = refined_pair();
+        // B loses a face: not closed.
+        cells[1].pop();
+        let (offsets, nodes, polys) = assemble(&points, &cells);
+        let faces = Faces {
+            offsets: &offsets,
+            nodes: &nodes,
+        };
+        let e = split_polyhedra(&points, faces, &polys).unwrap_err();
+        assert!(e.contains("cell 11") && e.contains("do not close"), "{e}");
+        // A thin L-shaped prism: its centroid lies outside it, and so does the vertex mean.
+        let p = DVec3::new;
+        let l = [
+            (0., 0.),
+            (3., 0.),
+            (3., 0.2),
+            (0.2, 0.2),
+            (0.2, 3.),
+            (0., 3.),
+        ];
+        let mut pts: Vec<DVec3> = l.iter().map(|&(x, y)| p(x, y, 0.)).collect();
+        pts.extend(l.iter().map(|&(x, y)| p(x, y, 1.)));
+        // Faces given outward (the test's orienting by centres fails on a non-convex cell).
+        let mut loops: Vec<Vec<u32>> = vec![(0..6).rev().collect(), (6..12).collect()];
+        for k in 0..6u32 {
+            loops.push(vec![k, (k + 1) % 6, (k + 1) % 6 + 6, k + 6]);
+        }
+        let mut offsets = vec![0];
+        let mut nodes = Vec::new();
+        for l in &loops {
+            nodes.extend_from_slice(l);
+            offsets.push(nodes.len());
+        }
+        let polys = [Polyhedron {
+            id: 10,
+            faces: (0..8).map(|f| (f, true)).collect(),
+        }];
+        let faces = Faces {
+            offsets: &offsets,
+            nodes: &nodes,
+        };
+        assert!(
+            (polyhedron_volume(&pts, faces, &polys[0]) - (3.0 * 0.2 + 2.8 * 0.2)).abs() < 1e-14
+        );
+        let e = split_polyhedra(&pts, faces, &polys).unwrap_err();
+        assert!(e.contains("polyhedron 10") && e.contains("positive"), "{e}");
+    }
 }
