@@ -197,3 +197,67 @@ fn boat_and_propeller_merges_from_polymesh_folders() {
         assert_eq!(count(&mesh, p), 0, "{p}");
     }
 }
+
+/// OpenFOAM's own binary output (`foamFormatConvert`, `writeFormat binary`: faces as a
+/// `faceCompactList`), plain and gzipped (v1912 writes binary files uncompressed whatever
+/// `writeCompression` says, so the test gzips them), reads as the same mesh as the ASCII
+/// fixture.
+#[test]
+fn openfoam_binary_polymesh_reads_as_ascii() {
+    if !overmend::foam::openfoam_available() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "OpenFOAM is missing under CI"
+        );
+        return;
+    }
+    let ascii = read_mesh(&component("background")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("bin");
+    let pm = case.join("constant/polyMesh");
+    std::fs::create_dir_all(case.join("system")).unwrap();
+    std::fs::create_dir_all(&pm).unwrap();
+    for e in std::fs::read_dir(component("background/constant/polyMesh")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), pm.join(e.file_name())).unwrap();
+    }
+    let control = "FoamFile { version 2.0; format ascii; class dictionary; object controlDict; }\n\
+        application none; startFrom startTime; startTime 0; stopAt endTime; endTime 1;\n\
+        deltaT 1; writeControl timeStep; writeInterval 1; writeFormat binary;\n\
+        writePrecision 17; writeCompression off;\n";
+    std::fs::write(case.join("system/controlDict"), control).unwrap();
+    for f in ["fvSchemes", "fvSolution"] {
+        let text =
+            format!("FoamFile {{ version 2.0; format ascii; class dictionary; object {f}; }}\n");
+        std::fs::write(case.join("system").join(f), text).unwrap();
+    }
+    let project = std::env::var("WM_PROJECT_DIR").unwrap_or("/usr/share/openfoam".into());
+    let etc = std::env::var("FOAM_ETC").unwrap_or(format!("{project}/etc"));
+    let out = Command::new("foamFormatConvert")
+        .arg("-constant")
+        .current_dir(&case)
+        .env("WM_PROJECT_DIR", &project)
+        .env("FOAM_ETC", &etc)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let faces = std::fs::read(pm.join("faces")).unwrap();
+    let head = String::from_utf8_lossy(&faces[..1000.min(faces.len())]).into_owned();
+    assert!(
+        head.contains("format      binary;") && head.contains("faceCompactList"),
+        "{head}"
+    );
+    assert_eq!(read_mesh(&case).unwrap(), ascii, "binary");
+    for f in ["points", "faces", "owner", "neighbour"] {
+        let bytes = std::fs::read(pm.join(f)).unwrap();
+        let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        std::io::Write::write_all(&mut e, &bytes).unwrap();
+        std::fs::write(pm.join(format!("{f}.gz")), e.finish().unwrap()).unwrap();
+        std::fs::remove_file(pm.join(f)).unwrap();
+    }
+    assert_eq!(read_mesh(&pm).unwrap(), ascii, "binary, gzipped");
+}
