@@ -198,6 +198,57 @@ fn boat_and_propeller_merges_from_polymesh_folders() {
     }
 }
 
+/// A case folder in `dir` holding a copy of a component's polyMesh and the system
+/// dictionaries OpenFOAM's tools need (`writeFormat` as given).
+fn foam_case(dir: &std::path::Path, name: &str, format: &str) -> PathBuf {
+    let case = dir.join(name);
+    let pm = case.join("constant/polyMesh");
+    std::fs::create_dir_all(case.join("system")).unwrap();
+    std::fs::create_dir_all(&pm).unwrap();
+    for e in std::fs::read_dir(component(&format!("{name}/constant/polyMesh"))).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), pm.join(e.file_name())).unwrap();
+    }
+    let control = format!(
+        "FoamFile {{ version 2.0; format ascii; class dictionary; object controlDict; }}\n\
+         application none; startFrom startTime; startTime 0; stopAt endTime; endTime 1;\n\
+         deltaT 1; writeControl timeStep; writeInterval 1; writeFormat {format};\n\
+         writePrecision 17; writeCompression off;\n"
+    );
+    std::fs::write(case.join("system/controlDict"), control).unwrap();
+    for f in ["fvSchemes", "fvSolution"] {
+        let body = if f == "fvSchemes" {
+            "ddtSchemes {} gradSchemes {} divSchemes {} laplacianSchemes {}\n\
+             interpolationSchemes {} snGradSchemes {}"
+        } else {
+            ""
+        };
+        let text = format!(
+            "FoamFile {{ version 2.0; format ascii; class dictionary; object {f}; }}\n{body}\n"
+        );
+        std::fs::write(case.join("system").join(f), text).unwrap();
+    }
+    case
+}
+
+fn run_foam(case: &std::path::Path, tool: &str, args: &[&str]) {
+    let project = std::env::var("WM_PROJECT_DIR").unwrap_or("/usr/share/openfoam".into());
+    let etc = std::env::var("FOAM_ETC").unwrap_or(format!("{project}/etc"));
+    let out = Command::new(tool)
+        .args(args)
+        .current_dir(case)
+        .env("WM_PROJECT_DIR", &project)
+        .env("FOAM_ETC", &etc)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{tool}: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// OpenFOAM's own binary output (`foamFormatConvert`, `writeFormat binary`: faces as a
 /// `faceCompactList`), plain and gzipped (v1912 writes binary files uncompressed whatever
 /// `writeCompression` says, so the test gzips them), reads as the same mesh as the ASCII
@@ -213,38 +264,9 @@ fn openfoam_binary_polymesh_reads_as_ascii() {
     }
     let ascii = read_mesh(&component("background")).unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let case = dir.path().join("bin");
+    let case = foam_case(dir.path(), "background", "binary");
     let pm = case.join("constant/polyMesh");
-    std::fs::create_dir_all(case.join("system")).unwrap();
-    std::fs::create_dir_all(&pm).unwrap();
-    for e in std::fs::read_dir(component("background/constant/polyMesh")).unwrap() {
-        let e = e.unwrap();
-        std::fs::copy(e.path(), pm.join(e.file_name())).unwrap();
-    }
-    let control = "FoamFile { version 2.0; format ascii; class dictionary; object controlDict; }\n\
-        application none; startFrom startTime; startTime 0; stopAt endTime; endTime 1;\n\
-        deltaT 1; writeControl timeStep; writeInterval 1; writeFormat binary;\n\
-        writePrecision 17; writeCompression off;\n";
-    std::fs::write(case.join("system/controlDict"), control).unwrap();
-    for f in ["fvSchemes", "fvSolution"] {
-        let text =
-            format!("FoamFile {{ version 2.0; format ascii; class dictionary; object {f}; }}\n");
-        std::fs::write(case.join("system").join(f), text).unwrap();
-    }
-    let project = std::env::var("WM_PROJECT_DIR").unwrap_or("/usr/share/openfoam".into());
-    let etc = std::env::var("FOAM_ETC").unwrap_or(format!("{project}/etc"));
-    let out = Command::new("foamFormatConvert")
-        .arg("-constant")
-        .current_dir(&case)
-        .env("WM_PROJECT_DIR", &project)
-        .env("FOAM_ETC", &etc)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stdout)
-    );
+    run_foam(&case, "foamFormatConvert", &["-constant"]);
     let faces = std::fs::read(pm.join("faces")).unwrap();
     let head = String::from_utf8_lossy(&faces[..1000.min(faces.len())]).into_owned();
     assert!(
@@ -260,4 +282,45 @@ fn openfoam_binary_polymesh_reads_as_ascii() {
         std::fs::remove_file(pm.join(f)).unwrap();
     }
     assert_eq!(read_mesh(&pm).unwrap(), ascii, "binary, gzipped");
+}
+
+/// foamToVTK writes the refineMesh polyhedra as VTK_POLYHEDRON cells (`faces`,
+/// `faceoffsets`), ASCII and binary: the .vtu reads as the same mesh as the polyMesh (the
+/// same split; points in float32).
+#[test]
+fn foam_to_vtk_polyhedra_read_like_the_polymesh() {
+    if !overmend::foam::openfoam_available() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "OpenFOAM is missing under CI"
+        );
+        return;
+    }
+    let (pm, stats) = read_with_stats(&component("background")).unwrap();
+    let kinds = |m: &Mesh| {
+        let mut k: Vec<_> = m.cells.kinds().to_vec();
+        k.sort();
+        k
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let case = foam_case(dir.path(), "background", "ascii");
+    for ascii in [true, false] {
+        let mut args = vec!["-constant", "-noFaceZones"];
+        if ascii {
+            args.push("-ascii");
+        }
+        run_foam(&case, "foamToVTK", &args);
+        let vtu = case.join("VTK/background_0/internal.vtu");
+        let text = std::fs::read(&vtu).unwrap();
+        assert!(text.windows(17).any(|w| w == b"Name='faceoffsets"));
+        let m = read_mesh(&vtu).unwrap();
+        assert_eq!(m.cells.len(), pm.cells.len());
+        assert_eq!(kinds(&m), kinds(&pm));
+        assert_eq!(m.points.len(), pm.points.len());
+        assert_eq!(m.points.len(), 29027 + stats.added_points);
+        let v = m.total_measure();
+        assert!((v - 2.1).abs() < 1e-6, "{v}");
+        assert_valid(&m, "foamToVTK background");
+        std::fs::remove_dir_all(case.join("VTK")).unwrap();
+    }
 }

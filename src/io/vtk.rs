@@ -145,6 +145,9 @@ struct RawGrid {
     cell_arrays: Vec<RawArray>,
     /// Dataset-level field data.
     field_arrays: Vec<RawArray>,
+    /// VTK_POLYHEDRON cells (type 42): (cell index, its faces as point loops), from the XML
+    /// `faces` / `faceoffsets` arrays.
+    polyhedra: Vec<(usize, Vec<Vec<i64>>)>,
 }
 
 const VTK_VERTEX: i64 = 1;
@@ -159,6 +162,7 @@ const VTK_VOXEL: i64 = 11;
 const VTK_HEXAHEDRON: u8 = 12;
 const VTK_WEDGE: u8 = 13;
 const VTK_PYRAMID: u8 = 14;
+const VTK_POLYHEDRON: i64 = 42;
 
 /// VTK wedge ↔ overmend prism; its own inverse.
 const WEDGE_PERM: [usize; 6] = [0, 2, 1, 3, 5, 4];
@@ -335,6 +339,7 @@ impl RawGrid {
             point_arrays,
             mut cell_arrays,
             field_arrays,
+            polyhedra,
         } = self;
         let np = points.len();
         let nc = types.len();
@@ -353,9 +358,21 @@ impl RawGrid {
 
         let mut kinds = Vec::with_capacity(nc);
         let mut dim = 0;
+        let mut poly_at = polyhedra.iter().map(|(i, _)| *i).peekable();
         for i in 0..nc {
             let t = types[i];
             let nodes = &conn[offsets[i]..offsets[i + 1]];
+            if t == VTK_POLYHEDRON {
+                if poly_at.next_if_eq(&i).is_none() {
+                    return Err(format!(
+                        "cell {i} is a polyhedron (VTK type 42) without a faces stream \
+                         (polyhedra are read from .vtu files with faces/faceoffsets)"
+                    ));
+                }
+                dim = 3;
+                kinds.push(None);
+                continue;
+            }
             let kind = kind_of(t).map_err(|()| {
                 format!(
                     "cell {i} has VTK type {t} ({}), which overmend does not support \
@@ -442,6 +459,8 @@ impl RawGrid {
             }
         }
 
+        let poly = split_polyhedra_of(&points, &polyhedra)?;
+
         let mut mesh = Mesh::new(dim);
         mesh.points = points;
         let mut by_tag: HashMap<(i32, usize), u32> = HashMap::new();
@@ -464,8 +483,14 @@ impl RawGrid {
 
         let mut rows = Vec::new();
         let mut nodes: Vec<u32> = Vec::with_capacity(8);
+        let mut piece = 0usize;
         for i in 0..nc {
-            let Some(kind) = kinds[i] else { continue };
+            let is_poly = types[i] == VTK_POLYHEDRON;
+            let kind = match kinds[i] {
+                Some(k) => k,
+                None if is_poly => CellKind::Tetra,
+                None => continue,
+            };
             let kd = kind.dim();
             if kd + 1 < dim {
                 continue;
@@ -491,7 +516,30 @@ impl RawGrid {
                     })
                 }
             };
+            if let Some(p) = poly.as_ref().filter(|_| is_poly) {
+                let pieces = &p.split.pieces;
+                while piece < pieces.len() && p.split.piece_cell[piece] == i {
+                    mesh.push_cell(pieces.kind(piece), pieces.nodes(piece), marker);
+                    rows.push(i);
+                    piece += 1;
+                }
+                continue;
+            }
             let raw = &conn[offsets[i]..offsets[i + 1]];
+            if kind == CellKind::Polygon && kd + 1 == dim && raw.len() > 4 {
+                // A boundary polygon on a polyhedron face: the triangles of that face's split.
+                if let Some(p) = &poly {
+                    let mut key: Vec<u32> = raw.iter().map(|&v| v as u32).collect();
+                    key.sort_unstable();
+                    if let Some(&f) = p.face_of.get(&key) {
+                        let loop_: Vec<u32> = raw.iter().map(|&v| v as u32).collect();
+                        for (k, n) in p.split.face_pieces(f, &loop_) {
+                            mesh.push_boundary(k, &n, marker);
+                        }
+                        continue;
+                    }
+                }
+            }
             nodes.clear();
             let perm: &[usize] = match types[i] {
                 13 => &WEDGE_PERM,
@@ -525,15 +573,96 @@ impl RawGrid {
             });
         }
         for a in point_arrays {
+            let mut data = a.data;
+            // Added points (cell and face centres) get the mean of the vertices they are the
+            // centre of.
+            if let Some(p) = &poly {
+                let c = a.comps;
+                for src in &p.sources {
+                    for j in 0..c {
+                        let s: f64 = src.iter().map(|&v| data[v as usize * c + j]).sum();
+                        data.push(s / src.len() as f64);
+                    }
+                }
+            }
             mesh.point_fields.push(Field {
                 name: a.name,
                 components: a.comps,
-                data: a.data,
+                data,
             });
+        }
+        if let Some(p) = poly {
+            mesh.points.extend_from_slice(&p.split.new_points);
         }
         mesh.check_consistency()?;
         Ok(mesh)
     }
+}
+
+/// The split of a grid's VTK_POLYHEDRON cells.
+struct PolyCells {
+    split: crate::mesh::polysplit3::PolySplit,
+    /// Sorted vertices of each face of the polyhedra → its face id.
+    face_of: HashMap<Vec<u32>, u32>,
+    /// Per added point (in `split.new_points` order): the vertices it is the centre of.
+    sources: Vec<Vec<u32>>,
+}
+
+/// Splits the polyhedron cells into tetrahedra and pyramids ([`crate::mesh::polysplit3`]);
+/// `None` when there are none.
+fn split_polyhedra_of(
+    points: &[DVec3],
+    polyhedra: &[(usize, Vec<Vec<i64>>)],
+) -> std::result::Result<Option<PolyCells>, String> {
+    use crate::mesh::polysplit3::{polyhedra_from_loops, split_polyhedra, Faces};
+    if polyhedra.is_empty() {
+        return Ok(None);
+    }
+    let np = points.len();
+    let mut cells = Vec::with_capacity(polyhedra.len());
+    for (i, loops) in polyhedra {
+        let mut ls = Vec::with_capacity(loops.len());
+        for l in loops {
+            if let Some(&bad) = l.iter().find(|&&v| v < 0 || v as usize >= np) {
+                return Err(format!(
+                    "polyhedron cell {i} references point {bad}, but there are {np} points"
+                ));
+            }
+            ls.push(l.iter().map(|&v| v as u32).collect::<Vec<u32>>());
+        }
+        cells.push((*i, ls));
+    }
+    let (offsets, nodes, polys) = polyhedra_from_loops(points, &cells)?;
+    let faces = Faces {
+        offsets: &offsets,
+        nodes: &nodes,
+    };
+    let split = split_polyhedra(points, faces, &polys)?;
+    let mut face_of = HashMap::new();
+    for f in 0..faces.len() {
+        let mut key = faces.face(f).to_vec();
+        key.sort_unstable();
+        face_of.insert(key, f as u32);
+    }
+    let mut sources = vec![Vec::new(); split.new_points.len()];
+    for (&f, &p) in &split.face_centre {
+        sources[p as usize - np] = faces.face(f as usize).to_vec();
+    }
+    for (c, &p) in polys.iter().zip(&split.cell_centre) {
+        let mut vs: Vec<u32> = c
+            .faces
+            .iter()
+            .flat_map(|&(f, _)| faces.face(f as usize).iter().copied())
+            .collect();
+        vs.sort_unstable();
+        vs.dedup();
+        sources[p as usize - np] = vs;
+    }
+    Ok(Some(PolyCells {
+        split,
+        face_of,
+        sources,
+    }))
 }
 
 /// A mesh laid out for writing: cells first, then boundary elements, in VTK node order.

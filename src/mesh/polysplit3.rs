@@ -66,6 +66,8 @@ pub struct PolySplit {
     pub new_points: Vec<DVec3>,
     /// Faces with more than four vertices → their centre point's index.
     pub face_centre: HashMap<u32, u32>,
+    /// Per input polyhedron (in input order): its centre point's index.
+    pub cell_centre: Vec<u32>,
 }
 
 impl PolySplit {
@@ -232,6 +234,7 @@ pub fn split_polyhedra(
                 cell.id
             ));
         }
+        out.cell_centre.push(c_index);
         for (kind, nodes) in &piece_buf {
             out.pieces.push(*kind, nodes);
             out.piece_cell.push(cell.id);
@@ -241,6 +244,125 @@ pub fn split_polyhedra(
     out.new_points = all.split_off(base);
     debug_assert_eq!(out.new_points.len(), n_face_centres + centres.len());
     Ok(out)
+}
+
+/// Polyhedra given as vertex loops per cell, in any orientation (VTK's polyhedron cells):
+/// returns shared face storage (a face met twice is stored once, in its first orientation)
+/// and each cell's faces turned outward. Each cell's loops are oriented consistently across
+/// their shared edges, then all turned over if the enclosed volume is negative. Errors name
+/// the cell (`ids[k]`) whose faces are not edge-connected or cannot be oriented.
+pub fn polyhedra_from_loops(
+    points: &[DVec3],
+    cells: &[(usize, Vec<Vec<u32>>)],
+) -> Result<(Vec<usize>, Vec<u32>, Vec<Polyhedron>), String> {
+    let mut offsets = vec![0usize];
+    let mut nodes: Vec<u32> = Vec::new();
+    let mut index: HashMap<Vec<u32>, u32> = HashMap::default();
+    let mut polys = Vec::with_capacity(cells.len());
+    for (id, loops) in cells {
+        let id = *id;
+        let nf = loops.len();
+        if nf < 4 {
+            return Err(format!("cell {id}: a polyhedron with {nf} faces"));
+        }
+        if let Some(l) = loops.iter().find(|l| l.len() < 3) {
+            return Err(format!("cell {id}: a face with {} vertices", l.len()));
+        }
+        // Undirected edge -> the faces using it.
+        let mut by_edge: HashMap<(u32, u32), Vec<usize>> = HashMap::default();
+        for (f, l) in loops.iter().enumerate() {
+            for k in 0..l.len() {
+                let (a, b) = (l[k], l[(k + 1) % l.len()]);
+                by_edge.entry((a.min(b), a.max(b))).or_default().push(f);
+            }
+        }
+        let has_step = |l: &[u32], a: u32, b: u32| {
+            (0..l.len()).any(|k| l[k] == a && l[(k + 1) % l.len()] == b)
+        };
+        let mut flip: Vec<Option<bool>> = vec![None; nf];
+        flip[0] = Some(false);
+        let mut stack = vec![0usize];
+        while let Some(f) = stack.pop() {
+            let mut l = loops[f].clone();
+            if flip[f] == Some(true) {
+                l.reverse();
+            }
+            for k in 0..l.len() {
+                let (a, b) = (l[k], l[(k + 1) % l.len()]);
+                for &g in &by_edge[&(a.min(b), a.max(b))] {
+                    if g == f {
+                        continue;
+                    }
+                    // Oriented alike, g crosses the edge b -> a.
+                    let want = has_step(&loops[g], a, b);
+                    match flip[g] {
+                        None => {
+                            flip[g] = Some(want);
+                            stack.push(g);
+                        }
+                        Some(x) if x != want => {
+                            return Err(format!(
+                            "cell {id}: its faces cannot be oriented consistently (edge {a}-{b})"
+                        ))
+                        }
+                        Some(_) => {}
+                    }
+                }
+            }
+        }
+        if flip.iter().any(Option::is_none) {
+            return Err(format!("cell {id}: its faces are not connected by edges"));
+        }
+        let oriented: Vec<Vec<u32>> = loops
+            .iter()
+            .zip(&flip)
+            .map(|(l, &fl)| {
+                let mut l = l.clone();
+                if fl == Some(true) {
+                    l.reverse();
+                }
+                l
+            })
+            .collect();
+        let o = points[oriented[0][0] as usize];
+        let vol: f64 = oriented
+            .iter()
+            .map(|l| {
+                let c = face_centre(points, l) - o;
+                (0..l.len())
+                    .map(|k| {
+                        let a = points[l[k] as usize] - o;
+                        let b = points[l[(k + 1) % l.len()] as usize] - o;
+                        c.dot(a.cross(b))
+                    })
+                    .sum::<f64>()
+            })
+            .sum();
+        let turn = vol < 0.0;
+        let mut faces = Vec::with_capacity(nf);
+        for mut l in oriented {
+            if turn {
+                l.reverse();
+            }
+            let mut key = l.clone();
+            key.sort_unstable();
+            match index.get(&key) {
+                Some(&f) => {
+                    let stored = &nodes[offsets[f as usize]..offsets[f as usize + 1]];
+                    faces.push((f, has_step(stored, l[0], l[1])));
+                }
+                None => {
+                    let f = (offsets.len() - 1) as u32;
+                    nodes.extend_from_slice(&l);
+                    offsets.push(nodes.len());
+                    index.insert(key, f);
+                    faces.push((f, true));
+                }
+            }
+        }
+        polys.push(Polyhedron { id, faces });
+    }
+    Ok((offsets, nodes, polys))
 }
 
 fn vertex_mean(points: &[DVec3], faces: Faces, cell: &Polyhedron) -> DVec3 {

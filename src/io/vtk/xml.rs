@@ -7,7 +7,7 @@ use std::io::{self, Read, Write};
 
 use glam::DVec3;
 
-use super::{line_of, ParseError, Prepared, RawArray, RawGrid, Scalar};
+use super::{line_of, ParseError, Prepared, RawArray, RawGrid, Scalar, VTK_POLYHEDRON};
 
 type PResult<T> = std::result::Result<T, ParseError>;
 
@@ -798,6 +798,56 @@ pub(super) fn parse(b: &[u8]) -> PResult<RawGrid> {
                         conn.len()
                     ),
                 ));
+            }
+            if types.contains(&VTK_POLYHEDRON) {
+                let faces_da = named("faces")?;
+                let fo_da = named("faceoffsets")?;
+                let stream: Vec<i64> = ctx.decode(faces_da, None)?;
+                let fo: Vec<i64> = ctx.decode(fo_da, Some(nc))?;
+                let cell0 = g.types.len();
+                let mut at = 0usize;
+                for (i, &t) in types.iter().enumerate() {
+                    if t != VTK_POLYHEDRON {
+                        continue;
+                    }
+                    let bad = |msg: String| {
+                        err_at(b, faces_da.pos, format!("polyhedron cell {i}: {msg}"))
+                    };
+                    // faceoffsets gives the end of each cell's stream (VTK); a start is
+                    // accepted too (older writers).
+                    let start = at;
+                    let next = |at: &mut usize| -> PResult<i64> {
+                        let v = *stream
+                            .get(*at)
+                            .ok_or_else(|| bad(format!("the faces stream ends at {}", *at)))?;
+                        *at += 1;
+                        Ok(v)
+                    };
+                    let nf = next(&mut at)?;
+                    if !(4..=1 << 20).contains(&nf) {
+                        return Err(bad(format!("{nf} faces")));
+                    }
+                    let mut loops = Vec::with_capacity(nf as usize);
+                    for _ in 0..nf {
+                        let k = next(&mut at)?;
+                        if !(3..=1 << 20).contains(&k) {
+                            return Err(bad(format!("a face with {k} vertices")));
+                        }
+                        let mut l = Vec::with_capacity(k as usize);
+                        for _ in 0..k {
+                            let v = next(&mut at)?;
+                            l.push(if v < 0 { v } else { v.saturating_add(base) });
+                        }
+                        loops.push(l);
+                    }
+                    if fo[i] != at as i64 && fo[i] != start as i64 {
+                        return Err(bad(format!(
+                            "its face stream ends at {at}, but faceoffsets says {}",
+                            fo[i]
+                        )));
+                    }
+                    g.polyhedra.push((cell0 + i, loops));
+                }
             }
             let cbase = g.conn.len();
             g.conn.extend(
