@@ -574,14 +574,13 @@ impl RawGrid {
         }
         for a in point_arrays {
             let mut data = a.data;
-            // Added points (cell and face centres) get the mean of the vertices they are the
-            // centre of.
+            // Added points (cell and face centres) get the values their weights over the
+            // vertices give (exact for a linear field).
             if let Some(p) = &poly {
                 let c = a.comps;
-                for src in &p.sources {
+                for w in &p.split.weights {
                     for j in 0..c {
-                        let s: f64 = src.iter().map(|&v| data[v as usize * c + j]).sum();
-                        data.push(s / src.len() as f64);
+                        data.push(w.iter().map(|&(v, x)| x * data[v as usize * c + j]).sum());
                     }
                 }
             }
@@ -604,8 +603,6 @@ struct PolyCells {
     split: crate::mesh::polysplit3::PolySplit,
     /// Sorted vertices of each face of the polyhedra → its face id.
     face_of: HashMap<Vec<u32>, u32>,
-    /// Per added point (in `split.new_points` order): the vertices it is the centre of.
-    sources: Vec<Vec<u32>>,
 }
 
 /// Splits the polyhedron cells into tetrahedra and pyramids ([`crate::mesh::polysplit3`]);
@@ -644,25 +641,7 @@ fn split_polyhedra_of(
         key.sort_unstable();
         face_of.insert(key, f as u32);
     }
-    let mut sources = vec![Vec::new(); split.new_points.len()];
-    for (&f, &p) in &split.face_centre {
-        sources[p as usize - np] = faces.face(f as usize).to_vec();
-    }
-    for (c, &p) in polys.iter().zip(&split.cell_centre) {
-        let mut vs: Vec<u32> = c
-            .faces
-            .iter()
-            .flat_map(|&(f, _)| faces.face(f as usize).iter().copied())
-            .collect();
-        vs.sort_unstable();
-        vs.dedup();
-        sources[p as usize - np] = vs;
-    }
-    Ok(Some(PolyCells {
-        split,
-        face_of,
-        sources,
-    }))
+    Ok(Some(PolyCells { split, face_of }))
 }
 
 /// A mesh laid out for writing: cells first, then boundary elements, in VTK node order.

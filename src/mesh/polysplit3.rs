@@ -68,6 +68,9 @@ pub struct PolySplit {
     pub face_centre: HashMap<u32, u32>,
     /// Per input polyhedron (in input order): its centre point's index.
     pub cell_centre: Vec<u32>,
+    /// Per added point: the input points it is an affine combination of, with the weights
+    /// (summing to 1), so point data can follow (a linear field is reproduced exactly).
+    pub weights: Vec<Vec<(u32, f64)>>,
 }
 
 impl PolySplit {
@@ -202,19 +205,22 @@ pub fn split_polyhedra(
                 let c = face_centre(points, nodes);
                 out.face_centre.insert(f, all.len() as u32);
                 all.push(c);
+                out.weights.push(face_centre_weights(points, nodes));
             }
         }
     }
     let n_face_centres = all.len() - base;
     let mut centres = Vec::with_capacity(cells.len());
+    let mut cell_weights = Vec::with_capacity(cells.len());
     let mut piece_buf: Vec<(CellKind, Vec<u32>)> = Vec::new();
     for cell in cells {
         let c_index = all.len() as u32;
-        let mean = vertex_mean(points, faces, cell);
-        let centroid = volume_centroid(&all, faces, &out.face_centre, cell, mean);
+        let (mean, mean_w) = vertex_mean(points, faces, cell);
+        let (centroid, centroid_w) =
+            volume_centroid(&all, faces, &out, base, cell, (mean, &mean_w));
         let mut ok = false;
         let mut last_err = String::new();
-        for c in [centroid, mean] {
+        for (c, w) in [(centroid, centroid_w), (mean, mean_w)] {
             all.push(c);
             piece_buf.clear();
             pieces_of(faces, &out.face_centre, cell, c_index, &mut piece_buf);
@@ -222,6 +228,7 @@ pub fn split_polyhedra(
                 Ok(()) => {
                     ok = true;
                     centres.push(c);
+                    cell_weights.push(w);
                     break;
                 }
                 Err(e) => last_err = e,
@@ -242,6 +249,7 @@ pub fn split_polyhedra(
     }
     // `all` = points, face centres, cell centres (interleaved as pushed): keep the added ones.
     out.new_points = all.split_off(base);
+    out.weights.extend(cell_weights);
     debug_assert_eq!(out.new_points.len(), n_face_centres + centres.len());
     Ok(out)
 }
@@ -365,7 +373,7 @@ pub fn polyhedra_from_loops(
     Ok((offsets, nodes, polys))
 }
 
-fn vertex_mean(points: &[DVec3], faces: Faces, cell: &Polyhedron) -> DVec3 {
+fn vertex_mean(points: &[DVec3], faces: Faces, cell: &Polyhedron) -> (DVec3, Vec<(u32, f64)>) {
     let mut vs: Vec<u32> = cell
         .faces
         .iter()
@@ -373,41 +381,94 @@ fn vertex_mean(points: &[DVec3], faces: Faces, cell: &Polyhedron) -> DVec3 {
         .collect();
     vs.sort_unstable();
     vs.dedup();
-    vs.iter().map(|&v| points[v as usize]).sum::<DVec3>() / vs.len().max(1) as f64
+    let w = 1.0 / vs.len().max(1) as f64;
+    let m = vs.iter().map(|&v| points[v as usize]).sum::<DVec3>() * w;
+    (m, vs.into_iter().map(|v| (v, w)).collect())
 }
 
-/// The centroid of the cell's pyramid decomposition from `guess` (OpenFOAM's cell centre).
+/// Sums weights per point, in point order.
+fn collect_weights(acc: HashMap<u32, f64>) -> Vec<(u32, f64)> {
+    let mut v: Vec<(u32, f64)> = acc.into_iter().collect();
+    v.sort_unstable_by_key(|&(p, _)| p);
+    v
+}
+
+/// The weights of [`face_centre`] as an affine combination of the face's vertices.
+fn face_centre_weights(points: &[DVec3], nodes: &[u32]) -> Vec<(u32, f64)> {
+    let p = |k: usize| points[nodes[k] as usize];
+    let n = nodes.len();
+    let m = (0..n).map(p).sum::<DVec3>() / n as f64;
+    let normal: DVec3 = (0..n).map(|k| (p(k) - m).cross(p((k + 1) % n) - m)).sum();
+    let unit = normal.normalize_or_zero();
+    let mut acc: HashMap<u32, f64> = HashMap::default();
+    let mut area = 0.0;
+    for k in 0..n {
+        let (a, b) = (p(k), p((k + 1) % n));
+        let w = (a - m).cross(b - m).dot(unit);
+        area += w;
+        for &v in nodes {
+            *acc.entry(v).or_insert(0.0) += w / (3.0 * n as f64);
+        }
+        *acc.entry(nodes[k]).or_insert(0.0) += w / 3.0;
+        *acc.entry(nodes[(k + 1) % n]).or_insert(0.0) += w / 3.0;
+    }
+    if area > 0.0 && area.is_finite() {
+        collect_weights(acc.into_iter().map(|(v, w)| (v, w / area)).collect())
+    } else {
+        nodes.iter().map(|&v| (v, 1.0 / n as f64)).collect()
+    }
+}
+
+/// The centroid of the cell's pyramid decomposition from `guess` (OpenFOAM's cell centre),
+/// with its weights over the input points (face centres' weights from `split.weights`,
+/// indexed from `base`).
 fn volume_centroid(
     all: &[DVec3],
     faces: Faces,
-    centre_of: &HashMap<u32, u32>,
+    split: &PolySplit,
+    base: usize,
     cell: &Polyhedron,
-    guess: DVec3,
-) -> DVec3 {
+    guess: (DVec3, &[(u32, f64)]),
+) -> (DVec3, Vec<(u32, f64)>) {
+    let (g, gw) = guess;
     let (mut sum, mut vol) = (DVec3::ZERO, 0.0);
+    let mut acc: HashMap<u32, f64> = HashMap::default();
     for &(f, out) in &cell.faces {
         let nodes = faces.face(f as usize);
         let n = nodes.len();
         let p = |k: usize| all[nodes[k] as usize];
-        let fc = match centre_of.get(&f) {
-            Some(&c) => all[c as usize],
-            None => (0..n).map(p).sum::<DVec3>() / n as f64,
+        let quad_w: Vec<(u32, f64)>;
+        let (fc, fw): (DVec3, &[(u32, f64)]) = match split.face_centre.get(&f) {
+            Some(&c) => (all[c as usize], &split.weights[c as usize - base]),
+            None => {
+                quad_w = nodes.iter().map(|&v| (v, 1.0 / n as f64)).collect();
+                ((0..n).map(p).sum::<DVec3>() / n as f64, &quad_w)
+            }
         };
         for k in 0..n {
-            let (mut a, mut b) = (p(k), p((k + 1) % n));
+            let (mut ka, mut kb) = (k, (k + 1) % n);
             if !out {
-                std::mem::swap(&mut a, &mut b);
+                std::mem::swap(&mut ka, &mut kb);
             }
+            let (a, b) = (p(ka), p(kb));
             // Triangles are one piece; the fan of a triangle from its mean sums the same.
-            let v = tet_signed_volume(guess, fc, a, b);
-            sum += v * (guess + fc + a + b) / 4.0;
+            let v = tet_signed_volume(g, fc, a, b);
+            sum += v * (g + fc + a + b) / 4.0;
             vol += v;
+            for &(q, w) in gw.iter().chain(fw) {
+                *acc.entry(q).or_insert(0.0) += v * w / 4.0;
+            }
+            *acc.entry(nodes[ka]).or_insert(0.0) += v / 4.0;
+            *acc.entry(nodes[kb]).or_insert(0.0) += v / 4.0;
         }
     }
     if vol > 0.0 && sum.is_finite() {
-        sum / vol
+        (
+            sum / vol,
+            collect_weights(acc.into_iter().map(|(q, w)| (q, w / vol)).collect()),
+        )
     } else {
-        guess
+        (g, gw.to_vec())
     }
 }
 
@@ -574,6 +635,14 @@ mod tests {
             nodes: &nodes,
         };
         let split = split_polyhedra(points, faces, &polys).unwrap();
+        // The weights give the added points back (point data follows them).
+        assert_eq!(split.weights.len(), split.new_points.len());
+        for (w, p) in split.weights.iter().zip(&split.new_points) {
+            let q: DVec3 = w.iter().map(|&(v, x)| x * points[v as usize]).sum();
+            let total: f64 = w.iter().map(|&(_, x)| x).sum();
+            assert!((total - 1.0).abs() < 1e-12, "{total}");
+            assert!((q - *p).length() < 1e-12 * (1.0 + p.length()), "{q} vs {p}");
+        }
         let mesh = as_mesh(points, &split);
         // Round-off of coordinates of size M on cells of size 1: ~ε·M.
         let m = points
