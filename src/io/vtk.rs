@@ -611,7 +611,7 @@ fn split_polyhedra_of(
     points: &[DVec3],
     polyhedra: &[(usize, Vec<Vec<i64>>)],
 ) -> std::result::Result<Option<PolyCells>, String> {
-    use crate::mesh::polysplit3::{polyhedra_from_loops, split_polyhedra, Faces};
+    use crate::mesh::polysplit3::{polyhedra_from_loops, split_polyhedra};
     if polyhedra.is_empty() {
         return Ok(None);
     }
@@ -629,11 +629,8 @@ fn split_polyhedra_of(
         }
         cells.push((*i, ls));
     }
-    let (offsets, nodes, polys) = polyhedra_from_loops(points, &cells)?;
-    let faces = Faces {
-        offsets: &offsets,
-        nodes: &nodes,
-    };
+    let (table, polys) = polyhedra_from_loops(points, &cells)?;
+    let faces = table.faces();
     let split = split_polyhedra(points, faces, &polys)?;
     let mut face_of = HashMap::new();
     for f in 0..faces.len() {

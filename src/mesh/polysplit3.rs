@@ -45,6 +45,22 @@ impl<'a> Faces<'a> {
     }
 }
 
+/// Owned face storage (what [`polyhedra_from_loops`] builds); [`FaceTable::faces`] views it.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct FaceTable {
+    pub offsets: Vec<usize>,
+    pub nodes: Vec<u32>,
+}
+
+impl FaceTable {
+    pub fn faces(&self) -> Faces<'_> {
+        Faces {
+            offsets: &self.offsets,
+            nodes: &self.nodes,
+        }
+    }
+}
+
 /// One polyhedron: its id in the caller's numbering (named in errors, kept in
 /// [`PolySplit::piece_cell`]) and its faces, each with `true` when the face's normal points
 /// out of this cell.
@@ -262,7 +278,7 @@ pub fn split_polyhedra(
 pub fn polyhedra_from_loops(
     points: &[DVec3],
     cells: &[(usize, Vec<Vec<u32>>)],
-) -> Result<(Vec<usize>, Vec<u32>, Vec<Polyhedron>), String> {
+) -> Result<(FaceTable, Vec<Polyhedron>), String> {
     let mut offsets = vec![0usize];
     let mut nodes: Vec<u32> = Vec::new();
     let mut index: HashMap<Vec<u32>, u32> = HashMap::default();
@@ -370,7 +386,7 @@ pub fn polyhedra_from_loops(
         }
         polys.push(Polyhedron { id, faces });
     }
-    Ok((offsets, nodes, polys))
+    Ok((FaceTable { offsets, nodes }, polys))
 }
 
 fn vertex_mean(points: &[DVec3], faces: Faces, cell: &Polyhedron) -> (DVec3, Vec<(u32, f64)>) {
