@@ -11,6 +11,9 @@ use glam::DVec3;
 
 use crate::error::{Error, Result};
 
+/// Largest uniform list `N{value}` accepted.
+const MAX_UNIFORM: usize = 1 << 24;
+
 /// Header entries that decide how the body is read.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Header {
@@ -299,6 +302,11 @@ impl<'a> Lexer<'a> {
         let n = self.label(&format!("the size of the {what} list"))?;
         match self.need("'(' or '{'")? {
             Token::Punct(b'(') => Ok((n, false)),
+            // OpenFOAM writes `N{v}` when all entries are equal (the owners of a one-cell
+            // mesh); a size no mesh has is refused before anything is allocated.
+            Token::Punct(b'{') if n > MAX_UNIFORM => Err(self.error(format!(
+                "uniform {what} list of {n} entries (more than {MAX_UNIFORM})"
+            ))),
             Token::Punct(b'{') => Ok((n, true)),
             t => Err(self.error(format!(
                 "expected '(' after the {what} list size {n}, found {}",

@@ -430,6 +430,12 @@ fn bad_input_is_named() {
     }
     let e = err_of(&files(&broken, false));
     assert!(e.contains("do not close") && e.contains("cell 2"), "{e}");
+    // A uniform list (OpenFOAM's `N{v}`) of a size no mesh has.
+    let mut f = good.clone();
+    f.owner.1 = header(false, "labelList", "owner").into_bytes();
+    f.owner.1.extend_from_slice(b"99999999999999{0}\n");
+    let e = err_of(&f);
+    assert!(e.contains("owner") && e.contains("uniform"), "{e}");
     // Binary data cut short.
     let mut f = files(&raw, true);
     let n = f.points.1.len();
@@ -499,4 +505,40 @@ fn field(f: &mut PolyMeshFiles, which: usize) -> &mut Vec<u8> {
         3 => &mut f.neighbour.1,
         _ => &mut f.boundary.1,
     }
+}
+
+/// A one-cell mesh as OpenFOAM writes it: owners as the uniform list `6{0}`, no neighbours.
+#[test]
+fn one_cell_with_uniform_owner() {
+    let p = DVec3::new;
+    let points = vec![
+        p(0., 0., 0.),
+        p(2., 0., 0.),
+        p(2., 1., 0.),
+        p(0., 1., 0.),
+        p(0., 0., 3.),
+        p(2., 0., 3.),
+        p(2., 1., 3.),
+        p(0., 1., 3.),
+    ];
+    let cube = vec![
+        vec![0, 3, 7, 4],
+        vec![1, 2, 6, 5],
+        vec![0, 1, 5, 4],
+        vec![3, 2, 6, 7],
+        vec![0, 1, 2, 3],
+        vec![4, 5, 6, 7],
+    ];
+    let raw = build(points, &[cube], &|_: &[u32]| "walls");
+    let mut f = files(&raw, false);
+    f.owner.1 = header(false, "labelList", "owner").into_bytes();
+    f.owner.1.extend_from_slice(b"6{0}\n");
+    f.neighbour.1 = header(false, "labelList", "neighbour").into_bytes();
+    f.neighbour.1.extend_from_slice(b"0()\n");
+    let (m, stats) = read_files(&f).unwrap();
+    assert_eq!((stats.cells, stats.polyhedra), (1, 0));
+    assert_eq!(m.cells.kind(0), CellKind::Hexahedron);
+    assert!((m.total_measure() - 6.0).abs() < 1e-15);
+    assert_eq!(m.boundary.len(), 6);
+    check_conformal(&m, 0);
 }
