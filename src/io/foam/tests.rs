@@ -164,10 +164,18 @@ fn tiny() -> Raw {
 
 const BANNER: &str = "/*--------------------------------*- C++ -*----------------------------------*\\\n  a banner comment\n\\*---------------------------------------------------------------------------*/\n";
 
+thread_local! {
+    /// (label, scalar) bytes of the binary files this test thread writes.
+    static WIDTH: std::cell::Cell<(usize, usize)> = const { std::cell::Cell::new((4, 8)) };
+}
+
 fn header(binary: bool, class: &str, object: &str) -> String {
+    let (lb, sb) = WIDTH.with(|w| w.get());
     format!(
-        "{BANNER}FoamFile\n{{\n    version     2.0;\n    format      {};\n    class       {class};\n    arch        \"LSB;label=32;scalar=64\";\n    location    \"constant/polyMesh\";\n    object      {object};\n}}\n// * * //\n\n",
-        if binary { "binary" } else { "ascii" }
+        "{BANNER}FoamFile\n{{\n    version     2.0;\n    format      {};\n    class       {class};\n    arch        \"LSB;label={};scalar={}\";\n    location    \"constant/polyMesh\";\n    object      {object};\n}}\n// * * //\n\n",
+        if binary { "binary" } else { "ascii" },
+        8 * lb,
+        8 * sb
     )
 }
 
@@ -175,7 +183,11 @@ fn labels_bytes(binary: bool, v: &[usize]) -> Vec<u8> {
     let mut out = format!("{}\n(", v.len()).into_bytes();
     if binary {
         for &x in v {
-            out.extend_from_slice(&(x as i32).to_le_bytes());
+            if WIDTH.with(|w| w.get()).0 == 8 {
+                out.extend_from_slice(&(x as i64).to_le_bytes());
+            } else {
+                out.extend_from_slice(&(x as i32).to_le_bytes());
+            }
         }
     } else {
         for &x in v {
@@ -194,7 +206,11 @@ fn files(raw: &Raw, binary: bool) -> PolyMeshFiles {
     for p in &raw.points {
         if binary {
             for c in p.to_array() {
-                points.extend_from_slice(&c.to_le_bytes());
+                if WIDTH.with(|w| w.get()).1 == 4 {
+                    points.extend_from_slice(&(c as f32).to_le_bytes());
+                } else {
+                    points.extend_from_slice(&c.to_le_bytes());
+                }
             }
         } else {
             points.extend_from_slice(format!("\n({:?} {:?} {:?})", p.x, p.y, p.z).as_bytes());
@@ -327,6 +343,15 @@ fn ascii_and_binary_read_the_same_mesh() {
     let (b, sb) = read_files(&files(&raw, true)).unwrap();
     check_tiny(&b, sb);
     assert_eq!(a, b);
+    // 64-bit labels and 32-bit scalars (`arch "LSB;label=64;scalar=32"`); the points are
+    // exact in float32.
+    WIDTH.with(|w| w.set((8, 4)));
+    let f = files(&raw, true);
+    WIDTH.with(|w| w.set((4, 8)));
+    assert!(String::from_utf8_lossy(&f.owner.1).contains("label=64;scalar=32"));
+    let (c, sc) = read_files(&f).unwrap();
+    check_tiny(&c, sc);
+    assert_eq!(a, c);
 }
 
 #[test]
