@@ -267,6 +267,36 @@ pub fn read_files(files: &PolyMeshFiles) -> Result<(Mesh, FoamStats)> {
         }
     }
 
+    // The patches tile the boundary faces: every face after the internal ones in one patch.
+    let mut ranges: Vec<(usize, usize, &str)> = patches
+        .iter()
+        .filter(|p| p.n_faces > 0)
+        .map(|p| (p.start_face, p.start_face + p.n_faces, p.name.as_str()))
+        .collect();
+    ranges.sort_unstable();
+    let mut at = n_internal;
+    for &(start, end, name) in &ranges {
+        if start != at {
+            return Err(Error::parse(
+                bp,
+                None,
+                if start < at {
+                    format!("patch {name} overlaps the patch before it at face {start}")
+                } else {
+                    format!("boundary faces {at}..{start} are in no patch")
+                },
+            ));
+        }
+        at = end;
+    }
+    if at != n_faces {
+        return Err(Error::parse(
+            bp,
+            None,
+            format!("boundary faces {at}..{n_faces} are in no patch"),
+        ));
+    }
+
     let faces = Faces {
         offsets: &offsets,
         nodes: &nodes,

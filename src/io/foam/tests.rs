@@ -455,6 +455,19 @@ fn bad_input_is_named() {
     }
     let e = err_of(&files(&broken, false));
     assert!(e.contains("do not close") && e.contains("cell 2"), "{e}");
+    // A boundary face in no patch.
+    let mut f = good.clone();
+    let (_, _, start, n) = &raw.patches[0];
+    f.boundary.1 = replace(
+        &f.boundary.1,
+        &format!("nFaces {n};"),
+        &format!("nFaces {};", n - 1),
+    );
+    let e = err_of(&f);
+    assert!(
+        e.contains(&format!("faces {}..", start + n - 1)) && e.contains("no patch"),
+        "{e}"
+    );
     // A uniform list (OpenFOAM's `N{v}`) of a size no mesh has.
     let mut f = good.clone();
     f.owner.1 = header(false, "labelList", "owner").into_bytes();
