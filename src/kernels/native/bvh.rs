@@ -148,7 +148,6 @@ impl Primitive for Triangle {
     }
 }
 
-
 /// [`closest_on_segment`](crate::geometry::space::closest_on_segment) in the plane: the same operations without the z terms.
 fn closest_on_segment_2d(p: DVec2, a: DVec2, b: DVec2) -> DVec2 {
     let ab = b - a;
@@ -163,7 +162,6 @@ fn closest_on_segment_2d(p: DVec2, a: DVec2, b: DVec2) -> DVec2 {
         a + t * ab
     }
 }
-
 
 /// A node: a leaf holds `order[start..start + count]`, an inner node (`count == 0`) has its
 /// children at `start` and `start + 1`.
