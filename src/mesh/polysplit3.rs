@@ -16,7 +16,7 @@
 //! not positive, or that fails DLR-TAU's sub-tetrahedron check, is an error naming the cell:
 //! the vertex mean is tried as C before giving up.
 
-use foldhash::HashMap;
+use crate::geometry::FastMap as HashMap;
 use glam::DVec3;
 
 use super::validate::tau::tau_worst_sub_tet;
