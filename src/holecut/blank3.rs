@@ -521,7 +521,7 @@ pub fn blank3_with(
         passes += 1;
         let mut changed = false;
         if gap_due {
-            let (b, o, fails) = gap_sweep(&tb, &to, &mut cb, &mut co, gap);
+            let (b, o, fails) = gap_sweep(tb, to, &mut cb, &mut co, gap);
             if !fails.is_empty() {
                 return Err(format!(
                     "blank3: background wall cells conflict with overset wall cells (the \
@@ -533,17 +533,17 @@ pub fn blank3_with(
             gap_due = o;
         }
         let ob = co.removed.len();
-        changed |= manifold_sweep(&tb, &mut cb);
-        changed |= manifold_sweep(&to, &mut co);
-        changed |= isolated_sweep(&tb, &mut cb);
-        changed |= isolated_sweep(&to, &mut co);
+        changed |= manifold_sweep(tb, &mut cb);
+        changed |= manifold_sweep(to, &mut co);
+        changed |= isolated_sweep(tb, &mut cb);
+        changed |= isolated_sweep(to, &mut co);
         gap_due |= co.removed.len() != ob;
         if !changed {
             break;
         }
         if passes >= opts.max_passes {
-            let mut what = manifold_failures(&tb, &cb.keep, "background");
-            what.extend(manifold_failures(&to, &co.keep, "overset"));
+            let mut what = manifold_failures(tb, &cb.keep, "background");
+            what.extend(manifold_failures(to, &co.keep, "overset"));
             return Err(format!(
                 "blank3: clean-up still changing after {passes} passes; {}",
                 if what.is_empty() {
@@ -555,8 +555,8 @@ pub fn blank3_with(
         }
     }
     // What the sweeps could not fix (protected cells in the way).
-    let mut what = manifold_failures(&tb, &cb.keep, "background");
-    what.extend(manifold_failures(&to, &co.keep, "overset"));
+    let mut what = manifold_failures(tb, &cb.keep, "background");
+    what.extend(manifold_failures(to, &co.keep, "overset"));
     if !what.is_empty() {
         return Err(format!(
             "blank3: hull not a closed 2-manifold after {passes} passes (wall cells block \
