@@ -250,6 +250,13 @@ fn metrics_3d(
     }
 }
 
+/// Smallest and largest dihedral angle (degrees) of one solid cell, measured as [`quality`]
+/// does (Newell face normals; above 180° at a concave edge).
+pub fn solid_dihedral_range(kind: CellKind, nodes: &[u32], points: &[DVec3]) -> (f64, f64) {
+    let m = metrics_3d(kind, nodes, points, &edge_table(kind));
+    (m.min_angle, m.max_angle)
+}
+
 /// The `WORST` cells by `key`, smallest key first, ties by cell id.
 fn worst(values: &[(usize, f64)], mesh: &Mesh, mut key: impl FnMut(f64) -> f64) -> Vec<CellValue> {
     let mut v: Vec<(f64, usize, f64)> = values

@@ -386,3 +386,32 @@ fn checkmesh_agrees_on_a_gmsh_3d_mesh() {
     let c = check_mesh_3d(&p).unwrap();
     assert!(!c.mesh_ok && !c.failed_checks.is_empty(), "{}", c.log);
 }
+
+/// A pyramid on a square base whose corner 2 is lifted by `lift` (a warped hull quad), apex at
+/// height `h` over the centre: low apexes on a strongly warped base make it concave at a base
+/// edge (a dihedral angle above 180°), as the 3D fill's report counts (`pyramids_concave`).
+#[test]
+fn warped_pyramid_dihedral_range_matches_the_quality_report() {
+    use overmend::quality::solid_dihedral_range;
+    for (lift, h, concave) in [(0.0, 0.5, false), (0.3, 0.5, false), (1.0, 0.05, true)] {
+        let mut m = Mesh::new(3);
+        m.points = vec![
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(1.0, 0.0, 0.0),
+            DVec3::new(1.0, 1.0, lift),
+            DVec3::new(0.0, 1.0, 0.0),
+            DVec3::new(0.5, 0.5, lift / 4.0 + h),
+        ];
+        // Base (0,1,2,3) counter-clockwise seen from the apex side (gmsh order).
+        m.push_cell(CellKind::Pyramid, &[0, 1, 2, 3, 4], NO_MARKER);
+        let (lo, hi) = solid_dihedral_range(CellKind::Pyramid, &[0, 1, 2, 3, 4], &m.points);
+        let q = quality(&m);
+        let (qlo, qhi) = (q.min_angle.unwrap().value, q.max_angle.unwrap().value);
+        assert!(close(lo, qlo, 1e-12) && close(hi, qhi, 1e-12), "{lift} {h}");
+        assert_eq!(hi > 180.0, concave, "lift {lift}, height {h}: dihedral {lo}..{hi}");
+        if lift == 0.0 {
+            // Square pyramid of height 1/2: base edges at 45°, lateral edges at 120°.
+            assert!(close(lo, 45.0, 1e-9) && close(hi, 120.0, 1e-9), "{lo} {hi}");
+        }
+    }
+}

@@ -35,6 +35,7 @@ use glam::DVec3;
 use crate::error::{Error, Result};
 use crate::gapfill::{fill_marker, merge_markers, CellSource, ORIGIN_FILL};
 use crate::holecut::blank3::Topo3;
+use crate::quality::solid_dihedral_range;
 use crate::kernels::{Backend, Facet, Plc, RegionSeed};
 use crate::mesh::validate::tau::tau_worst_sub_tet;
 use crate::mesh::{solid_signed_volume, CellKind, Field, Mesh, NO_MARKER};
@@ -84,6 +85,11 @@ pub struct Fill3Stats {
     pub pyramids_lowered: usize,
     /// Smallest apex height over the pyramids, as a fraction of the quad size.
     pub min_pyramid_height: f64,
+    /// Largest dihedral angle of a pyramid (degrees, as `overmend check` measures it; above
+    /// 180° the pyramid is concave at an edge, which a hull quad warped more than the
+    /// pyramid's height can absorb makes) and how many pyramids are concave.
+    pub max_pyramid_dihedral_deg: f64,
+    pub pyramids_concave: usize,
     /// Lowering steps (one pyramid, one round) and their causes: the pyramid failed the TAU
     /// check, made a gap angle below [`MIN_GAP_ANGLE_DEG`] with a neighbouring hull triangle,
     /// or its apex came closer than its height to another hull point or apex.
@@ -433,6 +439,11 @@ pub fn merge_pair3_with(
         let py = pyramid_nodes(k);
         let tau = tau_min_volume(CellKind::Pyramid, &py, &all_pts);
         let vol = solid_signed_volume(CellKind::Pyramid, &py, &all_pts);
+        let (_, max_dihedral) = solid_dihedral_range(CellKind::Pyramid, &py, &all_pts);
+        stats.max_pyramid_dihedral_deg = stats.max_pyramid_dihedral_deg.max(max_dihedral);
+        if max_dihedral > 180.0 {
+            stats.pyramids_concave += 1;
+        }
         if tau <= 0.0 {
             stats.pyramid_tau_failures += 1;
         }

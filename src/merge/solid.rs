@@ -523,6 +523,18 @@ impl MergeReport3 {
                     st.fringe
                 );
             }
+            if st.fill.pyramids_concave > 0 {
+                let _ = writeln!(
+                    s,
+                    "  warning: step {}: {} of the {} pyramids on hull quads are concave \
+                     (largest dihedral angle {:.1}°): their quads are warped more than a \
+                     pyramid can absorb",
+                    st.overset,
+                    st.fill.pyramids_concave,
+                    st.fill.pyramids,
+                    st.fill.max_pyramid_dihedral_deg
+                );
+            }
             if st.wall_cells_kept < st.wall_cells {
                 let _ = writeln!(
                     s,
