@@ -636,12 +636,18 @@ fn merge3d(
         (!a.feature.is_empty(), "--feature"),
         (a.smooth_transition, "--smooth-transition"),
         (a.min_angle.is_some(), "--min-angle (a 2D fill option)"),
-        (a.max_memory.is_some(), "--max-memory"),
     ];
     if let Some((_, flag)) = unsupported.iter().find(|(on, _)| *on) {
         return Err(Error::BadOption(format!(
             "{flag} is not supported for 3D meshes yet (3D merges run without features)"
         )));
+    }
+    if let Some(limit) = a.max_memory {
+        let inputs: Vec<(&str, &overmend::mesh::Mesh)> = components
+            .iter()
+            .map(|c| (c.name.as_str(), &c.mesh))
+            .collect();
+        overmend::resources::check_memory3(&inputs, limit)?;
     }
     let mut opts = opts.clone();
     if let Some(g) = a.grading {

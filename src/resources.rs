@@ -374,6 +374,50 @@ pub fn check_memory<S: AsRef<str>, M: std::borrow::Borrow<Mesh>>(
     })
 }
 
+/// Bytes per input cell of a 3D merge over the whole run (the inputs, their shells and
+/// topologies, octrees, the step's blanking and fill, the output and its validation), and the
+/// process's footprint: fitted to the peak resident memory of the sphere benchmark
+/// (BENCHMARKS.md, 1e5–1.7e6 input cells: 62, 224 and 725 MiB; this model gives 0.93–1.1 of
+/// them). The octrees are a small part at the default spacing (at most 9e4 leaves there) and
+/// are bounded by their own leaf limit.
+pub const BYTES_PER_CELL_3D: f64 = 450.0;
+pub const BASE_BYTES_3D: f64 = 24.0 * 1024.0 * 1024.0;
+
+/// Refuses a 3D merge of meshes with these cell counts whose estimated peak memory exceeds
+/// `limit` bytes, naming the largest component.
+pub fn check_memory3<S: AsRef<str>, M: std::borrow::Borrow<Mesh>>(
+    components: &[(S, M)],
+    limit: u64,
+) -> Result<()> {
+    let cells: Vec<usize> = components
+        .iter()
+        .map(|(_, m)| m.borrow().cells.len())
+        .collect();
+    let total = BASE_BYTES_3D + BYTES_PER_CELL_3D * cells.iter().sum::<usize>() as f64;
+    if total <= limit as f64 {
+        return Ok(());
+    }
+    let k = (0..cells.len()).max_by_key(|&k| cells[k]).unwrap_or(0);
+    let name = components
+        .get(k)
+        .map(|(n, _)| n.as_ref().to_string())
+        .unwrap_or_default();
+    Err(Error::Component {
+        component: name.clone(),
+        msg: format!(
+            "the 3D merge would need about {} of memory ({} input cells at about {} each), \
+             more than --max-memory {}; the largest input is '{}' ({} cells). Merge fewer or \
+             coarser components per run, or allow more memory",
+            format_size(total),
+            cells.iter().sum::<usize>(),
+            format_size(BYTES_PER_CELL_3D),
+            format_size(limit as f64),
+            name,
+            cells.get(k).copied().unwrap_or(0)
+        ),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

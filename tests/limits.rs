@@ -160,3 +160,36 @@ fn the_estimate_is_within_a_small_factor_of_the_measured_peak() {
         "{ratios:?}"
     );
 }
+
+/// 3D: the estimate (450 B per input cell + 24 MiB, fitted on the sphere benchmark) refuses a
+/// limit below it before any work, naming the largest input, and stays within a small factor
+/// of the peak memory a real 3D merge measures.
+#[test]
+fn a_3d_merge_over_the_memory_limit_is_refused_and_the_estimate_is_close() {
+    use overmend::resources::{BASE_BYTES_3D, BYTES_PER_CELL_3D};
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m.msh");
+    let inputs: Vec<PathBuf> = ["box_tet.msh", "sphere_overset.msh"]
+        .iter()
+        .map(|n| fixture(&format!("sphere/{n}")))
+        .collect();
+    let comps = components(&inputs);
+    let cells: usize = comps.iter().map(|(_, m)| m.cells.len()).sum();
+    let est = BASE_BYTES_3D + BYTES_PER_CELL_3D * cells as f64;
+    let limit = format!("{}K", (est / 1024.0) as u64 - 1);
+    let o = overmend(&inputs, &out, &["--max-memory", &limit])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let largest = comps.iter().max_by_key(|(_, m)| m.cells.len()).unwrap();
+    assert!(stderr.contains(&format!("'{}'", largest.0)), "{stderr}");
+    assert!(stderr.contains("--max-memory") && stderr.contains("MiB"), "{stderr}");
+    assert!(!out.exists());
+    // Just above: it runs, and the peak is within a factor 2 of the estimate either way.
+    let limit = format!("{}K", (est / 1024.0) as u64 + 1);
+    let (code, peak) = peak_rss(overmend(&inputs, &out, &["--max-memory", &limit]));
+    assert_eq!(code, 0);
+    let r = est / peak;
+    assert!((0.5..=2.0).contains(&r), "estimate {est} / peak {peak} = {r}");
+}
