@@ -378,7 +378,8 @@ struct MergeArgs {
     /// wall-less overset) takes its distance d_ov from the polylines in FILE (`x y` per
     /// line, `#` comments, a blank line between polylines; the component's own
     /// coordinates), e.g. a shock outline; use with
-    /// --criterion '(d_bg - d_ov) - 2.5*d_bg*d_ov'. Repeatable.
+    /// --criterion '(d_bg - d_ov) - 2.5*d_bg*d_ov'. In 3D, `x y z` points: polylines in
+    /// space (a wake or vortex core line). Repeatable.
     #[arg(long, num_args = 2, value_names = ["COMPONENT", "FILE"])]
     feature: Vec<String>,
     /// Grade the gap fill from one mesh's cell size to the other's across the gap
@@ -441,12 +442,19 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
         opts.fill.blend = true;
     }
     // Feature files before the meshes: a bad file costs nothing.
+    // `x y` files are 2D polylines, `x y z` files 3D ones (checked against the meshes below).
     let mut features = Vec::with_capacity(a.feature.len() / 2);
+    let mut features3 = Vec::new();
     for pair in a.feature.chunks(2) {
-        features.push((
-            pair[0].clone(),
-            overmend::distance::feature::read_feature_file(pair[1].as_ref())?,
-        ));
+        let path: &std::path::Path = pair[1].as_ref();
+        match overmend::distance::feature::read_feature_any(path)? {
+            overmend::distance::feature::FeatureLines::Plane(l) => {
+                features.push((pair[0].clone(), l, path.to_path_buf()))
+            }
+            overmend::distance::feature::FeatureLines::Space(l) => {
+                features3.push((pair[0].clone(), l, path.to_path_buf()))
+            }
+        }
     }
     let report = a.report.clone().or(copt.report.clone());
     let cache = a.cache.clone().or(copt.cache.clone());
@@ -475,7 +483,32 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
     }
     let cache = cache3;
     // Repeats for one component add polylines; a flag adds to the case file's feature.
-    for (spec, lines) in features {
+    let three_d = session.inputs().iter().any(|(_, m)| m.dim == 3);
+    let misfit = if three_d {
+        features.first().map(|f| &f.2)
+    } else {
+        features3.first().map(|f| &f.2)
+    };
+    if let Some(path) = misfit {
+        let (has, want) = if three_d {
+            ("2D points 'x y'", "'x y z'")
+        } else {
+            ("3D points 'x y z'", "'x y'")
+        };
+        return Err(Error::BadOption(format!(
+            "feature file {}: {has}, but the meshes are {}: a feature there needs {want} points",
+            path.display(),
+            if three_d { "3D" } else { "2D" }
+        )));
+    }
+    if three_d && !session.options().features.is_empty() {
+        return Err(Error::BadOption(
+            "a case file's feature is read as 2D polylines ('x y'); for a 3D merge give the \
+             feature with --feature COMPONENT FILE ('x y z' points)"
+                .into(),
+        ));
+    }
+    for (spec, lines, _) in features {
         let k = session.find(&spec)?;
         let f = &mut session.options_mut().features;
         f.0.entry(k).or_default().extend(lines);
@@ -508,8 +541,9 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
             .collect();
         motions3(&a, &session, &mut components)?;
         let opts = session.options().clone();
+        let features3 = features3.into_iter().map(|(c, l, _)| (c, l)).collect();
         return merge3d(
-            &a, &opts, components, &output, format, report, read_time, cache,
+            &a, &opts, components, features3, &output, format, report, read_time, cache,
         );
     }
     let only3 = [
@@ -624,6 +658,7 @@ fn merge3d(
     a: &MergeArgs,
     opts: &MergeOptions,
     components: Vec<overmend::merge::solid::Input3>,
+    features: Vec<(String, Vec<Vec<glam::DVec3>>)>,
     output: &std::path::Path,
     format: Format,
     report: Option<PathBuf>,
@@ -633,13 +668,12 @@ fn merge3d(
     use overmend::merge::solid::{write_debug3, MergeReport3, Session3, StageTime3};
     // What the 3D merge does not do yet is refused, not silently ignored.
     let unsupported = [
-        (!a.feature.is_empty(), "--feature"),
         (a.smooth_transition, "--smooth-transition"),
         (a.min_angle.is_some(), "--min-angle (a 2D fill option)"),
     ];
     if let Some((_, flag)) = unsupported.iter().find(|(on, _)| *on) {
         return Err(Error::BadOption(format!(
-            "{flag} is not supported for 3D meshes yet (3D merges run without features)"
+            "{flag} is not supported for 3D meshes yet"
         )));
     }
     if let Some(limit) = a.max_memory {
@@ -676,6 +710,10 @@ fn merge3d(
         if let Some(cut) = c.cut {
             session.set_cut_options(k, cut);
         }
+    }
+    for (spec, lines) in features {
+        let k = session.find(&spec)?;
+        session.add_feature(k, lines);
     }
     let merged = session.merge(Some(&mut tell));
     if let Some(bar) = &bar {

@@ -184,12 +184,18 @@ fn a_3d_merge_over_the_memory_limit_is_refused_and_the_estimate_is_close() {
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     let largest = comps.iter().max_by_key(|(_, m)| m.cells.len()).unwrap();
     assert!(stderr.contains(&format!("'{}'", largest.0)), "{stderr}");
-    assert!(stderr.contains("--max-memory") && stderr.contains("MiB"), "{stderr}");
+    assert!(
+        stderr.contains("--max-memory") && stderr.contains("MiB"),
+        "{stderr}"
+    );
     assert!(!out.exists());
     // Just above: it runs, and the peak is within a factor 2 of the estimate either way.
     let limit = format!("{}K", (est / 1024.0) as u64 + 1);
     let (code, peak) = peak_rss(overmend(&inputs, &out, &["--max-memory", &limit]));
     assert_eq!(code, 0);
     let r = est / peak;
-    assert!((0.5..=2.0).contains(&r), "estimate {est} / peak {peak} = {r}");
+    assert!(
+        (0.5..=2.0).contains(&r),
+        "estimate {est} / peak {peak} = {r}"
+    );
 }

@@ -408,7 +408,11 @@ fn warped_pyramid_dihedral_range_matches_the_quality_report() {
         let q = quality(&m);
         let (qlo, qhi) = (q.min_angle.unwrap().value, q.max_angle.unwrap().value);
         assert!(close(lo, qlo, 1e-12) && close(hi, qhi, 1e-12), "{lift} {h}");
-        assert_eq!(hi > 180.0, concave, "lift {lift}, height {h}: dihedral {lo}..{hi}");
+        assert_eq!(
+            hi > 180.0,
+            concave,
+            "lift {lift}, height {h}: dihedral {lo}..{hi}"
+        );
         if lift == 0.0 {
             // Square pyramid of height 1/2: base edges at 45°, lateral edges at 120°.
             assert!(close(lo, 45.0, 1e-9) && close(hi, 120.0, 1e-9), "{lo} {hi}");

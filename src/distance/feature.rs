@@ -23,7 +23,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use glam::DVec2;
+use glam::{DVec2, DVec3};
 
 use crate::component::Component;
 use crate::distance::{signed_distance, Inside};
@@ -35,6 +35,15 @@ const MAX_BYTES: u64 = 64 << 20;
 
 /// Reads a feature file (format in the module doc). Errors name the file and the line.
 pub fn read_feature_file(path: &Path) -> Result<Vec<Vec<DVec2>>> {
+    parse_feature(path, &read_text(path)?)
+}
+
+/// Reads a 3D feature file (`x y z` points). Errors name the file and the line.
+pub fn read_feature_file3(path: &Path) -> Result<Vec<Vec<DVec3>>> {
+    parse_feature3(path, &read_text(path)?)
+}
+
+fn read_text(path: &Path) -> Result<String> {
     let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
     if meta.len() > MAX_BYTES {
         return Err(Error::parse(
@@ -48,18 +57,58 @@ pub fn read_feature_file(path: &Path) -> Result<Vec<Vec<DVec2>>> {
         ));
     }
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let text = std::str::from_utf8(&bytes)
-        .map_err(|e| Error::parse(path, None, format!("not UTF-8 text: {e}")))?;
-    parse_feature(path, text)
+    String::from_utf8(bytes).map_err(|e| Error::parse(path, None, format!("not UTF-8 text: {e}")))
 }
 
 /// Parses feature-file text; `path` names the file in errors.
 pub fn parse_feature(path: &Path, text: &str) -> Result<Vec<Vec<DVec2>>> {
-    let mut lines: Vec<Vec<DVec2>> = Vec::new();
+    Ok(parse_points::<2>(path, text)?
+        .into_iter()
+        .map(|l| l.into_iter().map(DVec2::from).collect())
+        .collect())
+}
+
+/// Parses a 3D feature file's text (points `x y z`, the same layout as in 2D): polylines in
+/// space, e.g. a tip vortex's core line. `path` names the file in errors.
+pub fn parse_feature3(path: &Path, text: &str) -> Result<Vec<Vec<DVec3>>> {
+    Ok(parse_points::<3>(path, text)?
+        .into_iter()
+        .map(|l| l.into_iter().map(DVec3::from).collect())
+        .collect())
+}
+
+/// The polylines of a feature file in either dimension, told by the number of coordinates
+/// on its first point line.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FeatureLines {
+    Plane(Vec<Vec<DVec2>>),
+    Space(Vec<Vec<DVec3>>),
+}
+
+/// Reads a feature file of 2D (`x y`) or 3D (`x y z`) points (format in the module doc);
+/// every point line must have as many coordinates as the first. Errors name the file and line.
+pub fn read_feature_any(path: &Path) -> Result<FeatureLines> {
+    let text = read_text(path)?;
+    let first = text
+        .lines()
+        .map(|l| l.split('#').next().unwrap_or("").trim())
+        .find(|l| !l.is_empty())
+        .map_or(2, |l| l.split_whitespace().count());
+    Ok(if first == 3 {
+        FeatureLines::Space(parse_feature3(path, &text)?)
+    } else {
+        FeatureLines::Plane(parse_feature(path, &text)?)
+    })
+}
+
+fn parse_points<const D: usize>(path: &Path, text: &str) -> Result<Vec<Vec<[f64; D]>>> {
+    let form = if D == 2 { "'x y'" } else { "'x y z'" };
+    let count = if D == 2 { "two" } else { "three" };
+    let mut lines: Vec<Vec<[f64; D]>> = Vec::new();
     // The current polyline and the line its first point was on.
-    let mut cur: Vec<DVec2> = Vec::new();
+    let mut cur: Vec<[f64; D]> = Vec::new();
     let mut cur_start = 0usize;
-    let mut close = |cur: &mut Vec<DVec2>, start: usize| -> Result<()> {
+    let mut close = |cur: &mut Vec<[f64; D]>, start: usize| -> Result<()> {
         match cur.len() {
             0 => Ok(()),
             1 => Err(Error::parse(
@@ -86,23 +135,23 @@ pub fn parse_feature(path: &Path, text: &str) -> Result<Vec<Vec<DVec2>>> {
             continue;
         }
         let fields: Vec<&str> = content.split_whitespace().collect();
-        if fields.len() != 2 {
+        if fields.len() != D {
             return Err(Error::parse(
                 path,
                 Some(line_no),
                 format!(
-                    "expected two numbers 'x y', found {} field(s): '{content}'",
+                    "expected {count} numbers {form}, found {} field(s): '{content}'",
                     fields.len()
                 ),
             ));
         }
-        let mut xy = [0.0; 2];
+        let mut xy = [0.0; D];
         for (k, f) in fields.iter().enumerate() {
             let v: f64 = f.parse().map_err(|_| {
                 Error::parse(
                     path,
                     Some(line_no),
-                    format!("'{f}' is not a number (expected 'x y')"),
+                    format!("'{f}' is not a number (expected {form})"),
                 )
             })?;
             if !v.is_finite() {
@@ -114,25 +163,25 @@ pub fn parse_feature(path: &Path, text: &str) -> Result<Vec<Vec<DVec2>>> {
             }
             xy[k] = v;
         }
-        let p = DVec2::new(xy[0], xy[1]);
-        if cur.last() == Some(&p) {
+        if cur.last() == Some(&xy) {
+            let shown: Vec<String> = xy.iter().map(|v| v.to_string()).collect();
             return Err(Error::parse(
                 path,
                 Some(line_no),
-                format!("point ({}, {}) repeats the previous point", p.x, p.y),
+                format!("point ({}) repeats the previous point", shown.join(", ")),
             ));
         }
         if cur.is_empty() {
             cur_start = line_no;
         }
-        cur.push(p);
+        cur.push(xy);
     }
     close(&mut cur, cur_start)?;
     if lines.is_empty() {
         return Err(Error::parse(
             path,
             None,
-            "no polyline (a feature file holds 'x y' points, one per line)",
+            format!("no polyline (a feature file holds {form} points, one per line)"),
         ));
     }
     Ok(lines)
@@ -270,4 +319,103 @@ pub fn brute_force_polyline_distance(lines: &[Vec<DVec2>], p: DVec2) -> f64 {
         .flat_map(|l| l.windows(2))
         .map(|w| super::point_segment_distance(p, w[0], w[1]))
         .fold(f64::INFINITY, f64::min)
+}
+
+impl crate::component3::Component3 {
+    /// The 3D sibling of [`Component::use_feature_distance`]: this wall-less component's
+    /// octree is rebuilt with the feature polylines as refinement targets at the outer
+    /// shell's cell size (sampled at that spacing along each segment), and its distance at
+    /// every octree node becomes the unsigned distance to the polylines (exact, point to
+    /// segment, over all segments: feature lines are short). Errors as in 2D: walls, a
+    /// polyline of fewer than two points, a non-finite point, no feature point inside the
+    /// component's outer shell.
+    pub fn use_feature_lines(
+        &mut self,
+        lines: &[Vec<DVec3>],
+        opts: &crate::auxgrid::GridOptions,
+        backend: Backend,
+    ) -> Result<()> {
+        use rayon::prelude::*;
+        let bad = |msg: String| Error::Component {
+            component: self.name.clone(),
+            msg,
+        };
+        if self.has_walls() {
+            return Err(bad(format!(
+                "has {} wall shell(s): a feature distance replaces the wall distance, so it is \
+                 for wall-less patches only",
+                self.walls.len()
+            )));
+        }
+        if let Some(l) = lines.iter().find(|l| l.len() < 2) {
+            return Err(bad(format!(
+                "a feature polyline has {} point(s); it needs at least two",
+                l.len()
+            )));
+        }
+        if lines.iter().flatten().any(|p| !p.is_finite()) {
+            return Err(bad("a feature point is not finite".into()));
+        }
+        let points = &self.mesh.points;
+        let h = self.outer.edge_length;
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        let mut targets = Vec::new();
+        for t in &self.outer.triangles {
+            let p = t.map(|v| points[v as usize]);
+            for q in p {
+                lo = lo.min(q);
+                hi = hi.max(q);
+            }
+            targets.push(((p[0] + p[1] + p[2]) / 3.0, h));
+        }
+        let segs: Vec<[DVec3; 2]> = lines
+            .iter()
+            .flat_map(|l| l.windows(2).map(|w| [w[0], w[1]]))
+            .collect();
+        for s in &segs {
+            let n = ((s[1] - s[0]).length() / h).ceil().max(1.0) as usize;
+            for k in 0..=n {
+                let p = s[0].lerp(s[1], k as f64 / n as f64);
+                // Targets outside the octree's box refine nothing; leave them out.
+                if p.cmpge(lo).all() && p.cmple(hi).all() {
+                    targets.push((p, h));
+                }
+            }
+        }
+        // Samples along the segments, not only their end points: a line may cross the patch.
+        if !targets[self.outer.triangles.len()..]
+            .iter()
+            .any(|&(p, _)| self.in_outer(p))
+        {
+            return Err(bad(
+                "no point of the feature lies inside the component's domain".into(),
+            ));
+        }
+        let tree = crate::auxgrid::octree::Octree::build(lo, hi, &targets, opts.max_leaves)
+            .map_err(|e| bad(format!("auxiliary octree along the feature: {e}")))?;
+        let cp = backend.closest_primitive()?;
+        let outer_distance = crate::distance::signed3::signed_distance_3d(
+            points,
+            &self.outer.triangles,
+            tree.nodes(),
+            Inside::Positive,
+            &*cp,
+        )
+        .map_err(|e| Error::from(e).in_stage(&self.name, "outer-shell distance"))?;
+        let distance: Vec<f64> = tree
+            .nodes()
+            .par_iter()
+            .map(|&p| {
+                segs.iter()
+                    .map(|s| {
+                        (crate::geometry::space::closest_on_segment(p, s[0], s[1]) - p).length()
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        self.tree = tree;
+        self.outer_distance = outer_distance;
+        self.distance = distance;
+        Ok(())
+    }
 }

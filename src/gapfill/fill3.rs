@@ -35,10 +35,10 @@ use glam::DVec3;
 use crate::error::{Error, Result};
 use crate::gapfill::{fill_marker, merge_markers, CellSource, ORIGIN_FILL};
 use crate::holecut::blank3::Topo3;
-use crate::quality::solid_dihedral_range;
 use crate::kernels::{Backend, Facet, Plc, RegionSeed};
 use crate::mesh::validate::tau::tau_worst_sub_tet;
 use crate::mesh::{solid_signed_volume, CellKind, Field, Mesh, NO_MARKER};
+use crate::quality::solid_dihedral_range;
 
 type FastMap<K, V> = HashMap<K, V, foldhash::fast::FixedState>;
 

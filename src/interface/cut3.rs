@@ -159,6 +159,7 @@ pub fn hole_region3(
         &ov.distance,
         &ov.outer_distance,
         fringe,
+        ov.has_walls(),
         big,
     );
     let region = Region3::new(&ov.tree, &phi);

@@ -153,6 +153,7 @@ pub fn hole_region_placed(
         &ov.distance,
         &ov.outer_distance,
         fringe,
+        ov.has_walls(),
         big,
     );
     let contour = marching::positive_region(&ov.grid.tree, &phi);
@@ -186,7 +187,9 @@ pub fn hole_region_placed(
 /// distance. Values are clamped to ±`big` (NaN counts as −`big`); a node blanked in the
 /// background never belongs to D.
 ///
-/// The second term keeps in D every point nearer the overset's walls than its fringe
+/// `walls`: `distance` is a wall distance (not a feature's, whose line may run out to the
+/// fringe, nor +∞ of a wall-less patch). The second term keeps in D every point nearer the
+/// overset's walls than its fringe
 /// surface: a fringe drawn closer to a wall than twice the margin (a wing tip's leading edge
 /// in a tight ellipsoid) would otherwise put D's boundary inside the boundary layer, and the
 /// fill would replace prisms. Where wall and fringe are more than twice the margin apart
@@ -197,6 +200,7 @@ pub(crate) fn level_function(
     distance: &[f64],
     outer_distance: &[f64],
     fringe: f64,
+    walls: bool,
     big: f64,
 ) -> (Vec<f64>, Vec<f64>) {
     let clamp = |v: f64| if v.is_nan() { -big } else { v.clamp(-big, big) };
@@ -213,7 +217,14 @@ pub(crate) fn level_function(
         .iter()
         .zip(outer_distance)
         .zip(distance)
-        .map(|((&c, &d_out), &d_wall)| c.min(clamp(fringe_term(d_wall, d_out, fringe))))
+        .map(|((&c, &d_out), &d_wall)| {
+            let margin = if walls {
+                fringe_term(d_wall, d_out, fringe)
+            } else {
+                d_out - fringe
+            };
+            c.min(clamp(margin))
+        })
         .collect();
     (claim, phi)
 }

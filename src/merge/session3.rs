@@ -35,6 +35,9 @@ struct Entry3 {
     prepares: usize,
     motion: Motion3,
     cut: Option<CutOptions>,
+    /// Feature polylines (`--feature` in 3D): applied to a copy of the prepared component
+    /// for each merge, so the prepare (and its cache entry) stays the plain one.
+    feature: Option<Vec<Vec<glam::DVec3>>>,
 }
 
 /// Prepared 3D components kept between merges: add the components, merge, move one
@@ -86,6 +89,7 @@ impl Session3 {
             prepares: 0,
             motion: Motion3::default(),
             cut: None,
+            feature: None,
         });
         self.entries.len() - 1
     }
@@ -120,6 +124,16 @@ impl Session3 {
     /// Hole-cutting options for the step in which component `k` is the overset.
     pub fn set_cut_options(&mut self, k: usize, cut: CutOptions) {
         self.entries[k].cut = Some(cut);
+    }
+
+    /// Makes component `k` feature-driven in the next merges (its wall-less patch takes its
+    /// distance from these polylines, [`Component3::use_feature_lines`]); repeated calls add
+    /// polylines.
+    pub fn add_feature(&mut self, k: usize, lines: Vec<Vec<glam::DVec3>>) {
+        self.entries[k]
+            .feature
+            .get_or_insert_with(Vec::new)
+            .extend(lines);
     }
 
     /// How many times component `k` was prepared (computed, not kept or read from the
@@ -207,8 +221,25 @@ impl Session3 {
         let mut components = Vec::with_capacity(n);
         let mut rigids = Vec::with_capacity(n);
         let mut motions = Vec::with_capacity(n);
-        for e in &self.entries {
-            let comp = e.prepared.as_ref().expect("prepared above").0.clone();
+        for (k, e) in self.entries.iter().enumerate() {
+            let mut comp = e.prepared.as_ref().expect("prepared above").0.clone();
+            if let Some(lines) = &e.feature {
+                if k == 0 {
+                    return Err(Error::BadOption(format!(
+                        "a feature on the background '{}': only an overset (a patch) can take \
+                         its distance from a feature",
+                        e.name
+                    )));
+                }
+                let clock = Instant::now();
+                let mut c = (*comp).clone();
+                c.use_feature_lines(lines, &self.opts.prepare.grid, self.opts.backend)?;
+                comp = Arc::new(c);
+                times.push(StageTime3 {
+                    stage: format!("feature {}", e.name),
+                    seconds: clock.elapsed().as_secs_f64(),
+                });
+            }
             rigids.push(e.motion.resolve(&comp)?);
             motions.push((!e.motion.is_none()).then(|| MotionReport3 {
                 translate: e.motion.translate,

@@ -163,9 +163,11 @@ pub fn merge_and_check_with(
             st["boundary_layer_kept"].as_f64().unwrap(),
             st["boundary_layer_in_d"].as_f64().unwrap(),
         );
+        // A wall-less patch (no wall cells) has no boundary layer; a near-body mesh must.
+        let walls = st["wall_cells"].as_u64().unwrap();
         assert!(
-            inside > 0.0 && kept >= 0.95 * inside,
-            "{what}: BL {kept}/{inside}"
+            (inside > 0.0 || walls == 0) && kept >= 0.95 * inside,
+            "{what}: BL {kept}/{inside} ({walls} wall cells)"
         );
         // Every cell on an overset's wall survives: the fill never replaces a wall's own
         // boundary layer in these cases.
