@@ -173,8 +173,12 @@ fn a_3d_merge_over_the_memory_limit_is_refused_and_the_estimate_is_close() {
         .iter()
         .map(|n| fixture(&format!("sphere/{n}")))
         .collect();
-    let comps = components(&inputs);
-    let cells: usize = comps.iter().map(|(_, m)| m.cells.len()).sum();
+    // The cell counts of tests/fixtures/sphere/README.md, not read here: a mesh held by
+    // this process would count in every child's peak (Linux starts a forked child's maximum
+    // resident set at its parent's, and the tests of this file run in parallel). The error
+    // message below confirms them.
+    let cells = 21_792 + 20_822;
+    let largest = "box_tet";
     let est = BASE_BYTES_3D + BYTES_PER_CELL_3D * cells as f64;
     let limit = format!("{}K", (est / 1024.0) as u64 - 1);
     let o = overmend(&inputs, &out, &["--max-memory", &limit])
@@ -182,8 +186,11 @@ fn a_3d_merge_over_the_memory_limit_is_refused_and_the_estimate_is_close() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{stderr}");
-    let largest = comps.iter().max_by_key(|(_, m)| m.cells.len()).unwrap();
-    assert!(stderr.contains(&format!("'{}'", largest.0)), "{stderr}");
+    assert!(stderr.contains(&format!("'{largest}'")), "{stderr}");
+    assert!(
+        stderr.contains(&format!("({cells} input cells")),
+        "{stderr}"
+    );
     assert!(
         stderr.contains("--max-memory") && stderr.contains("MiB"),
         "{stderr}"
@@ -191,6 +198,10 @@ fn a_3d_merge_over_the_memory_limit_is_refused_and_the_estimate_is_close() {
     assert!(!out.exists());
     // Just above: it runs, and the peak is within a factor 2 of the estimate either way.
     let limit = format!("{}K", (est / 1024.0) as u64 + 1);
+    let o = overmend(&inputs, &out, &["--max-memory", &limit])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (code, peak) = peak_rss(overmend(&inputs, &out, &["--max-memory", &limit]));
     assert_eq!(code, 0);
     let r = est / peak;
