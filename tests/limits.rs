@@ -165,6 +165,7 @@ fn the_estimate_is_within_a_small_factor_of_the_measured_peak() {
 /// limit below it before any work, naming the largest input, and stays within a small factor
 /// of the peak memory a real 3D merge measures.
 #[test]
+#[cfg(all(feature = "cgal", feature = "tetgen"))] // the 3D merge needs both
 fn a_3d_merge_over_the_memory_limit_is_refused_and_the_estimate_is_close() {
     use overmend::resources::{BASE_BYTES_3D, BYTES_PER_CELL_3D};
     let dir = tempfile::tempdir().unwrap();
