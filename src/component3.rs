@@ -23,8 +23,8 @@ use crate::auxgrid::GridOptions;
 use crate::distance::signed3::signed_distance_3d;
 use crate::distance::Inside;
 use crate::kernels::Backend;
-use crate::mesh::shells::{shells, Shell};
-use crate::mesh::validate::{validate, FindingKind};
+use crate::mesh::shells::{shells, shells_of_faces, Shell};
+use crate::mesh::validate::{validate_with_faces, FindingKind};
 use crate::mesh::Mesh;
 use crate::{Error, Result};
 
@@ -84,7 +84,7 @@ impl Component3 {
         if mesh.cells.is_empty() {
             return Err(bad("has no cells".into()));
         }
-        let report = validate(&mesh);
+        let (report, faces) = validate_with_faces(&mesh);
         if let Some(f) = report.of_kind(FindingKind::Inverted).next() {
             return Err(bad(format!("has an inverted cell: {}", f.message)));
         }
@@ -94,7 +94,12 @@ impl Component3 {
                 f.kind, f.message
             )));
         }
-        let found = shells(&mesh).map_err(|e| bad(format!("boundary: {e}")))?;
+        // Validation matched the faces already; a clean report comes with its boundary.
+        let found = match &faces {
+            Some(f) => shells_of_faces(&mesh, f),
+            None => shells(&mesh),
+        }
+        .map_err(|e| bad(format!("boundary: {e}")))?;
         let mut outer = None;
         let mut walls = Vec::new();
         for s in &found {

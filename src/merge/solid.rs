@@ -19,7 +19,7 @@ use crate::holecut::{Blanked, Reason};
 use crate::interface::cut3::{hole_region3, HoleCut3};
 use crate::interface::CutOptions;
 use crate::io::write_mesh;
-use crate::mesh::{validate, CellKind, Field, Mesh};
+use crate::mesh::{CellKind, Field, Mesh};
 use crate::{Error, Result};
 
 /// Options of the 3D merge that have no 2D counterpart.
@@ -581,11 +581,15 @@ fn output_report(m: &MergedMany3) -> OutputReport3 {
             by_origin[slot].1 += 1;
         }
     }
-    let report = validate(mesh);
+    let (report, faces) = crate::mesh::validate::validate_with_faces(mesh);
     let volume = mesh.total_measure();
-    let enclosed = crate::mesh::shells::shells(mesh)
-        .map(|s| s.iter().map(|s| s.volume).sum::<f64>())
-        .unwrap_or(f64::NAN);
+    // A clean report comes with the boundary faces: no second face matching.
+    let enclosed = match &faces {
+        Some(f) => crate::mesh::shells::shells_of_faces(mesh, f),
+        None => crate::mesh::shells::shells(mesh),
+    }
+    .map(|s| s.iter().map(|s| s.volume).sum::<f64>())
+    .unwrap_or(f64::NAN);
     OutputReport3 {
         cells: mesh.cells.len(),
         points: mesh.points.len(),

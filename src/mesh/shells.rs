@@ -180,6 +180,27 @@ fn point_desc(mesh: &Mesh, p: u32) -> String {
 /// faces ("non-manifold boundary edge"), with the edge's points (ids and coordinates); a
 /// shell enclosing no volume; several pieces none of which contains the others.
 pub fn shells(mesh: &Mesh) -> Result<Vec<Shell>, String> {
+    check_cells(mesh)?;
+    let bfaces = boundary_faces(mesh)?;
+    shells_from(mesh, bfaces)
+}
+
+/// [`shells`] from the boundary faces (cell, local face) that
+/// [`validate_with_faces`](super::validate::validate_with_faces) found on a mesh without
+/// findings, in any order: the same shells and errors as [`shells`], without matching the
+/// faces again.
+pub(crate) fn shells_of_faces(mesh: &Mesh, faces: &[(u32, u32)]) -> Result<Vec<Shell>, String> {
+    check_cells(mesh)?;
+    let mut bfaces: Vec<BFace> = faces
+        .iter()
+        .map(|&(cell, local)| BFace { cell, local })
+        .collect();
+    bfaces.par_sort_unstable();
+    shells_from(mesh, bfaces)
+}
+
+/// What [`shells`] requires before matching faces.
+fn check_cells(mesh: &Mesh) -> Result<(), String> {
     if mesh.dim != 3 {
         return Err(format!(
             "boundary shells need a 3D mesh; this one is {}D",
@@ -199,7 +220,17 @@ pub fn shells(mesh: &Mesh) -> Result<Vec<Shell>, String> {
             ));
         }
     }
-    let bfaces = boundary_faces(mesh)?;
+    let n = mesh.cells.len();
+    if n > MAX_CELLS {
+        return Err(format!(
+            "boundary shells: {n} cells, more than the {MAX_CELLS} the face matching numbers"
+        ));
+    }
+    Ok(())
+}
+
+/// The shells of `bfaces`, the faces of exactly one cell ordered by (cell, local face).
+fn shells_from(mesh: &Mesh, bfaces: Vec<BFace>) -> Result<Vec<Shell>, String> {
     let (comp, ncomp, bad) = edge_components(mesh, &bfaces);
 
     // Volumes, relative to a point of the mesh to keep round-off small far from the origin.
@@ -337,11 +368,6 @@ pub fn shells(mesh: &Mesh) -> Result<Vec<Shell>, String> {
 /// The faces of exactly one cell, ordered by (cell, local face).
 fn boundary_faces(mesh: &Mesh) -> Result<Vec<BFace>, String> {
     let n = mesh.cells.len();
-    if n > MAX_CELLS {
-        return Err(format!(
-            "boundary shells: {n} cells, more than the {MAX_CELLS} the face matching numbers"
-        ));
-    }
     // Counting sort on the smallest vertex, written in place (count, then fill): each
     // bucket then holds the few faces around one vertex.
     let np = mesh.points.len();

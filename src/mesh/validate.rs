@@ -188,6 +188,14 @@ impl ValidationReport {
 
 /// Checks every invariant and reports all findings (not only the first).
 pub fn validate(mesh: &Mesh) -> ValidationReport {
+    validate_with_faces(mesh).0
+}
+
+/// [`validate`], and for a 3D mesh without findings its boundary faces as (cell, local face)
+/// in face-key order: the faces of exactly one cell, which is what
+/// [`shells_of_faces`](super::shells::shells_of_faces) needs, so the shells need not match
+/// the faces a second time.
+pub(crate) fn validate_with_faces(mesh: &Mesh) -> (ValidationReport, Option<Vec<(u32, u32)>>) {
     let mut report = ValidationReport::default();
     if let Err(msg) = mesh.check_consistency() {
         report.findings.push(Finding::new(
@@ -196,9 +204,10 @@ pub fn validate(mesh: &Mesh) -> ValidationReport {
             vec![],
             format!("{msg}; no further checks were run"),
         ));
-        return report;
+        return (report, None);
     }
     let mut findings = Vec::new();
+    let mut faces = None;
     let point_ok = check_points(mesh, &mut findings);
     let tol = POINT_RTOL * bbox_diagonal(mesh, &point_ok);
     report.length_tolerance = tol;
@@ -235,10 +244,15 @@ pub fn validate(mesh: &Mesh) -> ValidationReport {
         let topo = topology(mesh, &cell_ok, key3, &mut findings);
         finish(mesh, &topo, &point_ok, tol, &mut findings, &mut report);
         non_conformal_3d(mesh, &topo, &mut findings);
+        // With every cell usable and no finding, every face key is in one or two cells,
+        // so the boundary facets are exactly the faces of one cell.
+        if findings.is_empty() && cell_ok.iter().all(|&ok| ok) {
+            faces = Some(topo.bnd.iter().map(|f| (f.cell, f.local as u32)).collect());
+        }
     }
     findings.sort_by_key(|f| f.kind);
     report.findings = findings;
-    report
+    (report, faces)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -773,6 +787,8 @@ struct BFacet {
     cell: u32,
     verts: [u32; 4],
     len: u8,
+    /// Local facet index in the cell.
+    local: u8,
 }
 
 impl BFacet {
@@ -850,18 +866,20 @@ fn topology<K: Copy + Ord + Send + Sync>(
                     cell: g[0].cell,
                     verts: facet_nodes(mesh, g[0].cell as usize, g[0].local()).0,
                     len: len0 as u8,
+                    local: g[0].local() as u8,
                 });
                 bkeys.push(g[0].key);
             }
             2 => {
                 let (a, b) = (g[0].cell as usize, g[1].cell as usize);
                 dsu.union(a as u32, b as u32);
-                let pts: Vec<usize> = v0.iter().map(|&x| x as usize).collect();
+                // Built only for a finding: one allocation per interior face adds up.
+                let pts = || -> Vec<usize> { v0.iter().map(|&x| x as usize).collect() };
                 if g[0].fwd() == g[1].fwd() {
                     findings.push(Finding::new(
                         FindingKind::OrientationMismatch,
                         vec![a, b],
-                        pts,
+                        pts(),
                         format!(
                             "cells {a} and {b} traverse their common {fname} ({}) in the same \
                              direction: one of them is inverted, or the mesh folds over here",
@@ -874,7 +892,7 @@ fn topology<K: Copy + Ord + Send + Sync>(
                         findings.push(Finding::new(
                             FindingKind::NonConformal,
                             vec![a, b],
-                            pts,
+                            pts(),
                             format!(
                                 "cells {a} and {b} have faces on the same four points in a \
                                  different order: ({}) and ({})",
