@@ -517,11 +517,12 @@ pub fn blank3_with(
     let mut co = cut(keep_o);
     let mut passes = 0;
     let mut gap_due = true;
+    let mut checked = CheckedHull::default();
     loop {
         passes += 1;
         let mut changed = false;
         if gap_due {
-            let (b, o, fails) = gap_sweep(tb, to, &mut cb, &mut co, gap);
+            let (b, o, fails) = gap_sweep(tb, to, &mut cb, &mut co, gap, &mut checked);
             if !fails.is_empty() {
                 return Err(format!(
                     "blank3: background wall cells conflict with overset wall cells (the \
@@ -577,15 +578,38 @@ pub fn blank3_with(
 /// Removes the background cells in conflict with the overset hull (or, for background wall
 /// cells, the overset cells owning the hull faces). Returns (background changed, overset
 /// changed, unfixable conflicts).
+///
+/// Only the hull faces `checked` does not hold are tested: a face checked before that is
+/// still on the hull with its owner unchanged conflicts with no kept cell any more (each
+/// conflict of a sweep removes the background cell or the face's owner, or fails), and
+/// removals move no face, so the result is that of testing every face.
 fn gap_sweep(
     tb: &Topo3,
     to: &Topo3,
     cb: &mut ComponentCut,
     co: &mut ComponentCut,
     gap: f64,
+    checked: &mut CheckedHull,
 ) -> (bool, bool, Vec<String>) {
     let (bg, ov) = (tb.mesh, to.mesh);
-    let slots = to.hull_slots(&co.keep);
+    let all = to.hull_slots(&co.keep);
+    if checked.slot.is_empty() {
+        checked.slot = vec![false; to.across.len()];
+        checked.owner_kept = vec![false; to.across.len()];
+    }
+    // A face is its slot and its owner's keep flag (which also fixes its orientation).
+    let slots: Vec<u32> = all
+        .into_iter()
+        .filter(|&s| {
+            let s = s as usize;
+            !(checked.slot[s] && checked.owner_kept[s] == co.keep[to.slot_cell(s)])
+        })
+        .collect();
+    for &s in &slots {
+        let s = s as usize;
+        checked.slot[s] = true;
+        checked.owner_kept[s] = co.keep[to.slot_cell(s)];
+    }
     if slots.is_empty() {
         return (false, false, Vec::new());
     }
@@ -825,6 +849,14 @@ fn gap_sweep(
         }
     }
     (chb, cho, fails)
+}
+
+/// The overset hull faces a [`gap_sweep`] has tested, per slot: tested, and whether the
+/// slot's cell was kept then.
+#[derive(Default)]
+struct CheckedHull {
+    slot: Vec<bool>,
+    owner_kept: Vec<bool>,
 }
 
 fn tri_box(t: &[DVec3; 3]) -> (DVec3, DVec3) {
