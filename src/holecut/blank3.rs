@@ -518,6 +518,12 @@ pub fn blank3_with(
     let mut passes = 0;
     let mut gap_due = true;
     let mut checked = CheckedHull::default();
+    // Removal counts at which a sweep is known to find nothing: a manifold sweep that
+    // changed nothing, or any isolated sweep (it is idempotent: what it keeps is connected
+    // and anchored, or one piece). Keep flags change only by removals, so with the count
+    // unchanged the sweep would find nothing again.
+    let (mut manifold_b, mut manifold_o) = (None, None);
+    let (mut isolated_b, mut isolated_o) = (None, None);
     loop {
         passes += 1;
         let mut changed = false;
@@ -534,10 +540,25 @@ pub fn blank3_with(
             gap_due = o;
         }
         let ob = co.removed.len();
-        changed |= manifold_sweep(tb, &mut cb);
-        changed |= manifold_sweep(to, &mut co);
-        changed |= isolated_sweep(tb, &mut cb);
-        changed |= isolated_sweep(to, &mut co);
+        for (t, c, done) in [
+            (tb, &mut cb, &mut manifold_b),
+            (to, &mut co, &mut manifold_o),
+        ] {
+            if *done != Some(c.removed.len()) {
+                let ch = manifold_sweep(t, c);
+                *done = (!ch).then_some(c.removed.len());
+                changed |= ch;
+            }
+        }
+        for (t, c, done) in [
+            (tb, &mut cb, &mut isolated_b),
+            (to, &mut co, &mut isolated_o),
+        ] {
+            if *done != Some(c.removed.len()) {
+                changed |= isolated_sweep(t, c);
+                *done = Some(c.removed.len());
+            }
+        }
         gap_due |= co.removed.len() != ob;
         if !changed {
             break;
