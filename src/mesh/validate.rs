@@ -858,13 +858,21 @@ fn topology<K: Copy + Ord + Send + Sync>(
             j += 1;
         }
         let g = &recs[i..j];
-        let (v0, len0) = facet_nodes(mesh, g[0].cell as usize, g[0].local());
-        let v0 = &v0[..len0];
+        // The facet's vertices only where needed: fetching them is a cache miss per face,
+        // and a well-matched interior face needs only its length.
+        let c0 = g[0].cell as usize;
+        let len0 = if mesh.dim == 2 {
+            2
+        } else {
+            mesh.cells.kind(c0).faces()[g[0].local()].len()
+        };
+        let nodes0 = || facet_nodes(mesh, c0, g[0].local()).0;
         match g.len() {
             1 => {
+                let nodes0 = nodes0();
                 bnd.push(BFacet {
                     cell: g[0].cell,
-                    verts: facet_nodes(mesh, g[0].cell as usize, g[0].local()).0,
+                    verts: nodes0,
                     len: len0 as u8,
                     local: g[0].local() as u8,
                 });
@@ -874,12 +882,14 @@ fn topology<K: Copy + Ord + Send + Sync>(
                 let (a, b) = (g[0].cell as usize, g[1].cell as usize);
                 dsu.union(a as u32, b as u32);
                 // Built only for a finding: one allocation per interior face adds up.
-                let pts = || -> Vec<usize> { v0.iter().map(|&x| x as usize).collect() };
+                let pts = |v0: &[u32]| -> Vec<usize> { v0.iter().map(|&x| x as usize).collect() };
                 if g[0].fwd() == g[1].fwd() {
+                    let nodes0 = nodes0();
+                    let v0 = &nodes0[..len0];
                     findings.push(Finding::new(
                         FindingKind::OrientationMismatch,
                         vec![a, b],
-                        pts(),
+                        pts(v0),
                         format!(
                             "cells {a} and {b} traverse their common {fname} ({}) in the same \
                              direction: one of them is inverted, or the mesh folds over here",
@@ -887,12 +897,14 @@ fn topology<K: Copy + Ord + Send + Sync>(
                         ),
                     ));
                 } else if len0 == 4 {
+                    let nodes0 = nodes0();
+                    let v0 = &nodes0[..len0];
                     let (v1, _) = facet_nodes(mesh, b, g[1].local());
                     if canonical_cycle(v0) != canonical_cycle(&v1) {
                         findings.push(Finding::new(
                             FindingKind::NonConformal,
                             vec![a, b],
-                            pts(),
+                            pts(v0),
                             format!(
                                 "cells {a} and {b} have faces on the same four points in a \
                                  different order: ({}) and ({})",
@@ -904,6 +916,8 @@ fn topology<K: Copy + Ord + Send + Sync>(
                 }
             }
             _ => {
+                let nodes0 = nodes0();
+                let v0 = &nodes0[..len0];
                 for r in &g[1..] {
                     dsu.union(g[0].cell, r.cell);
                 }
