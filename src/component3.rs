@@ -154,20 +154,11 @@ impl Component3 {
         } else {
             pierce3(points, &wall_tris, h).map_err(|e| bad(format!("wall piercing: {e}")))?
         };
-        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-        for t in &outer.triangles {
-            for &v in t {
-                lo = lo.min(points[v as usize]);
-                hi = hi.max(points[v as usize]);
-            }
-        }
+        let (lo, hi, outer_targets) = outer_box_and_targets(points, &outer, h_outer);
         // Refinement targets: the walls at the pierce spacing, the outer shell at its own
         // cell size (it bounds D through the fringe term), the medial surface.
         let mut targets: Vec<(DVec3, f64)> = pierce.iter().map(|p| (p.point, h)).collect();
-        for t in &outer.triangles {
-            let c = (points[t[0] as usize] + points[t[1] as usize] + points[t[2] as usize]) / 3.0;
-            targets.push((c, h_outer));
-        }
+        targets.extend(outer_targets);
         let mut medial_count = 0;
         if opts.medial && !pierce.is_empty() {
             let dt = backend.delaunay3().map_err(|e| {
@@ -254,6 +245,31 @@ impl Component3 {
             .trilinear(&self.outer_distance, p)
             .is_some_and(|d| d > 0.0)
     }
+}
+
+/// The auxiliary octree's box (the outer shell's bounding box) and the outer shell's
+/// refinement targets, its triangles' centroids at size `h_outer`.
+pub(crate) fn outer_box_and_targets(
+    points: &[DVec3],
+    outer: &Surface,
+    h_outer: f64,
+) -> (DVec3, DVec3, Vec<(DVec3, f64)>) {
+    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    for t in &outer.triangles {
+        for &v in t {
+            lo = lo.min(points[v as usize]);
+            hi = hi.max(points[v as usize]);
+        }
+    }
+    let targets = outer
+        .triangles
+        .iter()
+        .map(|t| {
+            let c = (points[t[0] as usize] + points[t[1] as usize] + points[t[2] as usize]) / 3.0;
+            (c, h_outer)
+        })
+        .collect();
+    (lo, hi, targets)
 }
 
 /// Everything [`Component3::prepare`] computes, without the mesh: what the prepare cache

@@ -259,6 +259,31 @@ impl Features {
     }
 }
 
+/// The checks a feature's input passes in either dimension: no walls (`walls` of them,
+/// named `what`), each polyline (point count, all points finite) of two finite points or more.
+fn check_feature_input(
+    walls: usize,
+    what: &str,
+    lines: impl IntoIterator<Item = (usize, bool)>,
+) -> std::result::Result<(), String> {
+    if walls > 0 {
+        return Err(format!(
+            "has {walls} {what}: a feature distance replaces the wall distance, so it is for \
+             wall-less patches only"
+        ));
+    }
+    let lines: Vec<(usize, bool)> = lines.into_iter().collect();
+    if let Some(&(n, _)) = lines.iter().find(|&&(n, _)| n < 2) {
+        return Err(format!(
+            "a feature polyline has {n} point(s); it needs at least two"
+        ));
+    }
+    if lines.iter().any(|&(_, finite)| !finite) {
+        return Err("a feature point is not finite".into());
+    }
+    Ok(())
+}
+
 impl Component {
     /// Makes this (wall-less) component feature-driven (thesis §3.2): its auxiliary quadtree
     /// is refined along the feature polylines to the outer boundary's cell size, and its
@@ -271,22 +296,14 @@ impl Component {
             component: self.name.clone(),
             msg,
         };
-        if self.has_walls() {
-            return Err(bad(format!(
-                "has {} wall loop(s): a feature distance replaces the wall distance, so it is \
-                 for wall-less patches only",
-                self.walls.len()
-            )));
-        }
-        if let Some(l) = lines.iter().find(|l| l.len() < 2) {
-            return Err(bad(format!(
-                "a feature polyline has {} point(s); it needs at least two",
-                l.len()
-            )));
-        }
-        if lines.iter().flatten().any(|p| !p.is_finite()) {
-            return Err(bad("a feature point is not finite".into()));
-        }
+        check_feature_input(
+            self.walls.len(),
+            "wall loop(s)",
+            lines
+                .iter()
+                .map(|l| (l.len(), l.iter().all(|p| p.is_finite()))),
+        )
+        .map_err(bad)?;
         let set = self.outer_set().clone();
         let outer = self.outer_polylines();
         if !lines.iter().flatten().any(|&p| set.contains(p)) {
@@ -340,34 +357,19 @@ impl crate::component3::Component3 {
             component: self.name.clone(),
             msg,
         };
-        if self.has_walls() {
-            return Err(bad(format!(
-                "has {} wall shell(s): a feature distance replaces the wall distance, so it is \
-                 for wall-less patches only",
-                self.walls.len()
-            )));
-        }
-        if let Some(l) = lines.iter().find(|l| l.len() < 2) {
-            return Err(bad(format!(
-                "a feature polyline has {} point(s); it needs at least two",
-                l.len()
-            )));
-        }
-        if lines.iter().flatten().any(|p| !p.is_finite()) {
-            return Err(bad("a feature point is not finite".into()));
-        }
+        check_feature_input(
+            self.walls.len(),
+            "wall shell(s)",
+            lines
+                .iter()
+                .map(|l| (l.len(), l.iter().all(|p| p.is_finite()))),
+        )
+        .map_err(bad)?;
         let points = &self.mesh.points;
-        let h = self.outer.edge_length;
-        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-        let mut targets = Vec::new();
-        for t in &self.outer.triangles {
-            let p = t.map(|v| points[v as usize]);
-            for q in p {
-                lo = lo.min(q);
-                hi = hi.max(q);
-            }
-            targets.push(((p[0] + p[1] + p[2]) / 3.0, h));
-        }
+        // A wall-less component's spacing is its outer shell's cell size (prepare's rule).
+        let h = self.spacing;
+        let (lo, hi, mut targets) =
+            crate::component3::outer_box_and_targets(points, &self.outer, h);
         let segs: Vec<[DVec3; 2]> = lines
             .iter()
             .flat_map(|l| l.windows(2).map(|w| [w[0], w[1]]))
