@@ -20,7 +20,8 @@
 //! # in 3D: motion = { translate = [0.1, 0.0, 0.0], axis = [0.0, 0.0, 1.0], angle = 5.0,
 //! #                   pivot = [0.0, 0.0, 0.0] }   (every key optional; pivot default: the
 //! #                   centroid of the component's bodies)
-//! # feature = "shock_outline.txt"  # a wall-less patch's distance from a feature (§3.2)
+//! # feature = "shock_outline.txt"  # a wall-less patch's distance from a feature (§3.2);
+//! #                                  in 3D 'x y z' polylines or an .stl sheet
 //! ```
 //!
 //! Merge order is ascending `priority` (default 0), stable for equal priorities (file
@@ -200,8 +201,9 @@ pub struct ResolvedComponent {
     pub motion: Option<Motion>,
     /// The 3D motion (`translate`, `axis`, `angle`, `pivot = [x, y, z]`).
     pub motion3: Option<Motion3>,
-    /// The feature polylines, read at load.
-    pub feature: Option<Vec<Vec<glam::DVec2>>>,
+    /// The feature file and what it holds (2D polylines, or a 3D feature: polylines or an
+    /// STL surface), read at load.
+    pub feature: Option<(PathBuf, crate::distance::feature::FeatureFile)>,
 }
 
 /// A loaded case file.
@@ -298,7 +300,11 @@ impl Case {
                 }
             }
             let feature = match &c.feature {
-                Some(f) => Some(crate::distance::feature::read_feature_file(&dir.join(f))?),
+                Some(f) => {
+                    let path = dir.join(f);
+                    let read = crate::distance::feature::read_feature_any(&path)?;
+                    Some((path, read))
+                }
                 None => None,
             };
             let (motion, motion3) = match c.motion.as_ref().map(CaseMotion::kind).transpose() {
@@ -383,7 +389,8 @@ impl Case {
     pub fn session(&self, mut opts: MergeOptions) -> Result<Session> {
         let global = opts.cut.clone();
         for (k, c) in self.components.iter().enumerate() {
-            if let Some(lines) = &c.feature {
+            // A 3D feature goes to the 3D merge (`Input3::feature`), not the 2D options.
+            if let Some((_, crate::distance::feature::FeatureFile::Plane(lines))) = &c.feature {
                 opts.features.0.insert(k, lines.clone());
             }
         }

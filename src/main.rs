@@ -16,6 +16,8 @@ use std::io::IsTerminal;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use overmend::case::Case;
+use overmend::distance::feature::FeatureFile;
+use overmend::distance::feature3::Feature3;
 use overmend::merge::{write_debug_many, MergeOptions, MergeReport, Session, StageTime};
 use overmend::mesh::validate;
 use overmend::{picture, quality, Error};
@@ -442,18 +444,15 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
         opts.fill.blend = true;
     }
     // Feature files before the meshes: a bad file costs nothing.
-    // `x y` files are 2D polylines, `x y z` files 3D ones (checked against the meshes below).
+    // `x y` files are 2D polylines, `x y z` files and `.stl` surfaces 3D features (checked
+    // against the meshes below).
     let mut features = Vec::with_capacity(a.feature.len() / 2);
     let mut features3 = Vec::new();
     for pair in a.feature.chunks(2) {
         let path: &std::path::Path = pair[1].as_ref();
         match overmend::distance::feature::read_feature_any(path)? {
-            overmend::distance::feature::FeatureLines::Plane(l) => {
-                features.push((pair[0].clone(), l, path.to_path_buf()))
-            }
-            overmend::distance::feature::FeatureLines::Space(l) => {
-                features3.push((pair[0].clone(), l, path.to_path_buf()))
-            }
+            FeatureFile::Plane(l) => features.push((pair[0].clone(), l, path.to_path_buf())),
+            FeatureFile::Space(f) => features3.push((pair[0].clone(), f, path.to_path_buf())),
         }
     }
     let report = a.report.clone().or(copt.report.clone());
@@ -484,29 +483,30 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
     let cache = cache3;
     // Repeats for one component add polylines; a flag adds to the case file's feature.
     let three_d = session.inputs().iter().any(|(_, m)| m.dim == 3);
-    let misfit = if three_d {
-        features.first().map(|f| &f.2)
-    } else {
-        features3.first().map(|f| &f.2)
-    };
-    if let Some(path) = misfit {
+    // Every feature file with whether it is 3D: the command line's, then the case file's.
+    let case_features = case.iter().flat_map(|c| &c.components).filter_map(|c| {
+        c.feature.as_ref().map(|(p, f)| {
+            let space = matches!(f, FeatureFile::Space(_));
+            (p, space)
+        })
+    });
+    let misfit = features
+        .iter()
+        .map(|f| (&f.2, false))
+        .chain(features3.iter().map(|f| (&f.2, true)))
+        .chain(case_features)
+        .find(|&(_, space)| space != three_d);
+    if let Some((path, _)) = misfit {
         let (has, want) = if three_d {
-            ("2D points 'x y'", "'x y z'")
+            ("2D points 'x y'", "'x y z' points or an .stl surface")
         } else {
-            ("3D points 'x y z'", "'x y'")
+            ("a 3D feature", "'x y' points")
         };
         return Err(Error::BadOption(format!(
-            "feature file {}: {has}, but the meshes are {}: a feature there needs {want} points",
+            "feature file {}: {has}, but the meshes are {}: a feature there needs {want}",
             path.display(),
             if three_d { "3D" } else { "2D" }
         )));
-    }
-    if three_d && !session.options().features.is_empty() {
-        return Err(Error::BadOption(
-            "a case file's feature is read as 2D polylines ('x y'); for a 3D merge give the \
-             feature with --feature COMPONENT FILE ('x y z' points)"
-                .into(),
-        ));
     }
     for (spec, lines, _) in features {
         let k = session.find(&spec)?;
@@ -539,9 +539,18 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
                     .unwrap_or_default(),
             })
             .collect();
+        // The case file's 3D features first; a flag adds to them.
+        let features3: Vec<(String, Feature3)> = case
+            .iter()
+            .flat_map(|c| &c.components)
+            .filter_map(|rc| match &rc.feature {
+                Some((_, FeatureFile::Space(f))) => Some((rc.name.clone(), f.clone())),
+                _ => None,
+            })
+            .chain(features3.into_iter().map(|(c, f, _)| (c, f)))
+            .collect();
         motions3(&a, &session, &mut components)?;
         let opts = session.options().clone();
-        let features3 = features3.into_iter().map(|(c, l, _)| (c, l)).collect();
         return merge3d(
             &a, &opts, components, features3, &output, format, report, read_time, cache,
         );
@@ -658,7 +667,7 @@ fn merge3d(
     a: &MergeArgs,
     opts: &MergeOptions,
     components: Vec<overmend::merge::solid::Input3>,
-    features: Vec<(String, Vec<Vec<glam::DVec3>>)>,
+    features: Vec<(String, Feature3)>,
     output: &std::path::Path,
     format: Format,
     report: Option<PathBuf>,
@@ -711,9 +720,9 @@ fn merge3d(
             session.set_cut_options(k, cut);
         }
     }
-    for (spec, lines) in features {
+    for (spec, feature) in features {
         let k = session.find(&spec)?;
-        session.add_feature(k, lines);
+        session.add_feature(k, feature);
     }
     let merged = session.merge(Some(&mut tell));
     if let Some(bar) = &bar {

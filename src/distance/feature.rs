@@ -43,7 +43,7 @@ pub fn read_feature_file3(path: &Path) -> Result<Vec<Vec<DVec3>>> {
     parse_feature3(path, &read_text(path)?)
 }
 
-fn read_text(path: &Path) -> Result<String> {
+pub(super) fn read_text(path: &Path) -> Result<String> {
     let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
     if meta.len() > MAX_BYTES {
         return Err(Error::parse(
@@ -77,17 +77,22 @@ pub fn parse_feature3(path: &Path, text: &str) -> Result<Vec<Vec<DVec3>>> {
         .collect())
 }
 
-/// The polylines of a feature file in either dimension, told by the number of coordinates
-/// on its first point line.
+/// A feature file in either dimension: 2D polylines, or a 3D feature (polylines told by
+/// the number of coordinates on the first point line, or an STL surface told by its
+/// extension).
 #[derive(Debug, Clone, PartialEq)]
-pub enum FeatureLines {
+pub enum FeatureFile {
     Plane(Vec<Vec<DVec2>>),
-    Space(Vec<Vec<DVec3>>),
+    Space(super::feature3::Feature3),
 }
 
-/// Reads a feature file of 2D (`x y`) or 3D (`x y z`) points (format in the module doc);
-/// every point line must have as many coordinates as the first. Errors name the file and line.
-pub fn read_feature_any(path: &Path) -> Result<FeatureLines> {
+/// Reads a feature file: an `.stl` surface (3D), else text of 2D (`x y`) or 3D (`x y z`)
+/// points (format in the module doc); every point line must have as many coordinates as the
+/// first. Errors name the file and line.
+pub fn read_feature_any(path: &Path) -> Result<FeatureFile> {
+    if super::feature3::is_surface_file(path) {
+        return Ok(FeatureFile::Space(super::feature3::Feature3::read(path)?));
+    }
     let text = read_text(path)?;
     let first = text
         .lines()
@@ -95,9 +100,12 @@ pub fn read_feature_any(path: &Path) -> Result<FeatureLines> {
         .find(|l| !l.is_empty())
         .map_or(2, |l| l.split_whitespace().count());
     Ok(if first == 3 {
-        FeatureLines::Space(parse_feature3(path, &text)?)
+        FeatureFile::Space(super::feature3::Feature3 {
+            lines: parse_feature3(path, &text)?,
+            triangles: Vec::new(),
+        })
     } else {
-        FeatureLines::Plane(parse_feature(path, &text)?)
+        FeatureFile::Plane(parse_feature(path, &text)?)
     })
 }
 
@@ -261,7 +269,7 @@ impl Features {
 
 /// The checks a feature's input passes in either dimension: no walls (`walls` of them,
 /// named `what`), each polyline (point count, all points finite) of two finite points or more.
-fn check_feature_input(
+pub(super) fn check_feature_input(
     walls: usize,
     what: &str,
     lines: impl IntoIterator<Item = (usize, bool)>,
@@ -336,88 +344,4 @@ pub fn brute_force_polyline_distance(lines: &[Vec<DVec2>], p: DVec2) -> f64 {
         .flat_map(|l| l.windows(2))
         .map(|w| super::point_segment_distance(p, w[0], w[1]))
         .fold(f64::INFINITY, f64::min)
-}
-
-impl crate::component3::Component3 {
-    /// The 3D sibling of [`Component::use_feature_distance`]: this wall-less component's
-    /// octree is rebuilt with the feature polylines as refinement targets at the outer
-    /// shell's cell size (sampled at that spacing along each segment), and its distance at
-    /// every octree node becomes the unsigned distance to the polylines (exact, point to
-    /// segment, over all segments: feature lines are short). Errors as in 2D: walls, a
-    /// polyline of fewer than two points, a non-finite point, no feature point inside the
-    /// component's outer shell.
-    pub fn use_feature_lines(
-        &mut self,
-        lines: &[Vec<DVec3>],
-        opts: &crate::auxgrid::GridOptions,
-        backend: Backend,
-    ) -> Result<()> {
-        use rayon::prelude::*;
-        let bad = |msg: String| Error::Component {
-            component: self.name.clone(),
-            msg,
-        };
-        check_feature_input(
-            self.walls.len(),
-            "wall shell(s)",
-            lines
-                .iter()
-                .map(|l| (l.len(), l.iter().all(|p| p.is_finite()))),
-        )
-        .map_err(bad)?;
-        let points = &self.mesh.points;
-        // A wall-less component's spacing is its outer shell's cell size (prepare's rule).
-        let h = self.spacing;
-        let (lo, hi, mut targets) =
-            crate::component3::outer_box_and_targets(points, &self.outer, h);
-        let segs: Vec<[DVec3; 2]> = lines
-            .iter()
-            .flat_map(|l| l.windows(2).map(|w| [w[0], w[1]]))
-            .collect();
-        for s in &segs {
-            let n = ((s[1] - s[0]).length() / h).ceil().max(1.0) as usize;
-            for k in 0..=n {
-                let p = s[0].lerp(s[1], k as f64 / n as f64);
-                // Targets outside the octree's box refine nothing; leave them out.
-                if p.cmpge(lo).all() && p.cmple(hi).all() {
-                    targets.push((p, h));
-                }
-            }
-        }
-        // Samples along the segments, not only their end points: a line may cross the patch.
-        if !targets[self.outer.triangles.len()..]
-            .iter()
-            .any(|&(p, _)| self.in_outer(p))
-        {
-            return Err(bad(
-                "no point of the feature lies inside the component's domain".into(),
-            ));
-        }
-        let tree = crate::auxgrid::octree::Octree::build(lo, hi, &targets, opts.max_leaves)
-            .map_err(|e| bad(format!("auxiliary octree along the feature: {e}")))?;
-        let cp = backend.closest_primitive()?;
-        let outer_distance = crate::distance::signed3::signed_distance_3d(
-            points,
-            &self.outer.triangles,
-            tree.nodes(),
-            Inside::Positive,
-            &*cp,
-        )
-        .map_err(|e| Error::from(e).in_stage(&self.name, "outer-shell distance"))?;
-        let distance: Vec<f64> = tree
-            .nodes()
-            .par_iter()
-            .map(|&p| {
-                segs.iter()
-                    .map(|s| {
-                        (crate::geometry::space::closest_on_segment(p, s[0], s[1]) - p).length()
-                    })
-                    .fold(f64::INFINITY, f64::min)
-            })
-            .collect();
-        self.tree = tree;
-        self.outer_distance = outer_distance;
-        self.distance = distance;
-        Ok(())
-    }
 }

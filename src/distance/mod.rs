@@ -6,6 +6,7 @@
 //! empty set), which the criterion treats as "no claim" (see `interface::criterion`).
 
 pub mod feature;
+pub mod feature3;
 pub mod signed3;
 
 use glam::{DVec2, DVec3};

@@ -16,6 +16,7 @@ use crate::signals;
 
 pub mod foam;
 pub mod gmsh;
+pub mod stl;
 pub mod su2;
 pub mod vtk;
 

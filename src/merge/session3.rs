@@ -13,6 +13,7 @@ use super::solid::{merge_placed3, MergedMany3, MotionReport3, StageTime3};
 use super::{find_component, MergeOptions, PrepareInfo, Progress};
 use crate::auxgrid::GridOptions;
 use crate::component3::{Component3, Motion3};
+use crate::distance::feature3::Feature3;
 use crate::interface::CutOptions;
 use crate::kernels::Backend;
 use crate::mesh::Mesh;
@@ -35,9 +36,10 @@ struct Entry3 {
     prepares: usize,
     motion: Motion3,
     cut: Option<CutOptions>,
-    /// Feature polylines (`--feature` in 3D): applied to a copy of the prepared component
-    /// for each merge, so the prepare (and its cache entry) stays the plain one.
-    feature: Option<Vec<Vec<glam::DVec3>>>,
+    /// The feature (`--feature` in 3D: polylines and surfaces): applied to a copy of the
+    /// prepared component for each merge, so the prepare (and its cache entry) stays the
+    /// plain one.
+    feature: Option<Feature3>,
 }
 
 /// Prepared 3D components kept between merges: add the components, merge, move one
@@ -127,13 +129,13 @@ impl Session3 {
     }
 
     /// Makes component `k` feature-driven in the next merges (its wall-less patch takes its
-    /// distance from these polylines, [`Component3::use_feature_lines`]); repeated calls add
-    /// polylines.
-    pub fn add_feature(&mut self, k: usize, lines: Vec<Vec<glam::DVec3>>) {
+    /// distance from these polylines and surfaces, [`Component3::use_feature`]); repeated
+    /// calls add to it.
+    pub fn add_feature(&mut self, k: usize, feature: Feature3) {
         self.entries[k]
             .feature
-            .get_or_insert_with(Vec::new)
-            .extend(lines);
+            .get_or_insert_with(Feature3::default)
+            .extend(feature);
     }
 
     /// How many times component `k` was prepared (computed, not kept or read from the
@@ -223,7 +225,7 @@ impl Session3 {
         let mut motions = Vec::with_capacity(n);
         for (k, e) in self.entries.iter().enumerate() {
             let mut comp = e.prepared.as_ref().expect("prepared above").0.clone();
-            if let Some(lines) = &e.feature {
+            if let Some(feature) = &e.feature {
                 if k == 0 {
                     return Err(Error::BadOption(format!(
                         "a feature on the background '{}': only an overset (a patch) can take \
@@ -233,7 +235,7 @@ impl Session3 {
                 }
                 let clock = Instant::now();
                 let mut c = (*comp).clone();
-                c.use_feature_lines(lines, &self.opts.prepare.grid, self.opts.backend)?;
+                c.use_feature(feature, &self.opts.prepare.grid, self.opts.backend)?;
                 comp = Arc::new(c);
                 times.push(StageTime3 {
                     stage: format!("feature {}", e.name),
