@@ -76,6 +76,11 @@ fn refine_mesh_polyhedra_split_conformally() {
         "pieces replace the polyhedra"
     );
     assert!(stats.pieces > 9 * stats.polyhedra, "{stats:?}");
+    let split = bg.polyhedra_split.expect("the mesh says what was split");
+    assert_eq!(
+        (split.polyhedra, split.pieces, split.added_points),
+        (stats.polyhedra, stats.pieces, stats.added_points)
+    );
     eprintln!("background: {stats:?}");
     // The block [-0.5, 1] × [-0.5, 0.5] × [-0.7, 0.7]: volume 2.1, exactly filled.
     let v = bg.total_measure();
@@ -179,6 +184,19 @@ fn boat_and_propeller_merges_from_polymesh_folders() {
         .map(|c| c["name"].as_str().unwrap())
         .collect();
     assert_eq!(comps, names, "components named after their case folders");
+    // The report gives what reading split, as the reader counted it.
+    for (k, n) in names.iter().enumerate() {
+        let (_, stats) = read_with_stats(&component(n)).unwrap();
+        let split = &rep["components"][k]["polyhedra_split"];
+        if stats.polyhedra == 0 {
+            assert!(split.is_null(), "{n}: {split}");
+        } else {
+            assert_eq!(split["polyhedra"], stats.polyhedra, "{n}");
+            assert_eq!(split["pieces"], stats.pieces, "{n}");
+            assert_eq!(split["added_points"], stats.added_points, "{n}");
+        }
+    }
+    assert_eq!(rep["components"][0]["polyhedra_split"]["polyhedra"], 912);
     // Walls are carried over face for face; the overset patches disappear.
     for (c, wall) in [
         ("hullBox", "hullWall"),

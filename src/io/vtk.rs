@@ -592,6 +592,7 @@ impl RawGrid {
         }
         if let Some(p) = poly {
             mesh.points.extend_from_slice(&p.split.new_points);
+            mesh.polyhedra_split = Some(p.split.stats());
         }
         mesh.check_consistency()?;
         Ok(mesh)

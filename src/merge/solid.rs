@@ -270,6 +270,9 @@ pub struct ComponentReport3 {
     pub octree_leaves: usize,
     pub octree_nodes: usize,
     pub medial_targets: usize,
+    /// The polyhedra its file had and what they were split into when read (OpenFOAM
+    /// polyMesh, VTU polyhedron cells); `None` without polyhedra.
+    pub polyhedra_split: Option<crate::mesh::polysplit3::SplitStats>,
     /// How its prepared work was obtained: computed, kept from an earlier merge of the
     /// session, or read from the cache.
     pub prepare: Option<PrepareInfo>,
@@ -340,6 +343,7 @@ impl MergeReport3 {
                 octree_leaves: c.tree.leaf_count(),
                 octree_nodes: c.tree.node_count(),
                 medial_targets: c.medial_targets,
+                polyhedra_split: c.mesh.polyhedra_split,
                 prepare: m.prepare.get(k).cloned(),
                 motion: m.motions.get(k).copied().flatten(),
             })
@@ -459,6 +463,14 @@ impl MergeReport3 {
                 c.pierce_points,
                 c.medial_targets
             );
+            if let Some(p) = &c.polyhedra_split {
+                let _ = writeln!(
+                    s,
+                    "    read: {} polyhedra split into {} tetrahedra and pyramids ({} points \
+                     added)",
+                    p.polyhedra, p.pieces, p.added_points
+                );
+            }
             if let Some(p) = &c.prepare {
                 let how = match (p.source, p.cache) {
                     ("kept", _) => "kept from the previous merge".to_string(),

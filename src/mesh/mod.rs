@@ -235,6 +235,9 @@ pub struct Mesh {
     pub markers: Vec<Marker>,
     pub point_fields: Vec<Field>,
     pub cell_fields: Vec<Field>,
+    /// What the reader's polyhedron split did (OpenFOAM polyMesh, VTU polyhedron cells),
+    /// for the merge report; `None` when the file had no polyhedra.
+    pub polyhedra_split: Option<polysplit3::SplitStats>,
 }
 
 impl Mesh {

@@ -70,6 +70,28 @@ pub struct Polyhedron {
     pub faces: Vec<(u32, bool)>,
 }
 
+/// What splitting a file's polyhedra did, as the merge report gives it per component.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct SplitStats {
+    /// Polyhedra split.
+    pub polyhedra: usize,
+    /// Tetrahedra and pyramids they became.
+    pub pieces: usize,
+    /// Points added (cell centres and centres of faces with more than four vertices).
+    pub added_points: usize,
+}
+
+impl PolySplit {
+    /// The split's counts.
+    pub fn stats(&self) -> SplitStats {
+        SplitStats {
+            polyhedra: self.cell_centre.len(),
+            pieces: self.pieces.len(),
+            added_points: self.new_points.len(),
+        }
+    }
+}
+
 /// The pieces of every polyhedron.
 #[derive(Debug, Clone, Default)]
 pub struct PolySplit {

@@ -352,6 +352,9 @@ pub fn read_files(files: &PolyMeshFiles) -> Result<(Mesh, FoamStats)> {
             }
         }
     }
+    if !to_split.is_empty() {
+        mesh.polyhedra_split = Some(split.stats());
+    }
     let stats = FoamStats {
         cells: n_cells,
         polyhedra: to_split.len(),

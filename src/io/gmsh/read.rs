@@ -1180,6 +1180,7 @@ impl<'p, R: BufRead> Reader<'p, R> {
             markers,
             point_fields: self.point_fields,
             cell_fields,
+            polyhedra_split: None,
         })
     }
 
