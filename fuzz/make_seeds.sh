@@ -7,7 +7,7 @@ om=${OVERMEND:-target/debug/overmend}
 s=fuzz/seeds
 g=tests/fixtures/gmsh
 rm -rf "$s" && mkdir -p "$s"/gmsh_v22_ascii "$s"/gmsh_v22_bin "$s"/gmsh_v41_ascii "$s"/gmsh_v41_bin \
-    "$s"/vtk_legacy "$s"/vtk_xml "$s"/su2 "$s"/merge
+    "$s"/vtk_legacy "$s"/vtk_xml "$s"/su2 "$s"/merge "$s"/stl "$s"/ugrid_ascii "$s"/ugrid_b8
 cp $g/plain_v22.msh $g/groups_v22.msh "$s"/gmsh_v22_ascii/
 cp $g/plain_v41.msh $g/groups_v41.msh "$s"/gmsh_v41_ascii/
 for v in 22 41; do
@@ -25,6 +25,19 @@ done
 "$om" convert "$s"/gmsh_v41_ascii/box.msh "$s"/su2/box.su2 2>/dev/null
 "$om" convert "$s"/gmsh_v41_ascii/box.msh "$s"/vtk_legacy/box.vtk 2>/dev/null
 cp tests/fixtures/vtk/prisms_meshio.vtu "$s"/vtk_xml/
+# AFLR3 grids (every solid kind) and STL feature sheets (gmsh's ASCII one, a binary pair).
+"$om" convert "$s"/gmsh_v41_ascii/box.msh "$s"/ugrid_ascii/box.ugrid 2>/dev/null
+"$om" convert "$s"/gmsh_v41_ascii/box.msh "$s"/ugrid_b8/box.b8.ugrid 2>/dev/null
+rm -f "$s"/ugrid_ascii/box.mapbc "$s"/ugrid_b8/box.mapbc   # the targets read the grid bytes only
+cp tests/fixtures/sphere/wake/wake_sheet.stl "$s"/stl/
+python3 - "$s"/stl/two_binary.stl <<'PY'
+import struct, sys
+tris = [((0, 0, 0), (1, 0, 0), (0, 1, 0.5)), ((1, 0, 0), (1, 1, 0), (0, 1, 0.5))]
+b = b"solid binary".ljust(80, b" ") + struct.pack("<I", len(tris))
+for t in tris:
+    b += struct.pack("<3f", 0, 0, 1) + b"".join(struct.pack("<3f", *v) for v in t) + b"\0\0"
+open(sys.argv[1], "wb").write(b)
+PY
 # meshio's variants: legacy ASCII and 5.1, XML ASCII, zlib, raw appended.
 python3 - "$s" "$g/groups_v41.msh" <<'PY'
 import sys, meshio

@@ -1,5 +1,5 @@
-//! Mesh formats: gmsh `.msh` (2.2 and 4.1), VTK legacy `.vtk` and XML `.vtu`, SU2 `.su2`, and
-//! (read only) OpenFOAM polyMesh folders. Formats are picked by extension (a folder is a
+//! Mesh formats: gmsh `.msh` (2.2 and 4.1), VTK legacy `.vtk` and XML `.vtu`, SU2 `.su2`,
+//! AFLR3 `.ugrid` (3D, with `.mapbc`), and (read only) OpenFOAM polyMesh folders. Formats are picked by extension (a folder is a
 //! polyMesh). Writes go to a temporary file in the target folder that
 //! is renamed on success, so a failed run never leaves a half-written mesh; an
 //! [`OutputBatch`] makes several outputs all-or-nothing, and [`crate::signals`] removes the
@@ -18,6 +18,7 @@ pub mod foam;
 pub mod gmsh;
 pub mod stl;
 pub mod su2;
+pub mod ugrid;
 pub mod vtk;
 
 /// A mesh format, chosen by file extension.
@@ -32,6 +33,8 @@ pub enum Format {
     Su2,
     /// OpenFOAM `constant/polyMesh` (or its case folder): a directory, read only.
     FoamPolyMesh,
+    /// AFLR3 `.ugrid` (with its `.mapbc`) in the variant the name gives (`.b8.ugrid`, ...).
+    Ugrid(ugrid::UgridKind),
 }
 
 impl Format {
@@ -49,6 +52,7 @@ impl Format {
             Some("vtk") => Ok(Format::VtkLegacy),
             Some("vtu") => Ok(Format::Vtu),
             Some("su2") => Ok(Format::Su2),
+            Some("ugrid") => Ok(Format::Ugrid(ugrid::kind_of(path)?)),
             _ => Err(Error::UnknownFormat {
                 file: path.to_path_buf(),
             }),
@@ -65,6 +69,7 @@ pub fn read_mesh(path: &Path) -> Result<Mesh> {
         Format::Vtu => vtk::read_vtu(path)?,
         Format::Su2 => su2::read(path)?,
         Format::FoamPolyMesh => foam::read(path)?,
+        Format::Ugrid(_) => ugrid::read(path)?,
     };
     mesh.check_consistency()
         .map_err(|msg| Error::parse(path, None, msg))?;
@@ -79,6 +84,7 @@ pub fn read_mesh_bytes(bytes: &[u8], path: &Path) -> Result<Mesh> {
         Format::VtkLegacy => vtk::read_legacy_bytes(bytes, path)?,
         Format::Vtu => vtk::read_vtu_bytes(bytes, path)?,
         Format::Su2 => su2::read_bytes(bytes, path)?,
+        Format::Ugrid(_) => ugrid::read_bytes(bytes, path, None)?,
         // A folder of five files: foam::read_files takes them as bytes.
         Format::FoamPolyMesh => {
             return Err(Error::Unsupported(format!(
@@ -106,6 +112,8 @@ pub fn write_mesh_as(mesh: &Mesh, path: &Path, format: Format) -> Result<()> {
         Format::VtkLegacy => atomic_write(path, |w| vtk::write_legacy(mesh, w)),
         Format::Vtu => atomic_write(path, |w| vtk::write_vtu(mesh, w)),
         Format::Su2 => atomic_write(path, |w| su2::write(mesh, w)),
+        // Two files (the grid and its .mapbc), written together.
+        Format::Ugrid(_) => ugrid::write(mesh, path),
         Format::FoamPolyMesh => Err(Error::Unsupported(format!(
             "{}: writing OpenFOAM polyMesh is not supported",
             path.display()
