@@ -1,5 +1,5 @@
 //! Mesh formats: gmsh `.msh` (2.2 and 4.1), VTK legacy `.vtk` and XML `.vtu`, SU2 `.su2`,
-//! AFLR3 `.ugrid` (3D, with `.mapbc`), and (read only) OpenFOAM polyMesh folders. Formats are picked by extension (a folder is a
+//! AFLR3 `.ugrid` (3D, with `.mapbc`), and OpenFOAM polyMesh case folders. Formats are picked by extension (a folder is a
 //! polyMesh). Writes go to a temporary file in the target folder that
 //! is renamed on success, so a failed run never leaves a half-written mesh; an
 //! [`OutputBatch`] makes several outputs all-or-nothing, and [`crate::signals`] removes the
@@ -38,9 +38,12 @@ pub enum Format {
 }
 
 impl Format {
-    /// `.msh` means gmsh 4.1 for writing; reading detects the version from the file.
+    /// `.msh` means gmsh 4.1 for writing; reading detects the version from the file. An
+    /// OpenFOAM case is a folder: an existing one, a path ending in `/`, or one ending in
+    /// `constant/polyMesh`.
     pub fn from_path(path: &Path) -> Result<Self> {
-        if path.is_dir() {
+        let slash = path.as_os_str().to_string_lossy().ends_with('/');
+        if path.is_dir() || slash || path.file_name().is_some_and(|n| n == "polyMesh") {
             return Ok(Format::FoamPolyMesh);
         }
         let ext = path
@@ -114,10 +117,7 @@ pub fn write_mesh_as(mesh: &Mesh, path: &Path, format: Format) -> Result<()> {
         Format::Su2 => atomic_write(path, |w| su2::write(mesh, w)),
         // Two files (the grid and its .mapbc), written together.
         Format::Ugrid(_) => ugrid::write(mesh, path),
-        Format::FoamPolyMesh => Err(Error::Unsupported(format!(
-            "{}: writing OpenFOAM polyMesh is not supported",
-            path.display()
-        ))),
+        Format::FoamPolyMesh => foam::write::write_polymesh(mesh, path),
     }
 }
 

@@ -11,6 +11,7 @@ use glam::{DVec2, DVec3};
 pub mod polysplit;
 pub mod polysplit3;
 pub mod shells;
+pub mod slab;
 pub mod slice;
 pub mod validate;
 

@@ -19,8 +19,10 @@ use crate::mesh::{Mesh, NO_MARKER};
 
 pub mod cells;
 pub mod parse;
+mod slab2d;
 #[cfg(test)]
 mod tests;
+pub mod write;
 
 use parse::Lexer;
 
@@ -301,6 +303,13 @@ pub fn read_files(files: &PolyMeshFiles) -> Result<(Mesh, FoamStats)> {
         offsets: &offsets,
         nodes: &nodes,
     };
+    if let Some(mesh) = slab2d::collapse(&points, faces, &owner, n_cells, &patches) {
+        let stats = FoamStats {
+            cells: n_cells,
+            ..FoamStats::default()
+        };
+        return Ok((mesh, stats));
+    }
     let mut shapes = Vec::with_capacity(n_cells);
     let mut to_split = Vec::new();
     for c in &polys {
