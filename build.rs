@@ -15,6 +15,50 @@ fn main() {
     cpp::build_cgal();
     #[cfg(feature = "tetgen")]
     cpp::build_tetgen();
+    #[cfg(feature = "cgns")]
+    cgns::generate();
+}
+
+/// The CGNS binding: bindgen over Debian's <cgnslib.h>, the mid-level `cg_*` API and its
+/// enums only; linked against libcgns (which brings HDF5).
+#[cfg(feature = "cgns")]
+mod cgns {
+    use std::path::{Path, PathBuf};
+
+    const FIX: &str = "install it with: apt-get install libcgns-dev libclang-dev \
+                       (or build without the `cgns` feature: --no-default-features \
+                       --features cgal,tetgen)";
+
+    pub fn generate() {
+        let header = ["/usr/include/cgnslib.h", "/usr/include/cgns/cgnslib.h"]
+            .into_iter()
+            .map(Path::new)
+            .find(|p| p.exists())
+            .unwrap_or_else(|| {
+                panic!("\n\novermend: header <cgnslib.h> (Debian package libcgns-dev) not found; {FIX}\n")
+            });
+        println!("cargo:rerun-if-changed={}", header.display());
+        let bindings = bindgen::Builder::default()
+            .header(header.to_string_lossy())
+            .allowlist_function("cg_.*")
+            .allowlist_type("(CG_|cg).*")
+            .allowlist_type(".*_t")
+            .allowlist_var("CG_.*")
+            .default_enum_style(bindgen::EnumVariation::Consts)
+            .layout_tests(false)
+            .generate()
+            .unwrap_or_else(|e| {
+                panic!(
+                    "\n\novermend: bindgen on {}: {e}; {FIX}\n",
+                    header.display()
+                )
+            });
+        let out = PathBuf::from(std::env::var("OUT_DIR").expect("cargo sets OUT_DIR"));
+        bindings
+            .write_to_file(out.join("cgns_sys.rs"))
+            .expect("writing the CGNS binding");
+        println!("cargo:rustc-link-lib=cgns");
+    }
 }
 
 #[cfg(any(feature = "cgal", feature = "tetgen"))]

@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # Installs what overmend's build and tests need on Debian 12: CGAL 5.5 and TetGen 1.5 (C++
-# kernels), GMP/MPFR, ccache for fast C++ rebuilds, gmsh, meshio and the CGNS project's converters
+# kernels), GMP/MPFR, CGNS 3.4 and libclang (bindgen makes the CGNS binding), ccache for fast C++ rebuilds, gmsh, meshio and the CGNS project's converters
 # (cgns-convert: aflr3_to_cgns, cgnscheck, ...; the independent readers the format tests compare
 # against). Idempotent: skips what is already there.
 set -euo pipefail
 pkgs=(g++ libcgal-dev libtet1.5-dev libgmp-dev libmpfr-dev ccache gmsh python3 python3-pip openfoam
-      cgns-convert)
+      libcgns-dev libclang-dev cgns-convert)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "ok installed" || missing+=("$p")

@@ -32,7 +32,7 @@ pub enum Error {
         msg: String,
     },
     /// The file extension names no format overmend knows.
-    #[error("{}: unknown mesh format (expected .msh, .vtk, .vtu, .su2, .ugrid, or an OpenFOAM case folder: a path ending in '/')", file.display())]
+    #[error("{}: unknown mesh format (expected .msh, .vtk, .vtu, .su2, .ugrid, .cgns, or an OpenFOAM case folder: a path ending in '/')", file.display())]
     UnknownFormat { file: PathBuf },
     /// A mesh cannot be represented in the requested format or operation.
     #[error("{0}")]

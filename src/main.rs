@@ -354,6 +354,11 @@ struct MergeArgs {
     /// mismatching entry is recomputed and overwritten (the report says "stale").
     #[arg(long)]
     cache: Option<PathBuf>,
+    /// Read each zone of a CGNS input as its own component (named after the zone), in file
+    /// order, instead of all its zones as one mesh: a CGNS file holding the background and
+    /// the near-body zones of an overset system is merged on its own.
+    #[arg(long)]
+    zones_as_components: bool,
     /// Write auxiliary quadtrees (distance, criterion), region D and the blanked inputs
     /// as .vtu files into this folder, for ParaView.
     #[arg(long)]
@@ -465,14 +470,24 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
     let mut session = match &case {
         Some(c) => c.session(opts)?,
         None => {
-            if a.oversets.is_empty() {
+            let mut inputs: Vec<(String, io::Mesh)> = Vec::new();
+            for p in a.background.iter().chain(&a.oversets) {
+                if a.zones_as_components && Format::from_path(p)? == Format::Cgns {
+                    inputs.extend(io::read_zones(p)?);
+                } else {
+                    inputs.push((stem(p), io::read_mesh(p)?));
+                }
+            }
+            if inputs.len() < 2 {
                 return Err(Error::BadOption(
-                    "merge needs a background and at least one overset mesh".into(),
+                    "merge needs a background and at least one overset mesh (a CGNS file \
+                     with several zones counts as several with --zones-as-components)"
+                        .into(),
                 ));
             }
             let mut s = Session::new(opts);
-            for p in a.background.iter().chain(&a.oversets) {
-                s.add(stem(p), io::read_mesh(p)?);
+            for (name, mesh) in inputs {
+                s.add(name, mesh);
             }
             s
         }

@@ -11,9 +11,11 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use crate::error::{Error, Result};
-use crate::mesh::Mesh;
+pub use crate::mesh::Mesh;
 use crate::signals;
 
+#[cfg(feature = "cgns")]
+pub mod cgns;
 pub mod foam;
 pub mod gmsh;
 pub mod stl;
@@ -35,6 +37,8 @@ pub enum Format {
     FoamPolyMesh,
     /// AFLR3 `.ugrid` (with its `.mapbc`) in the variant the name gives (`.b8.ugrid`, ...).
     Ugrid(ugrid::UgridKind),
+    /// CGNS (HDF5 written; HDF5 or ADF read), through the CGNS library (feature `cgns`).
+    Cgns,
 }
 
 impl Format {
@@ -56,6 +60,7 @@ impl Format {
             Some("vtu") => Ok(Format::Vtu),
             Some("su2") => Ok(Format::Su2),
             Some("ugrid") => Ok(Format::Ugrid(ugrid::kind_of(path)?)),
+            Some("cgns") => Ok(Format::Cgns),
             _ => Err(Error::UnknownFormat {
                 file: path.to_path_buf(),
             }),
@@ -73,10 +78,57 @@ pub fn read_mesh(path: &Path) -> Result<Mesh> {
         Format::Su2 => su2::read(path)?,
         Format::FoamPolyMesh => foam::read(path)?,
         Format::Ugrid(_) => ugrid::read(path)?,
+        Format::Cgns => read_cgns(path)?,
     };
     mesh.check_consistency()
         .map_err(|msg| Error::parse(path, None, msg))?;
     Ok(mesh)
+}
+
+/// Each zone of a CGNS file as its own mesh, named after the zone (for `merge
+/// --zones-as-components`); every check of [`read_mesh`] on each.
+pub fn read_zones(path: &Path) -> Result<Vec<(String, Mesh)>> {
+    #[cfg(feature = "cgns")]
+    {
+        let zones = cgns::read_zones(path)?;
+        for (_, m) in &zones {
+            m.check_consistency()
+                .map_err(|msg| Error::parse(path, None, msg))?;
+        }
+        Ok(zones)
+    }
+    #[cfg(not(feature = "cgns"))]
+    {
+        Err(no_cgns(path))
+    }
+}
+
+#[cfg(feature = "cgns")]
+fn read_cgns(path: &Path) -> Result<Mesh> {
+    cgns::read(path)
+}
+
+#[cfg(feature = "cgns")]
+fn write_cgns(mesh: &Mesh, path: &Path) -> Result<()> {
+    cgns::write(mesh, path)
+}
+
+#[cfg(not(feature = "cgns"))]
+fn no_cgns(path: &Path) -> Error {
+    Error::Unsupported(format!(
+        "{}: this overmend was built without CGNS (the `cgns` feature, Debian libcgns-dev)",
+        path.display()
+    ))
+}
+
+#[cfg(not(feature = "cgns"))]
+fn read_cgns(path: &Path) -> Result<Mesh> {
+    Err(no_cgns(path))
+}
+
+#[cfg(not(feature = "cgns"))]
+fn write_cgns(_: &Mesh, path: &Path) -> Result<()> {
+    Err(no_cgns(path))
 }
 
 /// Reads a mesh already in memory, format by the extension of `path`, which only names the
@@ -88,6 +140,13 @@ pub fn read_mesh_bytes(bytes: &[u8], path: &Path) -> Result<Mesh> {
         Format::Vtu => vtk::read_vtu_bytes(bytes, path)?,
         Format::Su2 => su2::read_bytes(bytes, path)?,
         Format::Ugrid(_) => ugrid::read_bytes(bytes, path, None)?,
+        // The CGNS library opens files itself: fuzzing goes through a file.
+        Format::Cgns => {
+            return Err(Error::Unsupported(format!(
+                "{}: a CGNS file is read from disk",
+                path.display()
+            )))
+        }
         // A folder of five files: foam::read_files takes them as bytes.
         Format::FoamPolyMesh => {
             return Err(Error::Unsupported(format!(
@@ -117,6 +176,7 @@ pub fn write_mesh_as(mesh: &Mesh, path: &Path, format: Format) -> Result<()> {
         Format::Su2 => atomic_write(path, |w| su2::write(mesh, w)),
         // Two files (the grid and its .mapbc), written together.
         Format::Ugrid(_) => ugrid::write(mesh, path),
+        Format::Cgns => write_cgns(mesh, path),
         Format::FoamPolyMesh => foam::write::write_polymesh(mesh, path),
     }
 }
@@ -159,6 +219,73 @@ pub fn atomic_write(
         return Ok(());
     }
     signals::commit(std::slice::from_ref(&pair)).map_err(|(file, e)| Error::io(file, e))
+}
+
+/// [`atomic_write`] for a writer that needs a file name rather than a stream (a C library
+/// that opens the file itself, as CGNS does): `body` writes the temporary path it is given,
+/// which is renamed over `path` on success (or at the open batch's commit) and removed on
+/// failure.
+#[cfg_attr(not(feature = "cgns"), allow(dead_code))]
+pub(crate) fn atomic_write_path(path: &Path, body: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let tmp = temp_path(path);
+    // Registered with the signal handler first, so an interrupt removes what body writes.
+    drop(signals::create_temp(&tmp).map_err(|e| Error::io(path, e))?);
+    if let Err(e) = body(&tmp) {
+        signals::discard(std::slice::from_ref(&tmp));
+        return Err(e);
+    }
+    let pair = (tmp, path.to_path_buf());
+    let deferred = BATCH.with(|b| match b.borrow_mut().as_mut() {
+        Some(pending) => {
+            pending.push(pair.clone());
+            true
+        }
+        None => false,
+    });
+    if deferred {
+        return Ok(());
+    }
+    signals::commit(std::slice::from_ref(&pair)).map_err(|(file, e)| Error::io(file, e))
+}
+
+/// Which markers are walls, for the formats that type their patches (OpenFOAM, CGNS): a
+/// marker on a boundary loop (2D) or shell (3D) other than the outer one (around a body),
+/// and not also on the outer one.
+pub(crate) fn wall_markers(mesh: &Mesh) -> Result<Vec<bool>> {
+    let mut on_wall = vec![false; mesh.markers.len()];
+    let mut on_outer = vec![false; mesh.markers.len()];
+    let index = |name: &str| mesh.markers.iter().position(|m| m.name == name);
+    if mesh.dim == 2 {
+        for l in &crate::mesh::validate(mesh).loops {
+            for name in &l.markers {
+                if let Some(k) = index(name) {
+                    if l.outer {
+                        on_outer[k] = true;
+                    } else {
+                        on_wall[k] = true;
+                    }
+                }
+            }
+        }
+    } else {
+        let shells = crate::mesh::shells::shells(mesh).map_err(Error::InvalidMesh)?;
+        for (s, shell) in shells.iter().enumerate() {
+            for name in shell.marker_names(mesh) {
+                if let Some(k) = index(&name) {
+                    if s == 0 {
+                        on_outer[k] = true;
+                    } else {
+                        on_wall[k] = true;
+                    }
+                }
+            }
+        }
+    }
+    Ok(on_wall
+        .iter()
+        .zip(&on_outer)
+        .map(|(&w, &o)| w && !o)
+        .collect())
 }
 
 thread_local! {

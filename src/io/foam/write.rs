@@ -52,7 +52,7 @@ struct Patch {
 /// Writes `mesh` (2D or 3D) as an OpenFOAM case at `path` (see the module doc).
 pub fn write_polymesh(mesh: &Mesh, path: &Path) -> Result<()> {
     mesh.check_consistency().map_err(Error::InvalidMesh)?;
-    let walls = wall_markers(mesh)?;
+    let walls = super::super::wall_markers(mesh)?;
     let slab;
     let (m, caps) = if mesh.dim == 2 {
         slab = extrude_to_slab(mesh, typical_thickness(mesh))?;
@@ -177,45 +177,6 @@ pub fn write_polymesh(mesh: &Mesh, path: &Path) -> Result<()> {
         }
     }
     Ok(())
-}
-
-/// Markers of walls: on a boundary loop (2D) or shell (3D) other than the outer one, and not
-/// also on the outer one.
-fn wall_markers(mesh: &Mesh) -> Result<Vec<bool>> {
-    let mut on_wall = vec![false; mesh.markers.len()];
-    let mut on_outer = vec![false; mesh.markers.len()];
-    let index = |name: &str| mesh.markers.iter().position(|m| m.name == name);
-    if mesh.dim == 2 {
-        for l in &crate::mesh::validate(mesh).loops {
-            for name in &l.markers {
-                if let Some(k) = index(name) {
-                    if l.outer {
-                        on_outer[k] = true;
-                    } else {
-                        on_wall[k] = true;
-                    }
-                }
-            }
-        }
-    } else {
-        let shells = crate::mesh::shells::shells(mesh).map_err(Error::InvalidMesh)?;
-        for (s, shell) in shells.iter().enumerate() {
-            for name in shell.marker_names(mesh) {
-                if let Some(k) = index(&name) {
-                    if s == 0 {
-                        on_outer[k] = true;
-                    } else {
-                        on_wall[k] = true;
-                    }
-                }
-            }
-        }
-    }
-    Ok(on_wall
-        .iter()
-        .zip(&on_outer)
-        .map(|(&w, &o)| w && !o)
-        .collect())
 }
 
 /// The sorted vertex set of a face: its key for matching.
