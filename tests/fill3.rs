@@ -261,6 +261,9 @@ fn check_merged(r: &Merged3, bg_keep: &[bool], ov_keep: &[bool], volume: f64, wa
         }
     }
     assert!(r.stats.tetrahedra > 0 && r.stats.min_dihedral_deg > 0.0);
+    assert_eq!(r.stats.pyramids_concave, 0, "concave pyramids");
+    // The slivers are counted and each listed (with the concave pyramids, none here).
+    assert_eq!(r.slivers.len(), r.stats.slivers);
     assert!(r.stats.max_volume_ratio >= 1.0 && r.stats.max_volume_ratio.is_finite());
 }
 

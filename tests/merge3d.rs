@@ -9,30 +9,37 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::solid_checks::{merge_and_check, sphere};
+use common::solid_checks::{fill_min_dihedral, merge_and_check, sphere};
 use common::{fixture, run_overmend};
 use overmend::io::{read_mesh, write_mesh};
 use overmend::mesh::Mesh;
 
+/// The fill's smallest dihedral angle was 8.7° (sphere over the tet box), 6.0° (over the
+/// hex box) and 5.4° (second sphere) before the smoothing of Steiner points and apexes and
+/// the clean-up giving way for fill quality.
 #[test]
 fn sphere_with_prism_layer_over_tetrahedral_box() {
-    merge_and_check(
+    let (_, rep) = merge_and_check(
         &[sphere("box_tet.msh"), sphere("sphere_overset.msh")],
         "sphere over tet box",
     );
+    let dih = fill_min_dihedral(&rep);
+    assert!(dih >= 10.5, "fill slivers: min dihedral {dih:.2}°");
 }
 
 #[test]
 fn sphere_with_prism_layer_over_blockmesh_hexahedral_box() {
-    merge_and_check(
+    let (_, rep) = merge_and_check(
         &[sphere("box_hex.vtk"), sphere("sphere_overset.msh")],
         "sphere over blockMesh box",
     );
+    let dih = fill_min_dihedral(&rep);
+    assert!(dih >= 12.5, "fill slivers: min dihedral {dih:.2}°");
 }
 
 #[test]
 fn two_overlapping_near_body_meshes_over_one_background() {
-    let (mesh, _) = merge_and_check(
+    let (mesh, rep) = merge_and_check(
         &[
             sphere("box_tet.msh"),
             sphere("sphere_overset.msh"),
@@ -40,6 +47,8 @@ fn two_overlapping_near_body_meshes_over_one_background() {
         ],
         "two spheres",
     );
+    let dih = fill_min_dihedral(&rep);
+    assert!(dih >= 10.5, "fill slivers: min dihedral {dih:.2}°");
     let origin = &mesh.cell_field("origin").unwrap().data;
     for k in [0.0, 1.0, 2.0, -1.0] {
         assert!(origin.contains(&k), "cells of origin {k}");

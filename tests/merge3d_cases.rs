@@ -13,7 +13,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use common::fixture;
-use common::solid_checks::merge_and_check;
+use common::solid_checks::{fill_min_dihedral, merge_and_check};
 use overmend::io::read_mesh;
 use overmend::mesh::{CellKind, Mesh};
 
@@ -68,7 +68,10 @@ fn naca0012_wing_with_prism_layer_over_blockmesh_box() {
     let bg = fixture("wing/box_hex.msh");
     let ov = fixture("wing/wing_overset.msh");
     let what = "wing over blockMesh box";
-    let (mesh, _) = merge_and_check(&[bg.clone(), ov.clone()], what);
+    let (mesh, rep) = merge_and_check(&[bg.clone(), ov.clone()], what);
+    // Fill slivers: 7.3° before the smoothing and the clean-up giving way.
+    let dih = fill_min_dihedral(&rep);
+    assert!(dih >= 11.5, "{what}: fill slivers: min dihedral {dih:.2}°");
     boundaries_carried(
         &bg,
         &mesh,
@@ -105,7 +108,10 @@ fn openfoam_floating_body_tutorial_body_mesh_over_its_background() {
     let bg = fixture(&format!("{dir}/background.msh"));
     let ov = fixture(&format!("{dir}/floatingBody.msh"));
     let what = "OpenFOAM floatingBody";
-    let (mesh, _) = merge_and_check(&[bg.clone(), ov.clone()], what);
+    let (mesh, rep) = merge_and_check(&[bg.clone(), ov.clone()], what);
+    // Fill slivers: 5.1° before the smoothing of Steiner points and apexes.
+    let dih = fill_min_dihedral(&rep);
+    assert!(dih >= 14.5, "{what}: fill slivers: min dihedral {dih:.2}°");
     boundaries_carried(
         &bg,
         &mesh,
@@ -148,26 +154,17 @@ fn openfoam_floating_body_tutorial_body_mesh_over_its_background() {
 /// boundary inside the prism layer there and the fill replaced 220 prisms; the level
 /// function's midway term keeps every point nearer the wall than the fringe in D, so the
 /// whole layer is kept and no warning is due.
-#[test]
-fn fringe_closer_than_the_margin_keeps_the_prism_layer() {
-    if !common::have_gmsh() {
-        return;
-    }
-    let dir = tempfile::tempdir().unwrap();
-    let tight = dir.path().join("tight.msh");
+/// The wing's near-body mesh with its fringe ellipsoid's semi-axes set (`ae`, `be`, `ce` of
+/// wing_overset.geo), merged over the bundled box with `--report`: (stderr, report, output).
+fn merge_wing_with_fringe(
+    dir: &std::path::Path,
+    axes: [&str; 3],
+) -> (String, serde_json::Value, Mesh) {
+    let tight = dir.join("tight.msh");
     let st = std::process::Command::new("gmsh")
-        .args([
-            "-3",
-            "-format",
-            "msh22",
-            "-setnumber",
-            "ae",
-            "1.1",
-            "-setnumber",
-            "be",
-            "0.6",
-        ])
-        .args(["-setnumber", "ce", "1.5"])
+        .args(["-3", "-format", "msh22"])
+        .args(["-setnumber", "ae", axes[0], "-setnumber", "be", axes[1]])
+        .args(["-setnumber", "ce", axes[2]])
         .arg(common::fixture("wing/wing_overset.geo"))
         .arg("-o")
         .arg(&tight)
@@ -178,8 +175,8 @@ fn fringe_closer_than_the_margin_keeps_the_prism_layer() {
         "{}",
         String::from_utf8_lossy(&st.stderr)
     );
-    let out = dir.path().join("m.msh");
-    let report = dir.path().join("r.json");
+    let out = dir.join("m.msh");
+    let report = dir.join("r.json");
     let (code, _, err) = common::run_overmend([
         "merge",
         common::fixture("wing/box_hex.msh").to_str().unwrap(),
@@ -190,9 +187,19 @@ fn fringe_closer_than_the_margin_keeps_the_prism_layer() {
         report.to_str().unwrap(),
     ]);
     assert_eq!(code, Some(0), "{err}");
-    common::assert_valid(&overmend::io::read_mesh(&out).unwrap(), "tight wing");
-    let rep: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let merged = overmend::io::read_mesh(&out).unwrap();
+    common::assert_valid(&merged, "tight wing");
+    let rep = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    (err, rep, merged)
+}
+
+#[test]
+fn fringe_closer_than_the_margin_keeps_the_prism_layer() {
+    if !common::have_gmsh() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (err, rep, merged) = merge_wing_with_fringe(dir.path(), ["1.1", "0.6", "1.5"]);
     let st = &rep["steps"][0];
     let (prisms, in_d) = (
         st["prisms"].as_u64().unwrap(),
@@ -202,11 +209,46 @@ fn fringe_closer_than_the_margin_keeps_the_prism_layer() {
     assert_eq!(in_d, prisms, "every prism in D");
     assert_eq!(st["boundary_layer_kept"], st["boundary_layer_in_d"]);
     assert!(!err.contains("were blanked"), "{err}");
-    let merged = overmend::io::read_mesh(&out).unwrap();
+    assert_eq!(st["fill"]["pyramids_concave"], 0);
     let prisms_out = merged
         .cells
         .iter()
         .filter(|(k, _)| *k == overmend::mesh::CellKind::Prism)
         .count();
     assert_eq!(prisms_out, 12800, "tight wing: every prism in the output");
+}
+
+/// D's band thinner than one overset tetrahedron (fringe semi-axis 0.55 in y,
+/// tests/fixtures/wing/README.md): the overset's hull comes down onto thin triangles (gmsh's
+/// flat tetrahedra on the layer's top, aspect ~15 at the trailing edge), which TetGen must
+/// keep, so the fill has slivers (0.87°) that neither the smoothing nor the clean-up can
+/// remove without laying bare more of the prism layer. They are named after that cause, with
+/// their location, and the layer stays whole.
+#[test]
+fn thin_band_of_d_names_its_slivers_after_the_thin_hull_triangles() {
+    if !common::have_gmsh() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (err, rep, merged) = merge_wing_with_fringe(dir.path(), ["1.3", "0.55", "1.8"]);
+    let st = &rep["steps"][0];
+    assert_eq!(st["boundary_layer_kept"], 12800);
+    let prisms_out = merged
+        .cells
+        .iter()
+        .filter(|(k, _)| *k == CellKind::Prism)
+        .count();
+    assert_eq!(prisms_out, 12800, "every prism in the output");
+    assert_eq!(st["fill"]["pyramids_concave"], 0);
+    let dih = st["fill"]["min_dihedral_deg"].as_f64().unwrap();
+    assert!(dih >= 0.8, "min dihedral {dih:.2}°");
+    let slivers = st["slivers"].as_array().unwrap();
+    assert!(!slivers.is_empty());
+    for s in slivers {
+        assert_eq!(s["cause"], "ThinHullTriangle", "{s}");
+        // At the wing's leading or trailing edge, where the layer is thinnest.
+        let x = s["location"][0].as_f64().unwrap();
+        assert!(!(0.1..0.9).contains(&x), "{s}");
+    }
+    assert!(err.contains("on a thin hull triangle"), "{err}");
 }

@@ -10,7 +10,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::Command;
 
-use common::solid_checks::{merge_and_check, regions};
+use common::solid_checks::{fill_min_dihedral, merge_and_check, regions};
 use common::{assert_valid, fixture, have_meshio};
 use overmend::io::foam::read_with_stats;
 use overmend::io::read_mesh;
@@ -167,6 +167,12 @@ fn boat_and_propeller_merges_from_polymesh_folders() {
     let inputs: Vec<PathBuf> = names.iter().map(|n| component(n)).collect();
     let clock = std::time::Instant::now();
     let (mesh, rep) = merge_and_check(&inputs, "OpenFOAM boatAndPropeller");
+    // Fill slivers: 4.5° (propeller step) before the smoothing of Steiner points and apexes.
+    let dih = fill_min_dihedral(&rep);
+    assert!(
+        dih >= 13.0,
+        "boatAndPropeller: fill slivers: min dihedral {dih:.2}°"
+    );
     eprintln!(
         "boatAndPropeller: merged and checked in {:.1} s, {} cells",
         clock.elapsed().as_secs_f64(),

@@ -219,8 +219,27 @@ fn rotated_and_translated_overset_merges_like_the_overset_moved_beforehand() {
     );
 }
 
+/// The keep flags of the blanking before the clean-up gave way for the fill's quality
+/// (removals are recorded in order, the give-way's from its first `FillQuality` one): that
+/// feedback follows TetGen's Steiner points, which TetGen places in world coordinates, so
+/// only the blanking before it is motion-invariant.
+fn before_fill_quality(cut: &overmend::holecut::ComponentCut) -> Vec<bool> {
+    let mut keep = cut.keep.clone();
+    if let Some(first) = cut
+        .removed
+        .iter()
+        .position(|r| r.reason == overmend::holecut::Reason::FillQuality)
+    {
+        for r in &cut.removed[first..] {
+            keep[r.cell] = true;
+        }
+    }
+    keep
+}
+
 /// (a) Every component moved by one rigid motion (common pivot): relative positions are
-/// unchanged, so the blanking is the unmoved one exactly (background queries mapped into
+/// unchanged, so the blanking (before the fill-quality give-way) is the unmoved one exactly
+/// (background queries mapped into
 /// the moved box's frame as well), and the merge is the unmoved merge, moved.
 #[test]
 fn moving_every_component_together_moves_the_merge() {
@@ -236,11 +255,11 @@ fn moving_every_component_together_moves_the_merge() {
     assert!((0..2).all(|k| s.prepare_count(k) == 1));
     let (a, b) = (&still.steps[0], &moved.steps[0]);
     assert!(
-        a.blanked.background.keep == b.blanked.background.keep,
+        before_fill_quality(&a.blanked.background) == before_fill_quality(&b.blanked.background),
         "background kept"
     );
     assert!(
-        a.blanked.overset.keep == b.blanked.overset.keep,
+        before_fill_quality(&a.blanked.overset) == before_fill_quality(&b.blanked.overset),
         "overset kept"
     );
     let (ra, rb) = (a.cut.region.volume(), b.cut.region.volume());

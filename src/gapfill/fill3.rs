@@ -27,6 +27,12 @@
 //! centroid per connected hull component); a region seed next to each hull component on the
 //! gap side marks the gap, and only tetrahedra of that region are kept, so a body whose wall
 //! bounds the gap needs no hole point (which could be misplaced in a thin body).
+//!
+//! **Quality.** TetGen's Steiner points and the apexes are then moved to remove slivers
+//! ([`smooth_free_points`]); every tetrahedron still under
+//! [`Fill3Options::sliver_target_deg`] is diagnosed ([`Sliver3`]: the hull configuration that
+//! forces it and the kept cells shaping it), as is any concave pyramid, so the driver's
+//! clean-up can give way there (`merge::solid`).
 
 use std::collections::HashMap;
 
@@ -58,6 +64,10 @@ pub struct Fill3Options {
     pub grading: f64,
     /// Requested pyramid apex height as a fraction of the quad's size (√area).
     pub pyramid_height: f64,
+    /// Fill tetrahedra with a smaller dihedral angle (degrees) are diagnosed: each is
+    /// reported as a [`Sliver3`] naming the hull configuration that forces it and the kept
+    /// cells whose removal would open it (the driver's clean-up gives way there).
+    pub sliver_target_deg: f64,
 }
 
 impl Default for Fill3Options {
@@ -67,6 +77,7 @@ impl Default for Fill3Options {
             min_dihedral_deg: 18.0,
             grading: 0.3,
             pyramid_height: 0.5,
+            sliver_target_deg: 12.0,
         }
     }
 }
@@ -117,6 +128,20 @@ pub struct Fill3Stats {
     pub pyramid_tau_failures: usize,
     /// Worst erected pyramid: its smallest TAU sub-tetrahedron volume / its volume.
     pub pyramid_worst_tau_ratio: f64,
+    /// Fill tetrahedra under [`Fill3Options::sliver_target_deg`] (degrees), by cause.
+    pub sliver_target_deg: f64,
+    pub slivers: usize,
+    pub slivers_sharp_hull_edge: usize,
+    pub slivers_hull_point_near_facet: usize,
+    pub slivers_hull_edges_close: usize,
+    pub slivers_thin_hull_triangle: usize,
+    pub slivers_interior: usize,
+    /// Steiner points and apexes moved by the sliver smoothing ([`smooth_free_points`]).
+    pub smoothed_points: usize,
+    /// Kept cells the driver's clean-up removed for fill quality (slivers and concave
+    /// pyramids forced by the hull), and the fills it took (1: the first fill was good).
+    pub removed_for_quality: usize,
+    pub fill_rounds: usize,
     /// Thesis's alternative, measured on every kept hexahedron with a hull quad: the
     /// hexahedron split into six pyramids around its centre (mean of its vertices).
     pub thesis_hexahedra: usize,
@@ -130,6 +155,68 @@ pub struct Fill3Stats {
     pub thesis_worst_tau_ratio: f64,
 }
 
+/// What forces a fill cell below the quality target. TetGen keeps the hull triangles
+/// exactly, so a sliver next to the hull is almost always made by the hull itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
+pub enum SliverCause {
+    /// Two hull triangles of the tetrahedron meet at a sharp gap angle along their common
+    /// edge (the hull folds into the gap there); the tetrahedron's dihedral angle at that
+    /// edge is the gap angle.
+    SharpHullEdge,
+    /// One face of the tetrahedron is a hull triangle and its fourth vertex, a hull point or
+    /// pyramid apex, lies close to that triangle's plane (a hull vertex poking into the gap,
+    /// or an apex too close to another hull facet).
+    HullPointNearFacet,
+    /// The four vertices are hull points or apexes with no hull face among them: two hull
+    /// edges pass close to each other across a gap thinner than the hull edges are long.
+    HullEdgesClose,
+    /// The tetrahedron shares an edge with a hull triangle whose smallest angle is under the
+    /// target: TetGen may not split the triangle (`Y`), and every tetrahedron on a thin
+    /// triangle is thin (typically a stretched prism layer's top laid bare by D).
+    ThinHullTriangle,
+    /// A Steiner point is involved: a quality failure of TetGen itself next to the hull.
+    Interior,
+    /// A pyramid on a hull quad warped more than its apex height absorbs (a dihedral angle
+    /// above 180°).
+    ConcavePyramid,
+}
+
+impl SliverCause {
+    /// What the cause means, for the summary.
+    pub fn describe(self) -> &'static str {
+        match self {
+            SliverCause::SharpHullEdge => "two hull faces meet at a sharp gap angle",
+            SliverCause::HullPointNearFacet => "a hull vertex or apex close to a hull facet",
+            SliverCause::HullEdgesClose => "two hull edges close across a thin gap",
+            SliverCause::ThinHullTriangle => {
+                "on a thin hull triangle (a kept cell's face TetGen may not split)"
+            }
+            SliverCause::Interior => {
+                "a Steiner point next to the hull the smoothing could not move"
+            }
+            SliverCause::ConcavePyramid => "a concave pyramid on a warped hull quad",
+        }
+    }
+}
+
+/// One fill cell under the quality target, with the kept cells that force it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Sliver3 {
+    /// Centroid of the cell.
+    pub location: [f64; 3],
+    /// Its smallest dihedral angle (a tetrahedron), or its largest (a concave pyramid).
+    pub dihedral_deg: f64,
+    pub cause: SliverCause,
+    /// Kept cells (0 background / 1 overset, input cell) whose hull faces shape the cell
+    /// (those it stands on, or that share an edge with it), sorted; removing one moves the
+    /// hull there.
+    pub cells: Vec<(usize, u32)>,
+    /// Every kept cell with a hull face at one of the cell's vertices, sorted: where the
+    /// other side may give way instead.
+    #[serde(skip)]
+    pub around: Vec<(usize, u32)>,
+}
+
 /// The merged mesh of [`merge_pair3`].
 #[derive(Debug, Clone)]
 pub struct Merged3 {
@@ -138,6 +225,9 @@ pub struct Merged3 {
     /// (`Fill(k)`: pyramids first, k < `stats.pyramids`, then the tetrahedra).
     pub sources: Vec<CellSource>,
     pub stats: Fill3Stats,
+    /// Fill cells under [`Fill3Options::sliver_target_deg`] and concave pyramids, worst
+    /// first.
+    pub slivers: Vec<Sliver3>,
 }
 
 /// The DLR-TAU check's smallest sub-tetrahedron volume of one cell (positive: it passes),
@@ -276,6 +366,7 @@ pub fn merge_pair3_with(
         hull_boundary_faces: boundary_faces,
         min_dihedral_deg: 180.0,
         min_pyramid_height: opts.pyramid_height,
+        sliver_target_deg: opts.sliver_target_deg,
         thesis_worst_tau_ratio: f64::INFINITY,
         pyramid_worst_tau_ratio: f64::INFINITY,
         ..Default::default()
@@ -429,30 +520,6 @@ pub fn merge_pair3_with(
             height[k] = (height[k] * 0.85).max(floor);
         }
     }
-    stats.pyramids = quads.len();
-    for k in 0..quads.len() {
-        let frac = height[k] / quad_geom[k].2;
-        if frac < opts.pyramid_height * (1.0 - 1e-12) {
-            stats.pyramids_lowered += 1;
-        }
-        stats.min_pyramid_height = stats.min_pyramid_height.min(frac);
-        let py = pyramid_nodes(k);
-        let tau = tau_min_volume(CellKind::Pyramid, &py, &all_pts);
-        let vol = solid_signed_volume(CellKind::Pyramid, &py, &all_pts);
-        let (_, max_dihedral) = solid_dihedral_range(CellKind::Pyramid, &py, &all_pts);
-        stats.max_pyramid_dihedral_deg = stats.max_pyramid_dihedral_deg.max(max_dihedral);
-        if max_dihedral > 180.0 {
-            stats.pyramids_concave += 1;
-        }
-        if tau <= 0.0 {
-            stats.pyramid_tau_failures += 1;
-        }
-        stats.pyramid_worst_tau_ratio = stats.pyramid_worst_tau_ratio.min(tau / vol.abs());
-    }
-    if quads.is_empty() {
-        stats.min_pyramid_height = 0.0;
-        stats.pyramid_worst_tau_ratio = 0.0;
-    }
     thesis_split_measure(&hull, &meshes, &mut stats);
 
     // 3. PLC.
@@ -548,6 +615,65 @@ pub fn merge_pair3_with(
         .map(|(t, _)| *t)
         .collect();
     check_fill_boundary(&fill_tets, &tris, &out.points)?;
+    let pyramids: Vec<[u32; 5]> = (0..quads.len()).map(pyramid_nodes).collect();
+    let mut fill_pts = out.points.clone();
+    stats.smoothed_points = smooth_free_points(
+        &mut fill_pts,
+        &fill_tets,
+        &pyramids,
+        nh,
+        opts.sliver_target_deg + SMOOTH_MARGIN_DEG,
+    );
+    stats.pyramids = quads.len();
+    let mut concave = Vec::new();
+    for k in 0..quads.len() {
+        let frac = height[k] / quad_geom[k].2;
+        if frac < opts.pyramid_height * (1.0 - 1e-12) {
+            stats.pyramids_lowered += 1;
+        }
+        stats.min_pyramid_height = stats.min_pyramid_height.min(frac);
+        let py = pyramid_nodes(k);
+        let tau = tau_min_volume(CellKind::Pyramid, &py, &fill_pts);
+        let vol = solid_signed_volume(CellKind::Pyramid, &py, &fill_pts);
+        let (_, max_dihedral) = solid_dihedral_range(CellKind::Pyramid, &py, &fill_pts);
+        stats.max_pyramid_dihedral_deg = stats.max_pyramid_dihedral_deg.max(max_dihedral);
+        if max_dihedral > 180.0 {
+            stats.pyramids_concave += 1;
+            concave.push((fill_pts[nh + k], (max_dihedral, hull[quads[k]].kept)));
+        }
+        if tau <= 0.0 {
+            stats.pyramid_tau_failures += 1;
+        }
+        stats.pyramid_worst_tau_ratio = stats.pyramid_worst_tau_ratio.min(tau / vol.abs());
+    }
+    if quads.is_empty() {
+        stats.min_pyramid_height = 0.0;
+        stats.pyramid_worst_tau_ratio = 0.0;
+    }
+    let mut slivers = diagnose_slivers(
+        &SliverInput {
+            tets: &fill_tets,
+            points: &fill_pts,
+            tris: &tris,
+            tri_face: &tri_face,
+            hull: &hull,
+            hull_local: &hull_local,
+            quads: &quads,
+            nh,
+            np: all_pts.len(),
+        },
+        opts.sliver_target_deg,
+        &mut stats,
+    );
+    for &(apex, (dihedral, cell)) in &concave {
+        slivers.push(Sliver3 {
+            location: apex.to_array(),
+            dihedral_deg: dihedral,
+            cause: SliverCause::ConcavePyramid,
+            cells: cell.into_iter().collect(),
+            around: cell.into_iter().collect(),
+        });
+    }
 
     // 4. Assembly. Combined numbering: background, overset, apexes, Steiner points.
     let no = overset.points.len() as u32;
@@ -558,7 +684,7 @@ pub fn merge_pair3_with(
             nb + no + (v - nh as u32)
         }
     };
-    let plc_coord = |v: u32| out.points[v as usize];
+    let plc_coord = |v: u32| fill_pts[v as usize];
     let total = (nb + no) as usize + out.points.len() - nh;
     let mut new_index = vec![u32::MAX; total];
     let mut points: Vec<DVec3> = Vec::new();
@@ -669,7 +795,355 @@ pub fn merge_pair3_with(
         mesh,
         sources,
         stats,
+        slivers,
     })
+}
+
+/// The smoothing aims this far above the sliver target, so that a point it leaves just at
+/// the target is not the worst of its star.
+const SMOOTH_MARGIN_DEG: f64 = 3.0;
+
+/// The smoothing keeps a pyramid's largest dihedral angle under this (or under its own, if
+/// TetGen's fill made it larger): an apex pushed down towards a warped quad would make the
+/// pyramid nearly flat or concave.
+const PYRAMID_MAX_DIHEDRAL_DEG: f64 = 150.0;
+
+/// Sliver removal by moving the fill's free points (TetGen's Steiner points, index ≥ `nh`,
+/// and the pyramid apexes) without changing the connectivity, as mesh optimizers do
+/// (Freitag & Ollivier-Gooch): TetGen's `q/<dihedral>` bounds the radius-edge ratio only,
+/// and its own optimization cannot flip or move the hull triangles `Y` keeps, so slivers
+/// with a Steiner vertex survive next to the hull. Each free vertex of a tetrahedron under
+/// `target` degrees is moved by a compass search (the six axis directions, steps from half
+/// its star's mean edge length down to 1/64 of it) to the position that maximizes the
+/// smallest dihedral angle of its star, keeping every tetrahedron of the star positive, every
+/// pyramid on it passing the TAU check and convex (largest dihedral under 180°). A hull
+/// point never moves, so the fill stays conformal with the kept cells; the boundary is fixed
+/// and every cell stays positive, so the fill still tiles the gap. Sequential in vertex
+/// order: deterministic. Returns how many points moved.
+fn smooth_free_points(
+    pts: &mut [DVec3],
+    tets: &[[u32; 4]],
+    pyramids: &[[u32; 5]],
+    nh: usize,
+    target: f64,
+) -> usize {
+    let mut star_t: Vec<Vec<u32>> = vec![Vec::new(); pts.len()];
+    for (i, t) in tets.iter().enumerate() {
+        for &v in t {
+            if v as usize >= nh {
+                star_t[v as usize].push(i as u32);
+            }
+        }
+    }
+    let tet_vol = |p: &[DVec3], t: &[u32; 4]| {
+        let q = t.map(|v| p[v as usize]);
+        (q[1] - q[0]).dot((q[2] - q[0]).cross(q[3] - q[0]))
+    };
+    // A cell may shrink to a third of its volume as TetGen made it, no further: the smoothing
+    // must not buy angles with the neighbour volume ratio.
+    let tet_floor: Vec<f64> = tets.iter().map(|t| tet_vol(pts, t) / 3.0).collect();
+    let pyr_floor: Vec<f64> = pyramids
+        .iter()
+        .map(|py| solid_signed_volume(CellKind::Pyramid, py, pts) / 3.0)
+        .collect();
+    let pyr_dihedral: Vec<f64> = pyramids
+        .iter()
+        .map(|py| {
+            solid_dihedral_range(CellKind::Pyramid, py, pts)
+                .1
+                .max(PYRAMID_MAX_DIHEDRAL_DEG)
+        })
+        .collect();
+    let tet_q = |p: &[DVec3], i: usize| -> f64 {
+        let t = &tets[i];
+        if tet_vol(p, t) <= tet_floor[i].max(0.0) {
+            return -1.0;
+        }
+        tet_dihedral_range(t.map(|v| p[v as usize])).0
+    };
+    // Quality of v's star with v at its current place: the smallest tetrahedron dihedral
+    // angle, or -1 when a cell is inverted or a pyramid fails.
+    let star_q = |p: &[DVec3], v: usize| -> f64 {
+        let mut q = 180.0f64;
+        for &t in &star_t[v] {
+            q = q.min(tet_q(p, t as usize));
+            if q < 0.0 {
+                return q;
+            }
+        }
+        let k = v - nh;
+        if pyramids.get(k).is_some_and(|py| py[4] as usize == v) {
+            let py = &pyramids[k];
+            if tau_min_volume(CellKind::Pyramid, py, p) <= 0.0
+                || solid_signed_volume(CellKind::Pyramid, py, p) < pyr_floor[k]
+                || solid_dihedral_range(CellKind::Pyramid, py, p).1 > pyr_dihedral[k]
+            {
+                return -1.0;
+            }
+        }
+        q
+    };
+    let mut moved = vec![false; pts.len()];
+    for _sweep in 0..4 {
+        let mut todo: Vec<u32> = tets
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| tet_q(pts, i) < target)
+            .flat_map(|(_, t)| t.iter().copied().filter(|&v| v as usize >= nh))
+            .collect();
+        todo.sort_unstable();
+        todo.dedup();
+        if todo.is_empty() {
+            break;
+        }
+        let mut any = false;
+        for &v in &todo {
+            let v = v as usize;
+            let mut best = star_q(pts, v);
+            if best >= target + 10.0 || best < 0.0 {
+                continue;
+            }
+            let (mut len, mut n) = (0.0, 0usize);
+            for &t in &star_t[v] {
+                for &w in &tets[t as usize] {
+                    if w as usize != v {
+                        len += (pts[w as usize] - pts[v]).length();
+                        n += 1;
+                    }
+                }
+            }
+            let mut step = 0.5 * len / n.max(1) as f64;
+            let floor = step / 64.0;
+            let start = pts[v];
+            while step >= floor {
+                let here = pts[v];
+                let mut found = None;
+                for d in [
+                    DVec3::X,
+                    -DVec3::X,
+                    DVec3::Y,
+                    -DVec3::Y,
+                    DVec3::Z,
+                    -DVec3::Z,
+                ] {
+                    pts[v] = here + d * step;
+                    let q = star_q(pts, v);
+                    if q > best + 1e-9 {
+                        best = q;
+                        found = Some(pts[v]);
+                    }
+                }
+                pts[v] = found.unwrap_or(here);
+                if found.is_none() {
+                    step *= 0.5;
+                }
+            }
+            if pts[v] != start {
+                moved[v] = true;
+                any = true;
+            }
+        }
+        if !any {
+            break;
+        }
+    }
+    moved.iter().filter(|&&m| m).count()
+}
+
+/// Smallest and largest dihedral angle (degrees) of a tetrahedron.
+fn tet_dihedral_range(p: [DVec3; 4]) -> (f64, f64) {
+    let (mut lo, mut hi) = (180.0f64, 0.0f64);
+    for (a, b, c, d) in [
+        (0, 1, 2, 3),
+        (0, 2, 1, 3),
+        (0, 3, 1, 2),
+        (1, 2, 0, 3),
+        (1, 3, 0, 2),
+        (2, 3, 0, 1),
+    ] {
+        let e = (p[b] - p[a]).normalize_or_zero();
+        let u = p[c] - p[a] - e * (p[c] - p[a]).dot(e);
+        let v = p[d] - p[a] - e * (p[d] - p[a]).dot(e);
+        let ang = u.angle_between(v).to_degrees();
+        lo = lo.min(ang);
+        hi = hi.max(ang);
+    }
+    (lo, hi)
+}
+
+/// What [`diagnose_slivers`] looks at, in PLC numbering: hull points `< nh`, apexes
+/// `nh..np` (apex `nh + k` on hull quad `quads[k]`), Steiner points from `np`.
+struct SliverInput<'a> {
+    tets: &'a [[u32; 4]],
+    points: &'a [DVec3],
+    tris: &'a [[u32; 3]],
+    tri_face: &'a [u32],
+    hull: &'a [HullFace],
+    hull_local: &'a [Vec<u32>],
+    quads: &'a [usize],
+    nh: usize,
+    np: usize,
+}
+
+/// Every fill tetrahedron under `target` degrees, classified by the hull configuration that
+/// forces it ([`SliverCause`]) with the kept cells owning the hull faces it stands on or
+/// touches, worst first; counts into `stats`.
+fn diagnose_slivers(inp: &SliverInput, target: f64, stats: &mut Fill3Stats) -> Vec<Sliver3> {
+    let mut tri_of: FastMap<[u32; 3], u32> = FastMap::default();
+    for (t, tri) in inp.tris.iter().enumerate() {
+        let mut k = *tri;
+        k.sort_unstable();
+        tri_of.insert(k, t as u32);
+    }
+    let owner = |f: u32| inp.hull[f as usize].kept;
+    // Hull faces (original, quads whole) at each hull point; an apex stands for its quad.
+    let mut faces_at: Vec<Vec<u32>> = vec![Vec::new(); inp.nh];
+    for (f, q) in inp.hull_local.iter().enumerate() {
+        for &v in q {
+            faces_at[v as usize].push(f as u32);
+        }
+    }
+    let owners_at = |v: u32, out: &mut Vec<(usize, u32)>| {
+        let v = v as usize;
+        if v < inp.nh {
+            out.extend(faces_at[v].iter().filter_map(|&f| owner(f)));
+        } else if v < inp.np {
+            out.extend(owner(inp.quads[v - inp.nh] as u32));
+        }
+    };
+    // The hull faces that share an edge with a tetrahedron (two of its vertices, an apex
+    // standing for its quad), else those at any of its hull vertices: the faces that
+    // shape it, not every face around its corners.
+    let owners_touching = |tet: &[u32; 4], out: &mut Vec<(usize, u32)>| {
+        let mut faces: Vec<u32> = Vec::new();
+        for &v in tet {
+            let v = v as usize;
+            if v < inp.nh {
+                faces.extend(&faces_at[v]);
+            } else if v < inp.np {
+                faces.push(inp.quads[v - inp.nh] as u32);
+            }
+        }
+        faces.sort_unstable();
+        faces.dedup();
+        let shared = |f: u32| {
+            let q = &inp.hull_local[f as usize];
+            tet.iter()
+                .filter(|&&v| {
+                    q.contains(&v)
+                        || (v as usize >= inp.nh
+                            && (v as usize) < inp.np
+                            && inp.quads[v as usize - inp.nh] == f as usize)
+                })
+                .count()
+        };
+        let edge: Vec<u32> = faces.iter().copied().filter(|&f| shared(f) >= 2).collect();
+        let pick = if edge.is_empty() { faces } else { edge };
+        out.extend(pick.into_iter().filter_map(owner));
+    };
+    let min_angle = |f: &[u32]| -> f64 {
+        let p = |k: usize| inp.points[f[k % 3] as usize];
+        (0..3)
+            .map(|k| {
+                (p(k + 1) - p(k))
+                    .angle_between(p(k + 2) - p(k))
+                    .to_degrees()
+            })
+            .fold(180.0, f64::min)
+    };
+    let thin: Vec<bool> = inp
+        .hull_local
+        .iter()
+        .map(|f| f.len() == 3 && min_angle(f) < target)
+        .collect();
+    // A thin hull triangle sharing an edge (two vertices) with the tetrahedron.
+    let thin_face_at = |tet: &[u32; 4]| -> Option<u32> {
+        tet.iter()
+            .filter(|&&v| (v as usize) < inp.nh)
+            .flat_map(|&v| faces_at[v as usize].iter().copied())
+            .filter(|&f| thin[f as usize])
+            .filter(|&f| {
+                inp.hull_local[f as usize]
+                    .iter()
+                    .filter(|v| tet.contains(v))
+                    .count()
+                    >= 2
+            })
+            .min()
+    };
+    let mut found = Vec::new();
+    for tet in inp.tets {
+        let p = tet.map(|v| inp.points[v as usize]);
+        let (lo, _) = tet_dihedral_range(p);
+        if lo >= target {
+            continue;
+        }
+        let [a, b, c, d] = *tet;
+        let mut on_hull: Vec<(u32, u32)> = Vec::new();
+        for (f, opp) in [
+            ([a, b, c], d),
+            ([a, b, d], c),
+            ([a, c, d], b),
+            ([b, c, d], a),
+        ] {
+            let mut k = f;
+            k.sort_unstable();
+            if let Some(&t) = tri_of.get(&k) {
+                on_hull.push((inp.tri_face[t as usize], opp));
+            }
+        }
+        let steiner = tet.iter().any(|&v| v as usize >= inp.np);
+        let mut cells = Vec::new();
+        let thin = thin_face_at(tet);
+        let cause = if let Some(f) = thin {
+            cells.extend(owner(f));
+            SliverCause::ThinHullTriangle
+        } else if steiner {
+            owners_touching(tet, &mut cells);
+            SliverCause::Interior
+        } else if on_hull.len() >= 2 {
+            cells.extend(on_hull.iter().filter_map(|&(f, _)| owner(f)));
+            SliverCause::SharpHullEdge
+        } else if let Some(&(f, opp)) = on_hull.first() {
+            cells.extend(owner(f));
+            owners_at(opp, &mut cells);
+            SliverCause::HullPointNearFacet
+        } else {
+            owners_touching(tet, &mut cells);
+            SliverCause::HullEdgesClose
+        };
+        cells.sort_unstable();
+        cells.dedup();
+        let mut around = Vec::new();
+        for &v in tet {
+            owners_at(v, &mut around);
+        }
+        around.sort_unstable();
+        around.dedup();
+        *match cause {
+            SliverCause::SharpHullEdge => &mut stats.slivers_sharp_hull_edge,
+            SliverCause::HullPointNearFacet => &mut stats.slivers_hull_point_near_facet,
+            SliverCause::HullEdgesClose => &mut stats.slivers_hull_edges_close,
+            SliverCause::ThinHullTriangle => &mut stats.slivers_thin_hull_triangle,
+            _ => &mut stats.slivers_interior,
+        } += 1;
+        stats.slivers += 1;
+        found.push(Sliver3 {
+            location: ((p[0] + p[1] + p[2] + p[3]) / 4.0).to_array(),
+            dihedral_deg: lo,
+            cause,
+            cells,
+            around,
+        });
+    }
+    found.sort_by(|x, y| {
+        x.dihedral_deg.total_cmp(&y.dihedral_deg).then_with(|| {
+            x.location
+                .partial_cmp(&y.location)
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
+    });
+    found
 }
 
 /// Angle (radians, in (0, 2π)) of gap swept from triangle `t1` to triangle `t2` around their
@@ -858,22 +1332,9 @@ fn quality_stats(mesh: &Mesh, sources: &[CellSource], stats: &mut Fill3Stats) {
             stats.tau_failures += 1;
         }
         if kind == CellKind::Tetra && fill {
-            for (a, b, c, d) in [
-                (0, 1, 2, 3),
-                (0, 2, 1, 3),
-                (0, 3, 1, 2),
-                (1, 2, 0, 3),
-                (1, 3, 0, 2),
-                (2, 3, 0, 1),
-            ] {
-                let p = |k: usize| pts[nodes[k] as usize];
-                let e = (p(b) - p(a)).normalize_or_zero();
-                let u = p(c) - p(a) - e * (p(c) - p(a)).dot(e);
-                let v = p(d) - p(a) - e * (p(d) - p(a)).dot(e);
-                let ang = u.angle_between(v).to_degrees();
-                stats.min_dihedral_deg = stats.min_dihedral_deg.min(ang);
-                stats.max_dihedral_deg = stats.max_dihedral_deg.max(ang);
-            }
+            let (lo, hi) = tet_dihedral_range([0, 1, 2, 3].map(|k| pts[nodes[k] as usize]));
+            stats.min_dihedral_deg = stats.min_dihedral_deg.min(lo);
+            stats.max_dihedral_deg = stats.max_dihedral_deg.max(hi);
         }
         let mut touched = false;
         for face in kind.faces() {

@@ -41,7 +41,12 @@
 //!    none meeting the overset hull (rule 2), so it lies outside R_o: no kept background
 //!    vertex is inside the overset's hull, and the two kept sets do not overlap.
 //!
-//! Rules 2–4 are swept until nothing changes (rule 2 again only after the overset changed);
+//! 5. **Notches** ([`Reason::Notch`], once rules 2–4 are satisfied): two hull faces of one
+//!    mesh meeting at a hull edge with less than [`Cleanup3Options::notch_angle_deg`] of gap
+//!    between them would force a sliver of that angle into the fill (TetGen keeps hull faces):
+//!    the coarser of their kept owners that is neither a wall cell nor a prism is removed.
+//!
+//! Rules 2–5 are swept until nothing changes (rule 2 again only after the overset changed);
 //! at `max_passes`, or when protected cells block a fix, an error names what still fails.
 //! Removals only widen gaps, so no sweep undoes another's guarantee.
 //!
@@ -67,6 +72,10 @@ pub struct Cleanup3Options {
     pub gap_factor: f64,
     /// Most clean-up passes (default 100); more is an error naming what still fails.
     pub max_passes: usize,
+    /// Two hull faces of one mesh meeting at a hull edge with less gap than this between
+    /// them (degrees; default 20) are a notch the fill could only mesh with slivers: a
+    /// removable cell owning one of them is removed ([`Reason::Notch`]). 0 turns it off.
+    pub notch_angle_deg: f64,
 }
 
 impl Default for Cleanup3Options {
@@ -74,6 +83,7 @@ impl Default for Cleanup3Options {
         Cleanup3Options {
             gap_factor: 0.75,
             max_passes: 100,
+            notch_angle_deg: 20.0,
         }
     }
 }
@@ -344,6 +354,11 @@ impl<'a> Topo3<'a> {
         o & VIRT != 0 && self.shell_in[(o & !VIRT) as usize]
     }
 
+    /// Cell `c` has a wall face (the clean-up never removes it).
+    pub fn is_wall_cell(&self, c: usize) -> bool {
+        self.wall_cell[c]
+    }
+
     fn star(&self, v: u32) -> &[u32] {
         &self.star_cells
             [self.star_start[v as usize] as usize..self.star_start[v as usize + 1] as usize]
@@ -513,8 +528,58 @@ pub fn blank3_with(
         removed: Vec::new(),
         keep,
     };
-    let mut cb = cut(keep_b);
-    let mut co = cut(keep_o);
+    let mut blanked = Blanked {
+        background: cut(keep_b),
+        overset: cut(keep_o),
+        passes: 0,
+    };
+    sweep(tb, to, &mut blanked, gap, opts)?;
+    Ok(blanked)
+}
+
+/// Removes `cells` (0 background / 1 overset, cell) from a [`blank3_with`] result for the
+/// fill's quality ([`Reason::FillQuality`]: the hull there forces a sliver or a concave
+/// pyramid) and runs the clean-up again so the hulls stay separated and manifold. Returns
+/// how many of `cells` were still kept.
+pub fn blank3_remove(
+    tb: &Topo3,
+    to: &Topo3,
+    blanked: &mut Blanked,
+    cells: &[(usize, u32)],
+    opts: &Cleanup3Options,
+) -> Result<usize, String> {
+    let gap = if opts.gap_factor > 0.0 {
+        opts.gap_factor
+    } else {
+        1e-9
+    };
+    let mut n = 0;
+    for &(k, c) in cells {
+        let cut = if k == 0 {
+            &mut blanked.background
+        } else {
+            &mut blanked.overset
+        };
+        n += usize::from(remove(cut, c as usize, Reason::FillQuality));
+    }
+    if n > 0 {
+        let before = blanked.passes;
+        sweep(tb, to, blanked, gap, opts)?;
+        blanked.passes += before;
+    }
+    Ok(n)
+}
+
+/// Rules 2–5 swept until nothing changes (module doc), from the keep flags in `blanked`.
+fn sweep(
+    tb: &Topo3,
+    to: &Topo3,
+    blanked: &mut Blanked,
+    gap: f64,
+    opts: &Cleanup3Options,
+) -> Result<(), String> {
+    let max_passes = opts.max_passes;
+    let (cb, co) = (&mut blanked.background, &mut blanked.overset);
     let mut passes = 0;
     let mut gap_due = true;
     let mut checked = CheckedHull::default();
@@ -528,7 +593,7 @@ pub fn blank3_with(
         passes += 1;
         let mut changed = false;
         if gap_due {
-            let (b, o, fails) = gap_sweep(tb, to, &mut cb, &mut co, gap, &mut checked);
+            let (b, o, fails) = gap_sweep(tb, to, cb, co, gap, &mut checked);
             if !fails.is_empty() {
                 return Err(format!(
                     "blank3: background wall cells conflict with overset wall cells (the \
@@ -541,8 +606,8 @@ pub fn blank3_with(
         }
         let ob = co.removed.len();
         for (t, c, done) in [
-            (tb, &mut cb, &mut manifold_b),
-            (to, &mut co, &mut manifold_o),
+            (tb, &mut *cb, &mut manifold_b),
+            (to, &mut *co, &mut manifold_o),
         ] {
             if *done != Some(c.removed.len()) {
                 let ch = manifold_sweep(t, c);
@@ -551,19 +616,26 @@ pub fn blank3_with(
             }
         }
         for (t, c, done) in [
-            (tb, &mut cb, &mut isolated_b),
-            (to, &mut co, &mut isolated_o),
+            (tb, &mut *cb, &mut isolated_b),
+            (to, &mut *co, &mut isolated_o),
         ] {
             if *done != Some(c.removed.len()) {
                 changed |= isolated_sweep(t, c);
                 *done = Some(c.removed.len());
             }
         }
+        if !changed && opts.notch_angle_deg > 0.0 {
+            // Only on manifold, anchored hulls (nothing else changed this pass), so every
+            // hull edge has its two faces.
+            for (t, c) in [(tb, &mut *cb), (to, &mut *co)] {
+                changed |= notch_sweep(t, c, opts.notch_angle_deg.to_radians());
+            }
+        }
         gap_due |= co.removed.len() != ob;
         if !changed {
             break;
         }
-        if passes >= opts.max_passes {
+        if passes >= max_passes {
             let mut what = manifold_failures(tb, &cb.keep, "background");
             what.extend(manifold_failures(to, &co.keep, "overset"));
             return Err(format!(
@@ -586,11 +658,8 @@ pub fn blank3_with(
             what.join("; ")
         ));
     }
-    Ok(Blanked {
-        background: cb,
-        overset: co,
-        passes,
-    })
+    blanked.passes = passes;
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1136,6 +1205,88 @@ fn edge_cells(t: &Topo3, a: u32, b: u32) -> Vec<u32> {
         .collect()
 }
 
+/// Cells the notch rule may remove: not on a wall and not a prism (boundary layers stay).
+fn may_open_notch(t: &Topo3, c: usize) -> bool {
+    !t.wall_cell[c] && t.mesh.cells.kind(c) != crate::mesh::CellKind::Prism
+}
+
+/// Angle (radians, in (0, 2π)) of gap between two hull faces around their common edge
+/// (a, b), swept from `f1` on the side its normal (into the gap) points to.
+fn face_gap_angle(m: &Mesh, f1: &[u32], f2: &[u32], a: u32, b: u32) -> f64 {
+    let p = |v: u32| m.points[v as usize];
+    let (pa, pb) = (p(a), p(b));
+    let e = (pb - pa).normalize_or_zero();
+    let perp = |d: DVec3| d - e * d.dot(e);
+    let centre = |f: &[u32]| f.iter().map(|&v| p(v)).sum::<DVec3>() / f.len() as f64;
+    // Newell normal: right for a warped quad too.
+    let mut n1 = DVec3::ZERO;
+    for k in 0..f1.len() {
+        let (u, w) = (p(f1[k]), p(f1[(k + 1) % f1.len()]));
+        n1 += u.cross(w);
+    }
+    let (u1, u2, w1) = (perp(centre(f1) - pa), perp(centre(f2) - pa), perp(n1));
+    let phi = u2
+        .dot(w1.normalize_or_zero())
+        .atan2(u2.dot(u1.normalize_or_zero()));
+    if phi < 0.0 {
+        phi + std::f64::consts::TAU
+    } else {
+        phi
+    }
+}
+
+/// One sweep of the notch rule over one mesh (a manifold hull): at every hull edge whose two
+/// faces leave less than `min_gap` radians of gap between them, the coarser removable kept
+/// cell owning one of them is removed ([`may_open_notch`]; none: left to the fill's
+/// report). True when it removed cells.
+fn notch_sweep(t: &Topo3, cut: &mut ComponentCut, min_gap: f64) -> bool {
+    let slots = t.hull_slots(&cut.keep);
+    let mut by_edge: FastMap<(u32, u32), Vec<u32>> = FastMap::default();
+    let faces: Vec<Face> = slots
+        .iter()
+        .map(|&s| t.hull_face(&cut.keep, s as usize))
+        .collect();
+    for (i, f) in faces.iter().enumerate() {
+        for k in 0..f.len() {
+            let (a, b) = (f[k], f[(k + 1) % f.len()]);
+            by_edge
+                .entry((a.min(b), a.max(b)))
+                .or_default()
+                .push(i as u32);
+        }
+    }
+    let mut edges: Vec<((u32, u32), [u32; 2])> = by_edge
+        .into_iter()
+        .filter(|(_, v)| v.len() == 2)
+        .map(|(e, v)| (e, [v[0], v[1]]))
+        .collect();
+    edges.sort_unstable();
+    let mut doomed: Vec<usize> = Vec::new();
+    for ((a, b), [i, j]) in edges {
+        let (f1, f2) = (faces[i as usize], faces[j as usize]);
+        if face_gap_angle(t.mesh, f1.as_slice(), f2.as_slice(), a, b) >= min_gap {
+            continue;
+        }
+        let owners: Vec<usize> = [slots[i as usize], slots[j as usize]]
+            .iter()
+            .map(|&s| t.slot_cell(s as usize))
+            .filter(|&c| cut.keep[c] && may_open_notch(t, c))
+            .collect();
+        if let Some(&c) = owners
+            .iter()
+            .max_by(|&&x, &&y| t.h[x].total_cmp(&t.h[y]).then(y.cmp(&x)))
+        {
+            doomed.push(c);
+        }
+    }
+    doomed.sort_unstable();
+    let mut changed = false;
+    for c in doomed {
+        changed |= remove(cut, c, Reason::Notch);
+    }
+    changed
+}
+
 /// One sweep of the manifold rule over one mesh; true when it removed cells.
 fn manifold_sweep(t: &Topo3, cut: &mut ComponentCut) -> bool {
     let (edges, verts) = hull_edges_vertices(t, &cut.keep);
@@ -1274,6 +1425,28 @@ fn isolated_sweep(t: &Topo3, cut: &mut ComponentCut) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The notch rule's gap angle: the second face turned from the first towards its normal
+    /// (the gap side) by θ leaves θ of gap, for a quad first face too.
+    #[test]
+    fn face_gap_angle_is_the_turn_towards_the_first_face_normal() {
+        for deg in [5.0f64, 15.0, 90.0, 180.0, 300.0] {
+            let t = deg.to_radians();
+            let mut m = Mesh::new(3);
+            m.points = vec![
+                DVec3::ZERO,
+                DVec3::X,
+                DVec3::new(0.5, 1.0, 0.0),
+                DVec3::new(0.5, t.cos(), t.sin()),
+                DVec3::new(1.0, 1.0, 0.0),
+                DVec3::new(0.0, 1.0, 0.0),
+            ];
+            let got = face_gap_angle(&m, &[0, 1, 2], &[1, 0, 3], 0, 1).to_degrees();
+            assert!((got - deg).abs() < 1e-9, "{deg}: {got}");
+            let quad = face_gap_angle(&m, &[0, 1, 4, 5], &[1, 0, 3], 0, 1).to_degrees();
+            assert!((quad - deg).abs() < 1e-9, "quad {deg}: {quad}");
+        }
+    }
 
     #[test]
     fn triangle_distances_agree_with_known_configurations() {

@@ -56,6 +56,11 @@ pub enum Reason {
     Pinch,
     /// Part of a one-cell-wide channel or a sharp tooth of the front.
     Strip,
+    /// 3D: one of its hull faces makes a notch (a sharp gap angle) with a neighbouring hull
+    /// face of its mesh.
+    Notch,
+    /// 3D: its hull faces or vertices forced a fill sliver or a concave pyramid.
+    FillQuality,
 }
 
 /// One clean-up removal.

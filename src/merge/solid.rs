@@ -12,9 +12,11 @@ use std::time::Instant;
 pub use super::session3::Session3;
 use super::{MergeOptions, PrepareInfo, Progress};
 use crate::component3::{transform_mesh3, Component3, Motion3, Placed3, Rigid3};
-use crate::gapfill::fill3::{merge_pair3_with, Fill3Options, Fill3Stats};
+use crate::gapfill::fill3::{
+    merge_pair3_with, Fill3Options, Fill3Stats, Merged3, Sliver3, SliverCause,
+};
 use crate::gapfill::{CellSource, ORIGIN_FILL};
-use crate::holecut::blank3::{blank3_with, Cleanup3Options, Topo3};
+use crate::holecut::blank3::{blank3_remove, blank3_with, Cleanup3Options, Topo3};
 use crate::holecut::{Blanked, Reason};
 use crate::interface::cut3::{hole_region3, HoleCut3};
 use crate::interface::CutOptions;
@@ -47,6 +49,8 @@ pub struct Step3 {
     pub cut: HoleCut3,
     pub blanked: Blanked,
     pub fill: Fill3Stats,
+    /// Fill cells still under the quality target, worst first ([`Fill3Options`]).
+    pub slivers: Vec<Sliver3>,
     /// The mesh after this step.
     pub mesh: Mesh,
     pub sources: Vec<CellSource>,
@@ -176,7 +180,7 @@ pub(super) fn merge_placed3(
         // One face topology per mesh for the blanking and the fill.
         let tb = Topo3::new(&result, true, "background").map_err(pair_err)?;
         let to = Topo3::new(&ov_mesh, false, "overset").map_err(pair_err)?;
-        let blanked = blank3_with(&tb, &to, &in_d, &volume.cleanup).map_err(pair_err)?;
+        let mut blanked = blank3_with(&tb, &to, &in_d, &volume.cleanup).map_err(pair_err)?;
         timed(format!("step {k}: blanking"), t);
         if blanked.overset.kept() == 0 {
             return Err(Error::Components {
@@ -187,15 +191,21 @@ pub(super) fn merge_placed3(
         }
         tell(&format!("step {k}: gap fill"));
         let t = Instant::now();
-        let merged = merge_pair3_with(
-            &tb,
-            &blanked.background.keep,
-            &to,
-            &blanked.overset.keep,
-            &volume.fill,
-            backend,
-        )
-        .map_err(|e| e.in_stage(&names[k], "gap fill (TetGen)"))?;
+        let fill = |b: &Blanked| {
+            merge_pair3_with(
+                &tb,
+                &b.background.keep,
+                &to,
+                &b.overset.keep,
+                &volume.fill,
+                backend,
+            )
+        };
+        let mut merged = fill(&blanked).map_err(|e| e.in_stage(&names[k], "gap fill (TetGen)"))?;
+        let (quality_removed, rounds) =
+            give_way_for_fill(&tb, &to, &mut blanked, &mut merged, volume, &fill);
+        merged.stats.removed_for_quality = quality_removed;
+        merged.stats.fill_rounds = rounds;
         timed(format!("step {k}: gap fill"), t);
         let new_origin: Vec<f64> = merged
             .sources
@@ -215,6 +225,7 @@ pub(super) fn merge_placed3(
             cut: hole,
             blanked,
             fill: merged.stats,
+            slivers: merged.slivers,
             mesh,
             sources: merged.sources,
         });
@@ -229,6 +240,121 @@ pub(super) fn merge_placed3(
         prepare: Vec::new(),
         motions: vec![None; n],
     })
+}
+
+/// Most fills of one step: the first and the refills after the clean-up gave way.
+const MAX_FILL_ROUNDS: usize = 6;
+
+/// Refills in a row that do not beat the best fill end the search (each costs a TetGen run).
+const MAX_STALE_FILLS: usize = 3;
+
+/// Cells the clean-up may remove for the fill's quality: not on a wall, and not a
+/// boundary-layer cell (a prism anywhere, a hexahedron of the overset), so the coarser side
+/// and the isotropic cells give way and prism and hexahedral layers survive.
+fn may_give_way(t: &Topo3, side: usize, c: u32) -> bool {
+    let kind = t.mesh().cells.kind(c as usize);
+    !t.is_wall_cell(c as usize)
+        && kind != CellKind::Prism
+        && !(side == 1 && kind == CellKind::Hexahedron)
+}
+
+/// Per sliver (and concave pyramid) of the fill, the kept cells that give way: the side is
+/// the background when a removable background cell has a hull face at one of the sliver's
+/// vertices, else the overset; on that side, the removable cells whose hull faces shape the
+/// sliver, or if none, those at its vertices ([`Sliver3`]). None when every such cell is
+/// protected ([`may_give_way`]). Sorted, without repeats.
+fn quality_removals(tb: &Topo3, to: &Topo3, slivers: &[Sliver3]) -> Vec<(usize, u32)> {
+    let topo = [tb, to];
+    let ok = |side: usize| move |&(k, c): &(usize, u32)| k == side && may_give_way(topo[k], k, c);
+    let mut out = Vec::new();
+    for s in slivers {
+        if s.cause == SliverCause::ThinHullTriangle {
+            // Only the thin triangle's own cell can help: other cells giving way around a
+            // protected layer's thin top lay more of it bare.
+            out.extend(
+                s.cells
+                    .iter()
+                    .copied()
+                    .filter(|&(k, c)| may_give_way(topo[k], k, c)),
+            );
+            continue;
+        }
+        let Some(side) = (0..2).find(|&side| s.around.iter().any(ok(side))) else {
+            continue;
+        };
+        let shaping: Vec<(usize, u32)> = s.cells.iter().copied().filter(ok(side)).collect();
+        if shaping.is_empty() {
+            out.extend(s.around.iter().copied().filter(ok(side)));
+        } else {
+            out.extend(shaping);
+        }
+    }
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+/// Kept boundary-layer cells (prisms and hexahedra) of the overset.
+fn overset_layer_kept(to: &Topo3, b: &Blanked) -> usize {
+    let m = to.mesh();
+    (0..m.cells.len())
+        .filter(|&i| {
+            b.overset.keep[i] && matches!(m.cells.kind(i), CellKind::Prism | CellKind::Hexahedron)
+        })
+        .count()
+}
+
+/// The clean-up gives way where the hull forces fill slivers or concave pyramids (as in 2D,
+/// the coarser side steps back until the gap can be filled well): the cells
+/// [`quality_removals`] picks are removed, the clean-up is swept again and the gap refilled,
+/// at most [`MAX_FILL_ROUNDS`] fills. The best fill (fewest concave pyramids, then the
+/// largest smallest dihedral angle) is kept, with its blanking; a clean-up that fails or
+/// would cost a boundary-layer cell of the overset (the sweeps remove cells around those
+/// that gave way), or a refill that fails, ends the search. Returns the cells removed for
+/// fill quality in the kept blanking (notches included) and the fills made.
+fn give_way_for_fill(
+    tb: &Topo3,
+    to: &Topo3,
+    blanked: &mut Blanked,
+    merged: &mut Merged3,
+    volume: &VolumeOptions,
+    fill: &dyn Fn(&Blanked) -> Result<Merged3>,
+) -> (usize, usize) {
+    let score = |m: &Merged3| (m.stats.pyramids_concave, -m.stats.min_dihedral_deg);
+    let layer = overset_layer_kept(to, blanked);
+    let mut trial = blanked.clone();
+    let mut slivers = merged.slivers.clone();
+    let mut rounds = 1;
+    let mut stale = 0;
+    while rounds < MAX_FILL_ROUNDS {
+        let pick = quality_removals(tb, to, &slivers);
+        if pick.is_empty() {
+            break;
+        }
+        let r = blank3_remove(tb, to, &mut trial, &pick, &volume.cleanup);
+        match r {
+            Ok(n) if n > 0 && overset_layer_kept(to, &trial) == layer => {}
+            _ => break,
+        }
+        rounds += 1;
+        let Ok(m) = fill(&trial) else { break };
+        slivers = m.slivers.clone();
+        if score(&m) < score(merged) {
+            *merged = m;
+            *blanked = trial.clone();
+            stale = 0;
+        } else {
+            stale += 1;
+            if stale >= MAX_STALE_FILLS {
+                break;
+            }
+        }
+    }
+    let removed = [Reason::FillQuality, Reason::Notch]
+        .iter()
+        .map(|&r| blanked.background.removed_by(r) + blanked.overset.removed_by(r))
+        .sum();
+    (removed, rounds)
 }
 
 fn parts_name(names: &[String]) -> String {
@@ -308,7 +434,16 @@ pub struct StepReport3 {
     pub prisms: usize,
     pub prisms_in_d: usize,
     pub fill: Fill3Stats,
+    /// The worst fill cells still under the quality target (at most
+    /// [`REPORTED_SLIVERS`]), each with its cause, location and the kept cells forcing it.
+    pub slivers: Vec<Sliver3>,
 }
+
+/// Slivers named per step in the summary on stderr.
+const SUMMARY_SLIVERS: usize = 3;
+
+/// Slivers listed per step in the report (all are counted in [`Fill3Stats::slivers`]).
+pub const REPORTED_SLIVERS: usize = 20;
 
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct OutputReport3 {
@@ -411,6 +546,7 @@ impl MergeReport3 {
                     prisms,
                     prisms_in_d: prisms_in,
                     fill: s.fill,
+                    slivers: s.slivers.iter().take(REPORTED_SLIVERS).cloned().collect(),
                 }
             })
             .collect();
@@ -523,12 +659,36 @@ impl MergeReport3 {
                     st.fringe
                 );
             }
+            let f = &st.fill;
+            let _ = writeln!(
+                s,
+                "  step {}: fill quality: {} cells removed by the clean-up for it (notches and \
+                 slivers), {} fill(s), {} points smoothed; {} tetrahedra under {:.0}°",
+                st.overset,
+                f.removed_for_quality,
+                f.fill_rounds,
+                f.smoothed_points,
+                f.slivers,
+                f.sliver_target_deg
+            );
+            for sl in st.slivers.iter().take(SUMMARY_SLIVERS) {
+                let _ = writeln!(
+                    s,
+                    "    {:.2}° at ({:.4}, {:.4}, {:.4}): {}",
+                    sl.dihedral_deg,
+                    sl.location[0],
+                    sl.location[1],
+                    sl.location[2],
+                    sl.cause.describe()
+                );
+            }
             if st.fill.pyramids_concave > 0 {
                 let _ = writeln!(
                     s,
                     "  warning: step {}: {} of the {} pyramids on hull quads are concave \
                      (largest dihedral angle {:.1}°): their quads are warped more than a \
-                     pyramid can absorb",
+                     pyramid can absorb, and the cells owning them may not give way (wall \
+                     cells or boundary layer)",
                     st.overset,
                     st.fill.pyramids_concave,
                     st.fill.pyramids,

@@ -179,6 +179,20 @@ pub fn merge_and_check_with(
         let dih = st["fill"]["min_dihedral_deg"].as_f64().unwrap();
         let ratio = st["fill"]["max_volume_ratio"].as_f64().unwrap();
         assert!(dih > 0.0 && ratio >= 1.0, "{what}: fill {dih} {ratio}");
+        // Concave pyramids are prevented (the clean-up removes the warped quad's cell, the
+        // smoothing keeps apexes convex), not only reported.
+        assert_eq!(
+            st["fill"]["pyramids_concave"], 0,
+            "{what}: concave pyramids"
+        );
+        assert_eq!(st["fill"]["pyramid_tau_failures"], 0, "{what}: pyramid TAU");
+        // Every tetrahedron under the target is listed with its cause (up to the cap).
+        let under = st["fill"]["slivers"].as_u64().unwrap() as usize;
+        assert_eq!(
+            st["slivers"].as_array().unwrap().len(),
+            under.min(overmend::merge::solid::REPORTED_SLIVERS),
+            "{what}: slivers listed"
+        );
         eprintln!(
             "{what}: BL kept {kept}/{inside}, fill min dihedral {dih:.2}°, max ratio {ratio:.1}"
         );
@@ -198,4 +212,14 @@ pub fn merge_and_check_with(
         );
     }
     (mesh, rep)
+}
+
+/// The smallest dihedral angle of the fill over every step of a merge report.
+pub fn fill_min_dihedral(rep: &serde_json::Value) -> f64 {
+    rep["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|st| st["fill"]["min_dihedral_deg"].as_f64().unwrap())
+        .fold(180.0, f64::min)
 }
