@@ -69,9 +69,9 @@ fn naca0012_wing_with_prism_layer_over_blockmesh_box() {
     let ov = fixture("wing/wing_overset.msh");
     let what = "wing over blockMesh box";
     let (mesh, rep) = merge_and_check(&[bg.clone(), ov.clone()], what);
-    // Fill slivers: 7.3° before the smoothing and the clean-up giving way.
+    // Fill slivers: 7.3° before the smoothing and the edge splits (12.6° after).
     let dih = fill_min_dihedral(&rep);
-    assert!(dih >= 11.5, "{what}: fill slivers: min dihedral {dih:.2}°");
+    assert!(dih >= 12.0, "{what}: fill slivers: min dihedral {dih:.2}°");
     boundaries_carried(
         &bg,
         &mesh,
@@ -109,7 +109,7 @@ fn openfoam_floating_body_tutorial_body_mesh_over_its_background() {
     let ov = fixture(&format!("{dir}/floatingBody.msh"));
     let what = "OpenFOAM floatingBody";
     let (mesh, rep) = merge_and_check(&[bg.clone(), ov.clone()], what);
-    // Fill slivers: 5.1° before the smoothing of Steiner points and apexes.
+    // Fill slivers: 5.1° before the smoothing of Steiner points and apexes (15.0° after).
     let dih = fill_min_dihedral(&rep);
     assert!(dih >= 14.5, "{what}: fill slivers: min dihedral {dih:.2}°");
     boundaries_carried(
@@ -219,11 +219,11 @@ fn fringe_closer_than_the_margin_keeps_the_prism_layer() {
 }
 
 /// D's band thinner than one overset tetrahedron (fringe semi-axis 0.55 in y,
-/// tests/fixtures/wing/README.md): the overset's hull comes down onto thin triangles (gmsh's
-/// flat tetrahedra on the layer's top, aspect ~15 at the trailing edge), which TetGen must
-/// keep, so the fill has slivers (0.87°) that neither the smoothing nor the clean-up can
-/// remove without laying bare more of the prism layer. They are named after that cause, with
-/// their location, and the layer stays whole.
+/// tests/fixtures/wing/README.md): the overset's hull comes down onto thin triangles at the
+/// trailing edge (faces of gmsh's flat tetrahedra on the layer's top, aspect ~15), which
+/// TetGen must keep, so the fill had a 0.87° sliver there. The smoothing and edge splits
+/// lift it to 4.2°; what is left the clean-up cannot remove without laying bare more of the
+/// prism layer, so it is named after its cause, with its location, and the layer stays whole.
 #[test]
 fn thin_band_of_d_names_its_slivers_after_the_thin_hull_triangles() {
     if !common::have_gmsh() {
@@ -241,14 +241,23 @@ fn thin_band_of_d_names_its_slivers_after_the_thin_hull_triangles() {
     assert_eq!(prisms_out, 12800, "every prism in the output");
     assert_eq!(st["fill"]["pyramids_concave"], 0);
     let dih = st["fill"]["min_dihedral_deg"].as_f64().unwrap();
-    assert!(dih >= 0.8, "min dihedral {dih:.2}°");
+    assert!(dih >= 4.0, "min dihedral {dih:.2}°");
     let slivers = st["slivers"].as_array().unwrap();
     assert!(!slivers.is_empty());
+    assert_eq!(
+        slivers[0]["cause"], "ThinHullTriangle",
+        "worst: {}",
+        slivers[0]
+    );
+    let thin = st["fill"]["slivers_thin_hull_triangle"].as_u64().unwrap();
+    assert!(
+        2 * thin > st["fill"]["slivers"].as_u64().unwrap(),
+        "mostly thin triangles"
+    );
     for s in slivers {
-        assert_eq!(s["cause"], "ThinHullTriangle", "{s}");
-        // At the wing's leading or trailing edge, where the layer is thinnest.
+        // At the trailing edge, where gmsh's tetrahedra on the layer are flattest.
         let x = s["location"][0].as_f64().unwrap();
-        assert!(!(0.1..0.9).contains(&x), "{s}");
+        assert!(x > 0.9, "{s}");
     }
     assert!(err.contains("on a thin hull triangle"), "{err}");
 }

@@ -29,7 +29,8 @@
 //! bounds the gap needs no hole point (which could be misplaced in a thin body).
 //!
 //! **Quality.** TetGen's Steiner points and the apexes are then moved to remove slivers
-//! ([`smooth_free_points`]); every tetrahedron still under
+//! ([`smooth_free_points`]), and a sliver with nothing to move gets its flattest interior
+//! edge split by a new point ([`split_sliver_edges`]); every tetrahedron still under
 //! [`Fill3Options::sliver_target_deg`] is diagnosed ([`Sliver3`]: the hull configuration that
 //! forces it and the kept cells shaping it), as is any concave pyramid, so the driver's
 //! clean-up can give way there (`merge::solid`).
@@ -136,8 +137,10 @@ pub struct Fill3Stats {
     pub slivers_hull_edges_close: usize,
     pub slivers_thin_hull_triangle: usize,
     pub slivers_interior: usize,
-    /// Steiner points and apexes moved by the sliver smoothing ([`smooth_free_points`]).
+    /// Steiner points and apexes moved by the sliver smoothing ([`smooth_free_points`]), and
+    /// interior edges of slivers split by a new point ([`split_sliver_edges`]).
     pub smoothed_points: usize,
+    pub split_edges: usize,
     /// Kept cells the driver's clean-up removed for fill quality (slivers and concave
     /// pyramids forced by the hull), and the fills it took (1: the first fill was good).
     pub removed_for_quality: usize,
@@ -607,7 +610,7 @@ pub fn merge_pair3_with(
     let out = tg
         .tetrahedralize(&plc, &switches)
         .map_err(|e| Error::from(e).in_stage("gap", "3D fill tetrahedralization (TetGen)"))?;
-    let fill_tets: Vec<[u32; 4]> = out
+    let mut fill_tets: Vec<[u32; 4]> = out
         .tetrahedra
         .iter()
         .zip(&out.attributes)
@@ -623,6 +626,12 @@ pub fn merge_pair3_with(
         &pyramids,
         nh,
         opts.sliver_target_deg + SMOOTH_MARGIN_DEG,
+    );
+    stats.split_edges = split_sliver_edges(
+        &mut fill_pts,
+        &mut fill_tets,
+        &tri_edges,
+        opts.sliver_target_deg,
     );
     stats.pyramids = quads.len();
     let mut concave = Vec::new();
@@ -685,7 +694,7 @@ pub fn merge_pair3_with(
         }
     };
     let plc_coord = |v: u32| fill_pts[v as usize];
-    let total = (nb + no) as usize + out.points.len() - nh;
+    let total = (nb + no) as usize + fill_pts.len() - nh;
     let mut new_index = vec![u32::MAX; total];
     let mut points: Vec<DVec3> = Vec::new();
     let mut map = |g: u32, p: DVec3, points: &mut Vec<DVec3>| -> u32 {
@@ -789,7 +798,7 @@ pub fn merge_pair3_with(
     });
     mesh.drop_unused_markers();
     stats.tetrahedra = fill_tets.len();
-    stats.steiner_points = out.points.len() - np;
+    stats.steiner_points = fill_pts.len() - np;
     quality_stats(&mesh, &sources, &mut stats);
     Ok(Merged3 {
         mesh,
@@ -948,6 +957,150 @@ fn smooth_free_points(
         }
     }
     moved.iter().filter(|&&m| m).count()
+}
+
+/// Sliver removal where the smoothing has nothing to move (a tetrahedron on four hull
+/// points, flat across a shallow fold of the hull): the sliver's interior edge with the
+/// largest dihedral angle (the diagonal it is flat across; hull edges are never split, so the
+/// hull triangles stay whole) gets a new point at its midpoint, every tetrahedron around the
+/// edge is split in two, and the point is moved by a compass search to the place that
+/// maximizes the smallest dihedral angle of its star. Kept only when that beats the ring's
+/// smallest angle before; otherwise undone. Sequential, in tetrahedron order. Returns the
+/// edges split.
+fn split_sliver_edges(
+    pts: &mut Vec<DVec3>,
+    tets: &mut Vec<[u32; 4]>,
+    hull_edges: &FastMap<(u32, u32), Vec<u32>>,
+    target: f64,
+) -> usize {
+    let q = |p: &[DVec3], t: &[u32; 4]| -> f64 {
+        let c = t.map(|v| p[v as usize]);
+        if (c[1] - c[0]).dot((c[2] - c[0]).cross(c[3] - c[0])) <= 0.0 {
+            return -1.0;
+        }
+        tet_dihedral_range(c).0
+    };
+    let ring_q =
+        |p: &[DVec3], ring: &[[u32; 4]]| ring.iter().map(|t| q(p, t)).fold(180.0, f64::min);
+    const EDGES: [(usize, usize, usize, usize); 6] = [
+        (0, 1, 2, 3),
+        (0, 2, 1, 3),
+        (0, 3, 1, 2),
+        (1, 2, 0, 3),
+        (1, 3, 0, 2),
+        (2, 3, 0, 1),
+    ];
+    let mut splits = 0;
+    let bad: Vec<usize> = (0..tets.len())
+        .filter(|&i| q(pts, &tets[i]) < target)
+        .collect();
+    if bad.is_empty() {
+        return 0;
+    }
+    let mut at_edge: FastMap<(u32, u32), Vec<u32>> = FastMap::default();
+    for (i, t) in tets.iter().enumerate() {
+        for &(a, b, _, _) in &EDGES {
+            at_edge
+                .entry(edge_key(t[a], t[b]))
+                .or_default()
+                .push(i as u32);
+        }
+    }
+    for i in bad {
+        let t = tets[i];
+        let before = q(pts, &t);
+        if before >= target {
+            continue;
+        }
+        // The interior edge across which the tetrahedron is flattest.
+        let Some((u, v)) = EDGES
+            .iter()
+            .map(|&(a, b, c, d)| {
+                let p = |k: usize| pts[t[k] as usize];
+                let e = (p(b) - p(a)).normalize_or_zero();
+                let x = p(c) - p(a) - e * (p(c) - p(a)).dot(e);
+                let y = p(d) - p(a) - e * (p(d) - p(a)).dot(e);
+                (x.angle_between(y), edge_key(t[a], t[b]))
+            })
+            .filter(|(_, e)| !hull_edges.contains_key(e))
+            .max_by(|x, y| x.0.total_cmp(&y.0).then(y.1.cmp(&x.1)))
+            .map(|(_, e)| e)
+        else {
+            continue;
+        };
+        let around: Vec<u32> = at_edge.get(&(u, v)).cloned().unwrap_or_default();
+        let old: Vec<[u32; 4]> = around.iter().map(|&k| tets[k as usize]).collect();
+        let old_q = ring_q(pts, &old);
+        let m = pts.len() as u32;
+        pts.push((pts[u as usize] + pts[v as usize]) / 2.0);
+        // Each tetrahedron (u, v, a, b) becomes (m, v, a, b) and (u, m, a, b): same
+        // orientation, m being on the segment.
+        let mut ring = Vec::with_capacity(2 * old.len());
+        for t in &old {
+            let (mut x, mut y) = (*t, *t);
+            for k in 0..4 {
+                if t[k] == u {
+                    x[k] = m;
+                }
+                if t[k] == v {
+                    y[k] = m;
+                }
+            }
+            ring.push(x);
+            ring.push(y);
+        }
+        let mut best = ring_q(pts, &ring);
+        let len = (pts[u as usize] - pts[v as usize]).length();
+        let mut step = 0.25 * len;
+        while step >= len / 256.0 {
+            let here = pts[m as usize];
+            let mut found = None;
+            for d in [
+                DVec3::X,
+                -DVec3::X,
+                DVec3::Y,
+                -DVec3::Y,
+                DVec3::Z,
+                -DVec3::Z,
+            ] {
+                pts[m as usize] = here + d * step;
+                let r = ring_q(pts, &ring);
+                if r > best + 1e-9 {
+                    best = r;
+                    found = Some(pts[m as usize]);
+                }
+            }
+            pts[m as usize] = found.unwrap_or(here);
+            if found.is_none() {
+                step *= 0.5;
+            }
+        }
+        if best <= old_q + 1e-9 {
+            pts.pop();
+            continue;
+        }
+        // Commit: the first halves replace the old tetrahedra, the second halves are appended.
+        at_edge.remove(&(u, v));
+        for (j, &k) in around.iter().enumerate() {
+            let (x, y) = (ring[2 * j], ring[2 * j + 1]);
+            let old_t = tets[k as usize];
+            for &(a, b, _, _) in &EDGES {
+                if let Some(l) = at_edge.get_mut(&edge_key(old_t[a], old_t[b])) {
+                    l.retain(|&z| z != k);
+                }
+            }
+            tets[k as usize] = x;
+            let n = tets.len() as u32;
+            tets.push(y);
+            for (id, tt) in [(k, x), (n, y)] {
+                for &(a, b, _, _) in &EDGES {
+                    at_edge.entry(edge_key(tt[a], tt[b])).or_default().push(id);
+                }
+            }
+        }
+        splits += 1;
+    }
+    splits
 }
 
 /// Smallest and largest dihedral angle (degrees) of a tetrahedron.
