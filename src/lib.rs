@@ -24,6 +24,7 @@ pub mod picture;
 pub mod quality;
 pub mod resources;
 pub mod selftest;
+pub mod sharedwall;
 pub mod signals;
 
 pub use error::{Error, KernelError, Result};

@@ -293,6 +293,17 @@ struct MergeArgs {
     /// units. Default: one median edge of the overset's outer boundary.
     #[arg(long)]
     fringe: Option<f64>,
+    /// Shared walls (a mesh lying on another's wall, e.g. a block over a leading edge): the
+    /// largest distance between the two discretizations of one wall, in mesh units.
+    /// Default: at each edge a quarter of the local wall edge length (reported).
+    #[arg(long)]
+    wall_tolerance: Option<f64>,
+    /// Priority of COMPONENT (name or 0-based index) on shared walls: where two components'
+    /// walls are shared, the higher priority keeps its wall and the other's is degenerated.
+    /// Default: the merge index (a later component wins). Repeatable.
+    #[arg(long, num_args = 2, value_names = ["COMPONENT", "N"],
+          allow_hyphen_values = true, action = clap::ArgAction::Append)]
+    priority: Vec<String>,
     /// Wall piercing spacing in mesh units (default: each wall's median edge length).
     #[arg(long)]
     wall_spacing: Option<f64>,
@@ -422,6 +433,14 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
     }
     if a.fringe.is_some() {
         opts.cut.fringe = a.fringe;
+    }
+    if let Some(t) = a.wall_tolerance {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(Error::BadOption(format!(
+                "--wall-tolerance {t} must be a positive length"
+            )));
+        }
+        opts.shared.tolerance = Some(t);
     }
     if let Some(h) = a.wall_spacing {
         opts.prepare.grid.wall_spacing = Spacing::Fixed(h);
@@ -572,6 +591,13 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
         motion.dy = number(&what, &m[2])?;
         motion.angle_deg = number(&what, &m[3])?;
         session.set_motion(k, motion);
+    }
+    for p in a.priority.chunks(2) {
+        let k = session.find(&p[0])?;
+        let n = p[1].parse::<i64>().map_err(|_| {
+            Error::BadOption(format!("--priority {}: '{}' is not an integer", p[0], p[1]))
+        })?;
+        session.options_mut().shared.priority.push((k, n));
     }
     for p in a.pivot.chunks(3) {
         let k = session.find(&p[0])?;

@@ -44,6 +44,7 @@ use crate::interface::HoleRegion;
 use crate::kernels::{Backend, Cdt2Input, CrossingPolicy};
 use crate::mesh::polysplit::min_angle;
 use crate::mesh::{CellKind, Field, Marker, Mesh, NO_MARKER};
+use crate::sharedwall::plane::Zipper;
 
 /// The step that blanks and fills one pair of meshes is the driver's
 /// ([`crate::merge::merge_pair`]); these paths stay for code written against them.
@@ -142,6 +143,19 @@ pub fn hull(background: &Mesh, overset: &Mesh, blanked: &Blanked) -> Hull {
 }
 
 pub(crate) fn hull_topo(bg: &Mesh, ov: &Mesh, tb: &Topo, to: &Topo, blanked: &Blanked) -> Hull {
+    hull_topo_with(bg, ov, tb, to, blanked, None)
+}
+
+/// [`hull_topo`] with a shared wall's zipper: the degenerated background wall edges and the
+/// overset's shared edges are no hull segments, the zipper segments are.
+pub(crate) fn hull_topo_with(
+    bg: &Mesh,
+    ov: &Mesh,
+    tb: &Topo,
+    to: &Topo,
+    blanked: &Blanked,
+    zip: Option<&Zipper>,
+) -> Hull {
     let nb = bg.points.len() as u32;
     let mut segs: Vec<[u32; 2]> = Vec::new();
     let mut boundary_segs: Vec<[u32; 2]> = Vec::new();
@@ -160,10 +174,23 @@ pub(crate) fn hull_topo(bg: &Mesh, ov: &Mesh, tb: &Topo, to: &Topo, blanked: &Bl
                         segs.push([a + off, b + off]);
                     }
                 } else if stays {
-                    boundary_segs.push([b + off, a + off]);
+                    let dropped = zip.is_some_and(|z| {
+                        let e = key(a, b);
+                        if off == 0 {
+                            z.drop_background.contains(&e)
+                        } else {
+                            z.shared_overset.contains(&e)
+                        }
+                    });
+                    if !dropped {
+                        boundary_segs.push([b + off, a + off]);
+                    }
                 }
             }
         }
+    }
+    if let Some(z) = zip {
+        boundary_segs.extend(&z.segments);
     }
     let boundary_segments = boundary_segs.len();
     segs.extend(boundary_segs);
@@ -739,6 +766,23 @@ pub(crate) fn assemble_topo(
     hull: &Hull,
     fill: &Fill,
 ) -> (Mesh, Vec<CellSource>) {
+    assemble_topo_with(bg, ov, tb, to, blanked, hull, fill, None)
+}
+
+/// [`assemble_topo`] with a shared wall's zipper: the degenerated background wall edges and
+/// the overset's shared edges of removed cells leave the boundary, the zipper edges join it
+/// with the background wall's marker.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn assemble_topo_with(
+    bg: &Mesh,
+    ov: &Mesh,
+    tb: &Topo,
+    to: &Topo,
+    blanked: &Blanked,
+    hull: &Hull,
+    fill: &Fill,
+    zip: Option<&Zipper>,
+) -> (Mesh, Vec<CellSource>) {
     let nb = bg.points.len();
     let no = ov.points.len();
     let nh = hull.points.len();
@@ -815,12 +859,20 @@ pub(crate) fn assemble_topo(
             if kind != CellKind::Line || nodes.len() != 2 {
                 continue;
             }
-            let stays = t
-                .roles
-                .get(&key(nodes[0], nodes[1]))
-                .is_some_and(|r| r.stays());
+            let e = key(nodes[0], nodes[1]);
+            let stays = t.roles.get(&e).is_some_and(|r| r.stays());
             if !stays {
                 continue;
+            }
+            if let Some(z) = zip {
+                let gone = if is_ov {
+                    z.shared_overset.contains(&e) && !z.kept_overset.contains(&e)
+                } else {
+                    z.drop_background.contains(&e)
+                };
+                if gone {
+                    continue;
+                }
             }
             let (a, b) = (nodes[0] as usize + off, nodes[1] as usize + off);
             if new_index[a] == u32::MAX || new_index[b] == u32::MAX {
@@ -831,6 +883,14 @@ pub(crate) fn assemble_topo(
                 &[new_index[a], new_index[b]],
                 remap_marker(m.boundary_marker[i], is_ov),
             );
+        }
+    }
+    if let Some(z) = zip {
+        for s in &z.segments {
+            let (a, b) = (s[0] as usize, s[1] as usize);
+            if new_index[a] != u32::MAX && new_index[b] != u32::MAX {
+                out.push_boundary(CellKind::Line, &[new_index[b], new_index[a]], z.marker);
+            }
         }
     }
     out.points = points;

@@ -88,6 +88,13 @@ pub(super) fn forbidden(m: &Mesh, t: &Topo, c: &mut ComponentCut, other: &Topo, 
             if *reason != Reason::InsideBody {
                 cell_pts_into(m, t, i, &mut p);
             }
+            // The winner's cells on a shared wall cross the loser's wall by construction.
+            if !m_is_bg
+                && *reason == Reason::InsideBody
+                && m.cells.nodes(i).iter().any(|&n| t.is_on_shared(n))
+            {
+                continue;
+            }
             let hit = match reason {
                 Reason::InsideBody => {
                     // The cell's points only for the cells near the body.

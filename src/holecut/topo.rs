@@ -40,6 +40,8 @@ pub(crate) struct Topo {
     /// Per vertex: all its cells form at most one fan (edge-connected around it), so the
     /// pinch pass has nothing to do there while they are all kept.
     pub one_fan: Vec<bool>,
+    /// Per vertex: on a shared wall this mesh wins ([`Topo::share_walls`]); empty when none.
+    pub on_shared: Vec<bool>,
 }
 
 impl Topo {
@@ -170,6 +172,7 @@ impl Topo {
             star_start,
             star_cells,
             one_fan: Vec::new(),
+            on_shared: Vec::new(),
         };
         let mut fans = Fans::default();
         let mut cells = Vec::new();
@@ -183,6 +186,43 @@ impl Topo {
             })
             .collect();
         t
+    }
+
+    /// Marks `edges` (boundary edges of `mesh`) as a shared wall. The winner's edges become
+    /// wall (they stay boundary, their cells are protected, and its cells on them are not
+    /// tested against the other mesh's bodies, which their wall crosses between the two
+    /// discretizations); the loser's cells standing only on shared edges lose their
+    /// protection, so the clean-up removes them against the winner's cells.
+    pub fn share_walls(&mut self, mesh: &Mesh, edges: &[[u32; 2]], wins: bool) {
+        let set: crate::geometry::FastSet<EdgeKey> =
+            edges.iter().map(|e| key(e[0], e[1])).collect();
+        if wins {
+            self.on_shared = vec![false; self.pts.len()];
+            for e in edges {
+                self.roles.insert(key(e[0], e[1]), EdgeRole::Wall);
+                self.on_shared[e[0] as usize] = true;
+                self.on_shared[e[1] as usize] = true;
+            }
+        }
+        for (i, (_, nodes)) in mesh.cells.iter().enumerate() {
+            let n = nodes.len();
+            let base = self.off[i];
+            let mut own = false;
+            for k in 0..n {
+                let shared = set.contains(&key(nodes[k], nodes[(k + 1) % n]));
+                if shared && wins {
+                    self.stays[base + k] = true;
+                }
+                own |= self.stays[base + k] && (wins || !shared);
+            }
+            self.protected[i] = own;
+        }
+    }
+
+    /// The vertex is on a shared wall this mesh wins.
+    #[inline]
+    pub fn is_on_shared(&self, v: u32) -> bool {
+        self.on_shared.get(v as usize).copied().unwrap_or(false)
     }
 
     /// The cells around vertex v (see [`Topo::star_cells`]).

@@ -35,6 +35,7 @@ pub use region::HoleRegion;
 use crate::component::{Component, Placed};
 use crate::distance::{transfer, Transferred};
 use crate::mesh::{CellKind, Field, Mesh};
+use crate::sharedwall::plane::SharedCut;
 use crate::{Error, Result};
 
 /// Options of [`hole_region`].
@@ -99,6 +100,18 @@ pub fn hole_region_placed(
     overset: &Placed,
     opts: &CutOptions,
 ) -> Result<HoleCut> {
+    hole_region_shared(background, overset, opts, None)
+}
+
+/// [`hole_region_placed`] where the overset wins a shared wall: the overset's wall and
+/// outer-boundary distances and the background's transferred distance come from `shared`
+/// (see [`crate::sharedwall::plane`]), so the overset's region reaches the shared wall.
+pub fn hole_region_shared(
+    background: &[Placed],
+    overset: &Placed,
+    opts: &CutOptions,
+    shared: Option<&SharedCut>,
+) -> Result<HoleCut> {
     if background.is_empty() {
         return Err(Error::BadOption("hole cutting needs a background".into()));
     }
@@ -129,7 +142,10 @@ pub fn hole_region_placed(
     }
     let ov = overset.component;
     let ov_world = overset.rigid.apply_all(ov.grid.tree.nodes());
-    let ov_other = transfer_union(&ov_world, background);
+    let mut ov_other = transfer_union(&ov_world, background);
+    if let Some(sc) = shared {
+        ov_other = sc.other(ov_other);
+    }
     let overlap = ov_other
         .iter()
         .zip(&ov.grid.inside)
@@ -147,13 +163,17 @@ pub fn hole_region_placed(
         .iter()
         .map(|b| b.component.grid.tree.root().size)
         .fold(ov.grid.tree.root().size, f64::max);
+    let (distance, outer_distance, walls) = match shared {
+        Some(sc) => (&sc.distance, &sc.outer_distance, true),
+        None => (&ov.distance, &ov.outer_distance, ov.has_walls()),
+    };
     let (ov_claim, phi) = level_function(
         &opts.criterion,
         &ov_other,
-        &ov.distance,
-        &ov.outer_distance,
+        distance,
+        outer_distance,
         fringe,
-        ov.has_walls(),
+        walls,
         big,
     );
     let contour = marching::positive_region(&ov.grid.tree, &phi);

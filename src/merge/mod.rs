@@ -1,11 +1,11 @@
 //! The 2D merge, stage by stage (thesis §2.1): per component [`Component::prepare`]
 //! (boundaries, piercing, auxiliary quadtree, medial refinement, wall distance), then between
-//! the two the hole-cutting region D ([`hole_region_placed`]), then blanking, clean-up and the
+//! the two the hole-cutting region D ([`crate::interface::hole_region_placed`]), then blanking, clean-up and the
 //! gap fill ([`merge_pair`]). [`merge_many`] merges N components incrementally: each overset
 //! into the result so far, which becomes the next step's background mesh.
 //!
 //! Each component is prepared exactly once, in its own frame: the background of step k is
-//! the union of the prepared components 0..k (see [`hole_region_placed`]), never a re-prepared
+//! the union of the prepared components 0..k (see [`crate::interface::hole_region_placed`]), never a re-prepared
 //! merged mesh. A [`Session`] keeps the prepared components, so a caller can move one
 //! ([`Session::set_motion`]) and merge again without redoing any prepare; with
 //! [`Session::with_cache`] prepared work also survives across processes.
@@ -23,9 +23,11 @@ use std::time::Instant;
 
 use crate::component::{Component, Placed, PrepareOptions, Rigid};
 use crate::gapfill::FillOptions;
-use crate::interface::{hole_region_placed, CutOptions, HoleCut};
+use crate::interface::{hole_region_shared, CutOptions, HoleCut};
 use crate::kernels::Backend;
 use crate::mesh::Mesh;
+use crate::sharedwall::plane::{SharedCut, SharedWall, Sides};
+use crate::sharedwall::{SharedWallOptions, Winner};
 use crate::{Error, Result};
 
 mod cache;
@@ -42,7 +44,7 @@ pub use report::{
     AreaIdentity, ComponentReport, FillReport, MergeReport, MotionReport, PrepareInfo, StepReport,
 };
 pub use session::{Progress, Session};
-pub use step::{merge_pair, MergeOutcome};
+pub use step::{merge_pair, merge_pair_shared, MergeOutcome};
 
 /// Every option of a merge (the 3D merge takes `prepare.grid`, `cut`, `backend` and
 /// `volume`).
@@ -58,6 +60,8 @@ pub struct MergeOptions {
     /// distance is taken from the feature polylines (in the component's own coordinates, so
     /// a feature moves with its component), not from walls.
     pub features: crate::distance::feature::Features,
+    /// Shared walls: tolerance and priorities (2D).
+    pub shared: SharedWallOptions,
 }
 
 impl Default for MergeOptions {
@@ -69,6 +73,7 @@ impl Default for MergeOptions {
             volume: Default::default(),
             backend: Backend::default_available(),
             features: Default::default(),
+            shared: Default::default(),
         }
     }
 }
@@ -183,16 +188,24 @@ fn merge_step(
         &overset,
         ov.name(),
     )?;
+    let shared = find_shared(&background_mesh, parts, ov, &overset, opts)?;
+    lap("shared walls");
     // The hole cutting reports components that do not overlap and walls that cross.
-    let cut = hole_region_placed(parts, ov, cut_opts)?;
+    let cut = hole_region_shared(
+        parts,
+        ov,
+        cut_opts,
+        shared.as_ref().and_then(|s| s.1.as_ref()),
+    )?;
     check_inside(&parts[0], ov)?;
     lap("hole cutting");
-    let outcome = merge_pair(
+    let outcome = merge_pair_shared(
         &background_mesh,
         &overset,
         &cut.region,
         &opts.fill,
         opts.backend,
+        shared.as_ref().map(|s| &s.0),
     )
     .map_err(|e| e.in_stage(ov.name(), "gap fill (constrained Delaunay)"))?;
     lap("blank and fill");
@@ -207,6 +220,68 @@ fn merge_step(
         outcome,
         times,
     })
+}
+
+/// The step's shared wall (thesis §2.2.1), and the hole cutting's fields when the overset
+/// wins it. The background's side is owned by the component its cells' `origin` names
+/// (component 0 before any step wrote one).
+#[allow(clippy::type_complexity)]
+fn find_shared(
+    background_mesh: &Mesh,
+    parts: &[Placed],
+    ov: &Placed,
+    overset: &Mesh,
+    opts: &MergeOptions,
+) -> Result<Option<(SharedWall, Option<SharedCut>)>> {
+    let bg_loops = crate::mesh::validate(background_mesh).loops;
+    let ov_loops = crate::mesh::validate(overset).loops;
+    let origin = background_mesh
+        .cell_field("origin")
+        .filter(|f| f.components == 1 && f.data.len() == background_mesh.cells.len());
+    let owner = |cell: usize| -> (String, i64) {
+        let k = origin
+            .map(|f| f.data[cell])
+            .filter(|&o| o >= 0.0 && (o as usize) < parts.len())
+            .map_or(0, |o| o as usize);
+        (parts[k].name().to_string(), opts.shared.priority_of(k))
+    };
+    let bg_name = parts_name(parts);
+    let sides = Sides {
+        background: &bg_name,
+        overset: ov.name(),
+        overset_priority: opts.shared.priority_of(parts.len()),
+        owner: &owner,
+    };
+    let Some(shared) = crate::sharedwall::plane::find(
+        background_mesh,
+        &bg_loops,
+        overset,
+        &ov_loops,
+        &opts.shared,
+        &sides,
+        opts.backend,
+    )?
+    else {
+        return Ok(None);
+    };
+    let cut = if shared.winner == Winner::Overset {
+        let c = ov.component;
+        let world = ov.rigid.apply_all(c.grid.tree.nodes());
+        Some(SharedCut::new(
+            &shared,
+            background_mesh,
+            &bg_loops,
+            overset,
+            &ov_loops,
+            &world,
+            &c.distance,
+            &c.outer_distance,
+            opts.backend,
+        )?)
+    } else {
+        None
+    };
+    Ok(Some((shared, cut)))
 }
 
 /// An N-component merge: step k (0-based) merged component k + 1 into the result of the

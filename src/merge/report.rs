@@ -66,6 +66,9 @@ pub struct StepReport {
     pub earlier_fill_removed: usize,
     pub cleanup_passes: usize,
     pub times: Vec<StageTime>,
+    /// The shared wall of the step (found, over which lengths, who won, the zipper).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shared_wall: Option<crate::sharedwall::SharedWallReport>,
 }
 
 /// Angles of the fill triangles of the final mesh (each triangle's smallest angle).
@@ -177,6 +180,7 @@ impl MergeReport {
                 earlier_fill_removed,
                 cleanup_passes: b.passes,
                 times: step.times.clone(),
+                shared_wall: step.outcome.shared_wall.clone(),
             });
         }
         let mut fill_angles = Vec::new();
@@ -268,6 +272,39 @@ impl MergeReport {
                 },
                 c.quads_kept,
                 c.quads_in
+            );
+        }
+        for w in self.steps.iter().filter_map(|st| st.shared_wall.as_ref()) {
+            let tol = if w.tolerance_given {
+                format!("{:.3e} (given)", w.tolerance_min)
+            } else {
+                format!(
+                    "{:.3e}..{:.3e} (local: {} × wall edge)",
+                    w.tolerance_min,
+                    w.tolerance_max,
+                    crate::sharedwall::TOLERANCE_FACTOR
+                )
+            };
+            let _ = writeln!(
+                s,
+                "shared wall: {} ({:.6} long) and {} ({:.6} long), {} wins (priority {} vs {}); \
+                 tolerance {tol}, largest distance {:.3e} at ({:.6}, {:.6}); kept {:.6}, \
+                 degenerated {:.6}, zipper {} edges {:.3e} long, smallest zipper angle {:.1}°",
+                w.background,
+                w.background_length,
+                w.overset,
+                w.overset_length,
+                w.winner,
+                w.background_priority,
+                w.overset_priority,
+                w.max_distance,
+                w.max_distance_at[0],
+                w.max_distance_at[1],
+                w.kept_length,
+                w.degenerated_length,
+                w.zipper_edges,
+                w.zipper_length,
+                w.zipper_min_angle_deg
             );
         }
         let moved: Vec<String> = self

@@ -4,13 +4,17 @@
 use std::borrow::Cow;
 
 use crate::error::{Error, Result};
-use crate::gapfill::{assemble_topo, fill, hull_topo, CellSource, FillOptions, FillStats};
+use crate::gapfill::{
+    assemble_topo_with, fill, hull_topo_with, CellSource, FillOptions, FillStats,
+};
 use crate::holecut::{blank_topo, Blanked, Topo};
 use crate::interface::HoleRegion;
 use crate::kernels::Backend;
 use crate::mesh::polysplit::split_polygons_with_stats;
 use crate::mesh::validate::BoundaryLoop;
 use crate::mesh::{validate, CellKind, Mesh};
+use crate::sharedwall::plane::{zipper, zipper_min_angle, SharedWall};
+use crate::sharedwall::{SharedWallReport, Winner};
 
 /// Everything a merge produced.
 #[derive(Debug, Clone)]
@@ -24,6 +28,8 @@ pub struct MergeOutcome {
     pub polygons_split: [usize; 2],
     /// Interior points those splits added, per component (appended to its points).
     pub polygon_points_added: [usize; 2],
+    /// The shared wall of the step, when the two share one.
+    pub shared_wall: Option<SharedWallReport>,
 }
 
 /// Blanking, clean-up, hull, fill and assembly for one background and one overset mesh.
@@ -36,6 +42,20 @@ pub fn merge_pair(
     d: &HoleRegion,
     opts: &FillOptions,
     backend: Backend,
+) -> Result<MergeOutcome> {
+    merge_pair_shared(background, overset, d, opts, backend, None)
+}
+
+/// [`merge_pair`] with the shared wall of the two meshes (found by
+/// [`crate::sharedwall::plane::find`] on the same meshes): the winner's shared edges are
+/// wall, the loser's wall under the winner's is degenerated and the hems are zipped.
+pub fn merge_pair_shared(
+    background: &Mesh,
+    overset: &Mesh,
+    d: &HoleRegion,
+    opts: &FillOptions,
+    backend: Backend,
+    shared: Option<&SharedWall>,
 ) -> Result<MergeOutcome> {
     let mut split = [0usize; 2];
     let mut added = [0usize; 2];
@@ -87,8 +107,14 @@ pub fn merge_pair(
         None => Topo::new(m, is_bg),
     };
     let (bg, ov) = (bg.as_ref(), ov.as_ref());
-    let tb = topo(bg, lb, true);
-    let to = topo(ov, lo, false);
+    let mut tb = topo(bg, lb, true);
+    let mut to = topo(ov, lo, false);
+    let report = shared.map(|s| s.report.clone());
+    let shared = shared.filter(|s| s.winner == Winner::Overset);
+    if let Some(s) = shared {
+        to.share_walls(ov, &s.overset_edges, true);
+        tb.share_walls(bg, &s.background_edges, false);
+    }
     let blanked = blank_topo(bg, ov, &tb, &to, d, &opts.cleanup);
     if blanked.overset.kept() == 0 {
         return Err(Error::InvalidMesh(
@@ -97,9 +123,26 @@ pub fn merge_pair(
                 .into(),
         ));
     }
-    let h = hull_topo(bg, ov, &tb, &to, &blanked);
+    let zip = shared
+        .map(|s| zipper(bg, ov, &tb, &to, &blanked, s))
+        .transpose()?;
+    let h = hull_topo_with(bg, ov, &tb, &to, &blanked, zip.as_ref());
     let f = fill(&h, opts, backend)?;
-    let (mesh, sources) = assemble_topo(bg, ov, &tb, &to, &blanked, &h, &f);
+    let (mesh, sources) = assemble_topo_with(bg, ov, &tb, &to, &blanked, &h, &f, zip.as_ref());
+    let shared_wall = report.map(|mut r| {
+        // The background wins: the overset's shared edges stayed fringe, its cells on them
+        // are blanked and the background's wall is kept whole.
+        r.kept_length = r.background_length;
+        r.degenerated_length = r.overset_length;
+        if let Some(z) = &zip {
+            r.kept_length = z.kept_length;
+            r.degenerated_length = z.degenerated_length;
+            r.zipper_length = z.zipper_length;
+            r.zipper_edges = z.segments.len();
+            r.zipper_min_angle_deg = zipper_min_angle(z, &h.global, &f.points, &f.triangles);
+        }
+        r
+    });
     Ok(MergeOutcome {
         mesh,
         sources,
@@ -107,5 +150,6 @@ pub fn merge_pair(
         fill: f.stats,
         polygons_split: split,
         polygon_points_added: added,
+        shared_wall,
     })
 }

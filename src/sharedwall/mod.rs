@@ -1,0 +1,80 @@
+//! Shared walls (thesis §2.2 and §2.2.1): a component lying on another's wall (a finer block
+//! over a leading edge, a collar, a refinement patch on a surface) discretizes the same
+//! geometry with other points. The wall-distance criterion cannot decide there (both
+//! distances vanish on the wall), so one component has priority: the other's wall is
+//! degenerated (its wall edges on the winner's wall, and the cells standing on them, go) and
+//! the two walls are zipped together where the winner's wall ends.
+//!
+//! The stage runs between the components' prepare and the hole cutting of a step:
+//! [`plane::find`] finds the shared wall, [`plane::SharedCut`] gives the hole cutting the
+//! fields that keep the winner's region along it, [`plane::zipper`] joins the hems after the
+//! blanking. 2D (wall curves) lives in [`plane`]; 3D (wall surfaces) is to come beside it.
+
+pub mod plane;
+
+use serde::Serialize;
+
+/// The default wall tolerance at an edge, as a fraction of the longer of the two wall edges
+/// there. Two discretizations of a curve of radius R with edges of length h differ by up to
+/// the sagitta h²/(8R), which stays below h/4 while h ≤ 2R.
+pub const TOLERANCE_FACTOR: f64 = 0.25;
+
+/// Options of the shared-wall stage.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SharedWallOptions {
+    /// Largest distance between two discretizations of one wall (model units). None: at each
+    /// edge [`TOLERANCE_FACTOR`] times the local wall edge length.
+    pub tolerance: Option<f64>,
+    /// Priorities on shared walls by component index (default: the merge index, so a later
+    /// component wins).
+    pub priority: Vec<(usize, i64)>,
+}
+
+impl SharedWallOptions {
+    /// Component `k`'s priority on shared walls.
+    pub fn priority_of(&self, k: usize) -> i64 {
+        self.priority
+            .iter()
+            .rev()
+            .find(|(c, _)| *c == k)
+            .map_or(k as i64, |&(_, p)| p)
+    }
+}
+
+/// Which side of a step keeps its wall where the two are shared.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Winner {
+    Background,
+    Overset,
+}
+
+/// What the shared-wall stage found and did in one step (the merge report's entry).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SharedWallReport {
+    /// The component owning the background's shared wall, and the overset.
+    pub background: String,
+    pub overset: String,
+    pub winner: String,
+    pub background_priority: i64,
+    pub overset_priority: i64,
+    /// Length of the background's wall found shared, and of the overset's.
+    pub background_length: f64,
+    pub overset_length: f64,
+    /// The tolerance used: the given one, or the smallest and largest local default.
+    pub tolerance_min: f64,
+    pub tolerance_max: f64,
+    pub tolerance_given: bool,
+    /// Largest distance between the two discretizations (either to the other's polyline)
+    /// and where.
+    pub max_distance: f64,
+    pub max_distance_at: [f64; 2],
+    /// The winner's wall kept in the output, the loser's wall degenerated (removed), and the
+    /// zipper edges joining the hems (length and count).
+    pub kept_length: f64,
+    pub degenerated_length: f64,
+    pub zipper_length: f64,
+    pub zipper_edges: usize,
+    /// Smallest angle of the fill triangles standing on the zipper edges (degrees; 90 when
+    /// there are none).
+    pub zipper_min_angle_deg: f64,
+}

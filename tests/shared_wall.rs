@@ -1,0 +1,226 @@
+//! Shared walls in 2D through the CLI (issue 11, case 1): a structured block over the
+//! NACA0012 leading edge whose bottom side discretizes the near-body mesh's airfoil curve with
+//! other points (tests/fixtures/shared_wall, gmsh transfinite quads). Each output is checked
+//! by the invariant checker, for one region, the area identity, a boundary that is exactly
+//! the far field plus one closed wall curve, and OpenFOAM's checkMesh.
+#![cfg(feature = "cgal")]
+
+mod common;
+#[path = "common/merge_checks.rs"]
+mod merge_checks;
+
+use std::collections::BTreeSet;
+
+use glam::DVec2;
+use overmend::io::read_mesh;
+use overmend::mesh::{validate, Mesh};
+
+use common::{assert_valid, fixture, run_overmend};
+use merge_checks::*;
+
+const BACKGROUND: &str = "naca0012/naca0012_nearbody.msh";
+const BLOCK: &str = "shared_wall/naca0012_le_block.msh";
+
+type Edge = [(u64, u64); 2];
+
+fn edge_len(e: &Edge) -> f64 {
+    let p = |k: (u64, u64)| DVec2::new(f64::from_bits(k.0), f64::from_bits(k.1));
+    (p(e[0]) - p(e[1])).length()
+}
+
+fn total(edges: &BTreeSet<Edge>) -> f64 {
+    edges.iter().map(edge_len).sum()
+}
+
+/// The boundary edges of `m` carrying the marker `name`, keyed by exact coordinates.
+fn marked_edges(m: &Mesh, name: &str) -> BTreeSet<Edge> {
+    let key = |i: u32| {
+        let p = m.points[i as usize];
+        (p.x.to_bits(), p.y.to_bits())
+    };
+    m.boundary
+        .iter()
+        .zip(&m.boundary_marker)
+        .filter(|(_, &mk)| m.markers.get(mk as usize).is_some_and(|x| x.name == name))
+        .map(|((_, n), _)| {
+            let (a, b) = (key(n[0]), key(n[1]));
+            if a < b {
+                [a, b]
+            } else {
+                [b, a]
+            }
+        })
+        .collect()
+}
+
+/// Runs the merge; returns the output mesh and the report.
+fn merge(extra: &[&str], what: &str) -> (Mesh, serde_json::Value) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out.msh");
+    let rep = dir.path().join("report.json");
+    let mut args: Vec<String> = vec![
+        "merge".into(),
+        fixture(BACKGROUND).display().to_string(),
+        fixture(BLOCK).display().to_string(),
+        "-o".into(),
+        out.display().to_string(),
+        "--report".into(),
+        rep.display().to_string(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let (code, _, stderr) = run_overmend(&args);
+    assert_eq!(code, Some(0), "{what}: {stderr}");
+    eprintln!("{what}:\n{stderr}");
+    let mesh = read_mesh(&out).unwrap();
+    let report = serde_json::from_str(&std::fs::read_to_string(&rep).unwrap()).unwrap();
+    (mesh, report)
+}
+
+/// What every shared-wall output must satisfy: valid, one region, every boundary edge
+/// marked, the far field exactly the background's, one closed wall curve, the area identity
+/// and checkMesh. Returns the output's wall edges.
+fn check_output(out: &Mesh, bg: &Mesh, what: &str) -> BTreeSet<Edge> {
+    assert_valid(out, what);
+    let r = validate(out);
+    assert_eq!(r.regions, 1, "{what}: regions");
+    assert_eq!(
+        r.unmarked_boundary_facets, 0,
+        "{what}: unmarked boundary edges"
+    );
+    let (outer, walls) = loops(out);
+    let (bg_outer, bg_walls) = loops(bg);
+    assert!(
+        edge_set(&outer) == edge_set(&bg_outer),
+        "{what}: the far field is the background's, nothing else"
+    );
+    assert_eq!(walls.len(), 1, "{what}: the wall is one closed curve");
+    // The body is the same airfoil, discretized twice: the areas agree to the sagittas.
+    let want = area(&bg_outer[0]) - area(&bg_walls[0]);
+    let got = out.total_measure();
+    assert!(
+        (got - want).abs() <= 1e-4 * want,
+        "{what}: area {got} vs {want} ({:.2e} relative)",
+        (got - want) / want
+    );
+    check_mesh(out, what);
+    edge_set(&walls)
+}
+
+#[test]
+fn a_leading_edge_block_sharing_the_airfoil_wall_wins_it_and_is_zipped_in() {
+    let what = "leading-edge block wins";
+    let bg = read_mesh(&fixture(BACKGROUND)).unwrap();
+    let block = read_mesh(&fixture(BLOCK)).unwrap();
+    let (out, report) = merge(&[], what);
+    let wall = check_output(&out, &bg, what);
+
+    // The output wall: the block's wall edges it keeps, the near-body mesh's remaining wall
+    // edges, and one zipper edge at each hem; nothing else.
+    let block_wall = marked_edges(&block, "wall");
+    let bg_wall = edge_set(&loops(&bg).1);
+    let kept_block: BTreeSet<Edge> = wall.intersection(&block_wall).copied().collect();
+    let kept_bg: BTreeSet<Edge> = wall.intersection(&bg_wall).copied().collect();
+    let zipper: Vec<Edge> = wall
+        .iter()
+        .filter(|e| !block_wall.contains(*e) && !bg_wall.contains(*e))
+        .copied()
+        .collect();
+    assert_eq!(
+        zipper.len(),
+        2,
+        "{what}: one zipper edge per hem: {zipper:?}"
+    );
+    let longest_bg = bg_wall.iter().map(edge_len).fold(0.0, f64::max);
+    for z in &zipper {
+        assert!(
+            edge_len(z) <= longest_bg,
+            "{what}: zipper edge {}",
+            edge_len(z)
+        );
+    }
+    let (lk, lb): (f64, f64) = (total(&kept_block), total(&kept_bg));
+    let lz: f64 = zipper.iter().map(edge_len).sum();
+    let w_out = total(&wall);
+    assert!((w_out - (lk + lb + lz)).abs() <= 1e-12 * w_out);
+    // The winner keeps its wall along nearly all of the shared part (it gives way only
+    // within the fringe margin of its two ends).
+    assert!(
+        lk >= 0.9 * total(&block_wall),
+        "{what}: block wall kept {lk} of {}",
+        total(&block_wall)
+    );
+    // Every near-body wall edge away from the block (x > 0.135, the block ends at x = 0.12)
+    // is kept: only the wall under the block was degenerated.
+    let away: Vec<&Edge> = bg_wall
+        .iter()
+        .filter(|e| f64::from_bits(e[0].0).min(f64::from_bits(e[1].0)) > 0.135)
+        .collect();
+    assert!(
+        away.iter().all(|e| kept_bg.contains(*e)),
+        "{what}: wall away from the block"
+    );
+    // Length: the output wall and the near-body wall are two discretizations of one
+    // airfoil; they differ by the chords' shortfall on the curve and the zipper, bounded here
+    // by 2e-4 of the perimeter (measured: see the eprintln).
+    let p_bg = total(&bg_wall);
+    eprintln!(
+        "{what}: wall out {w_out:.6} = block {lk:.6} + near-body {lb:.6} + zipper {lz:.3e}; \
+         near-body wall {p_bg:.6} ({:.2e} relative)",
+        (w_out - p_bg) / p_bg
+    );
+    assert!(
+        (w_out - p_bg).abs() <= 2e-4 * p_bg,
+        "{what}: wall {w_out} vs {p_bg}"
+    );
+
+    let sw = &report["steps"][0]["shared_wall"];
+    assert_eq!(sw["winner"], "naca0012_le_block", "{what}: {sw}");
+    assert_eq!(sw["zipper_edges"], 2);
+    let num = |k: &str| sw[k].as_f64().unwrap_or_else(|| panic!("{k} in {sw}"));
+    assert!((num("kept_length") - lk).abs() <= 1e-9 * lk, "{what}: {sw}");
+    assert!((num("zipper_length") - lz).abs() <= 1e-9, "{what}: {sw}");
+    assert!(
+        num("overset_length") > 0.27 && num("background_length") > 0.27,
+        "{sw}"
+    );
+    assert!(num("max_distance") <= num("tolerance_max"), "{sw}");
+    let angle = num("zipper_min_angle_deg");
+    eprintln!("{what}: smallest zipper angle {angle:.1}°");
+    assert!(angle >= 15.0, "{what}: zipper angle {angle}");
+}
+
+#[test]
+fn with_priority_to_the_near_body_mesh_its_wall_is_kept_whole() {
+    let what = "near-body mesh wins";
+    let bg = read_mesh(&fixture(BACKGROUND)).unwrap();
+    let (out, report) = merge(&["--priority", "naca0012_nearbody", "5"], what);
+    let wall = check_output(&out, &bg, what);
+    assert!(
+        wall == edge_set(&loops(&bg).1),
+        "{what}: the near-body wall, whole"
+    );
+    let sw = &report["steps"][0]["shared_wall"];
+    assert_eq!(sw["winner"], "naca0012_nearbody", "{what}: {sw}");
+    assert_eq!(sw["background_priority"], 5);
+}
+
+#[test]
+fn a_shared_wall_further_apart_than_the_tolerance_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out.msh");
+    let (code, _, stderr) = run_overmend([
+        "merge".as_ref(),
+        fixture(BACKGROUND).as_os_str(),
+        fixture(BLOCK).as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+        "--wall-tolerance".as_ref(),
+        "1e-5".as_ref(),
+    ]);
+    assert_ne!(code, Some(0), "{stderr}");
+    assert!(
+        stderr.contains("shared wall too far apart") && stderr.contains("apart at ("),
+        "{stderr}"
+    );
+    assert!(!out.exists(), "no output after a refusal");
+}
