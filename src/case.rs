@@ -16,6 +16,8 @@
 //! priority = 2
 //! offset = 0.0                   # or criterion = "d_bg - d_ov"
 //! fringe = 0.002
+//! wall_priority = 5              # shared walls: the higher keeps its wall (default: merge
+//!                                # index, a later component wins); global: wall_tolerance
 //! motion = { dx = 0.0, dy = 0.0, angle = -3.0, pivot = [0.0, 0.0] }
 //! # in 3D: motion = { translate = [0.1, 0.0, 0.0], axis = [0.0, 0.0, 1.0], angle = 5.0,
 //! #                   pivot = [0.0, 0.0, 0.0] }   (every key optional; pivot default: the
@@ -54,6 +56,9 @@ pub struct CaseOptions {
     pub criterion: Option<String>,
     pub offset: Option<f64>,
     pub fringe: Option<f64>,
+    /// Shared walls: the largest distance between two discretizations of one wall
+    /// (`--wall-tolerance`).
+    pub wall_tolerance: Option<f64>,
     pub wall_spacing: Option<f64>,
     pub alpha: Option<f64>,
     pub medial: Option<bool>,
@@ -180,6 +185,9 @@ pub struct CaseComponent {
     pub criterion: Option<String>,
     pub offset: Option<f64>,
     pub fringe: Option<f64>,
+    /// Priority on shared walls (`--priority`; default: the merge index, a later component
+    /// wins).
+    pub wall_priority: Option<i64>,
     pub motion: Option<CaseMotion>,
     /// A feature file (relative to the case file): the component's distance is taken from
     /// its polylines instead of walls (`--feature`).
@@ -196,6 +204,7 @@ pub struct ResolvedComponent {
     pub criterion: Option<Criterion>,
     pub offset: Option<f64>,
     pub fringe: Option<f64>,
+    pub wall_priority: Option<i64>,
     /// The 2D motion (`dx`, `dy`, `angle`, `pivot = [x, y]`).
     pub motion: Option<Motion>,
     /// The 3D motion (`translate`, `axis`, `angle`, `pivot = [x, y, z]`).
@@ -314,6 +323,7 @@ impl Case {
                 criterion,
                 offset: c.offset,
                 fringe: c.fringe,
+                wall_priority: c.wall_priority,
                 motion,
                 motion3,
                 feature,
@@ -357,6 +367,16 @@ impl Case {
         if o.fringe.is_some() {
             opts.cut.fringe = o.fringe;
         }
+        if let Some(t) = o.wall_tolerance {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(Error::parse(
+                    &self.file,
+                    None,
+                    format!("wall_tolerance {t} must be a positive length"),
+                ));
+            }
+            opts.shared.tolerance = Some(t);
+        }
         if let Some(h) = o.wall_spacing {
             opts.prepare.grid.wall_spacing = Spacing::Fixed(h);
         }
@@ -385,6 +405,10 @@ impl Case {
         for (k, c) in self.components.iter().enumerate() {
             if let Some(lines) = &c.feature {
                 opts.features.0.insert(k, lines.clone());
+            }
+            if let Some(p) = c.wall_priority {
+                // Before the command line's --priority, which is pushed later and wins.
+                opts.shared.priority.insert(0, (k, p));
             }
         }
         let mut s = Session::new(opts);

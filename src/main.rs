@@ -295,7 +295,8 @@ struct MergeArgs {
     fringe: Option<f64>,
     /// Shared walls (a mesh lying on another's wall, e.g. a block over a leading edge): the
     /// largest distance between the two discretizations of one wall, in mesh units.
-    /// Default: at each edge a quarter of the local wall edge length (reported).
+    /// Default: at each edge the larger of 2 % of the local wall edge length and twice the
+    /// local sagitta (edge length × turning angle / 8), reported.
     #[arg(long)]
     wall_tolerance: Option<f64>,
     /// Priority of COMPONENT (name or 0-based index) on shared walls: where two components'
@@ -696,6 +697,14 @@ fn merge3d(
     let unsupported = [
         (a.smooth_transition, "--smooth-transition"),
         (a.min_angle.is_some(), "--min-angle (a 2D fill option)"),
+        (
+            a.wall_tolerance.is_some(),
+            "--wall-tolerance (shared walls are 2D so far)",
+        ),
+        (
+            !a.priority.is_empty(),
+            "--priority (shared walls are 2D so far)",
+        ),
     ];
     if let Some((_, flag)) = unsupported.iter().find(|(on, _)| *on) {
         return Err(Error::BadOption(format!(

@@ -53,20 +53,28 @@ fn marked_edges(m: &Mesh, name: &str) -> BTreeSet<Edge> {
         .collect()
 }
 
-/// Runs the merge; returns the output mesh and the report.
+/// Runs the merge of the near-body mesh and the block; returns the output mesh and the
+/// report.
 fn merge(extra: &[&str], what: &str) -> (Mesh, serde_json::Value) {
+    let inputs = [
+        fixture(BACKGROUND).display().to_string(),
+        fixture(BLOCK).display().to_string(),
+    ];
+    merge_args(&inputs, extra, what)
+}
+
+fn merge_args(inputs: &[String], extra: &[&str], what: &str) -> (Mesh, serde_json::Value) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out.msh");
     let rep = dir.path().join("report.json");
-    let mut args: Vec<String> = vec![
-        "merge".into(),
-        fixture(BACKGROUND).display().to_string(),
-        fixture(BLOCK).display().to_string(),
+    let mut args: Vec<String> = vec!["merge".into()];
+    args.extend(inputs.iter().cloned());
+    args.extend([
         "-o".into(),
         out.display().to_string(),
         "--report".into(),
         rep.display().to_string(),
-    ];
+    ]);
     args.extend(extra.iter().map(|s| s.to_string()));
     let (code, _, stderr) = run_overmend(&args);
     assert_eq!(code, Some(0), "{what}: {stderr}");
@@ -202,6 +210,18 @@ fn with_priority_to_the_near_body_mesh_its_wall_is_kept_whole() {
     let sw = &report["steps"][0]["shared_wall"];
     assert_eq!(sw["winner"], "naca0012_nearbody", "{what}: {sw}");
     assert_eq!(sw["background_priority"], 5);
+
+    // The same from a case file (wall_priority, wall_tolerance).
+    let case = fixture("shared_wall/case.toml").display().to_string();
+    let (out, report) = merge_args(&["--case".into(), case], &[], "case file");
+    let wall = check_output(&out, &bg, what);
+    assert!(
+        wall == edge_set(&loops(&bg).1),
+        "case file: the near-body wall, whole"
+    );
+    let sw = &report["steps"][0]["shared_wall"];
+    assert_eq!(sw["winner"], "naca0012_nearbody", "case file: {sw}");
+    assert_eq!(sw["tolerance_given"], true, "case file: {sw}");
 }
 
 #[test]
@@ -215,7 +235,7 @@ fn a_shared_wall_further_apart_than_the_tolerance_is_refused() {
         "-o".as_ref(),
         out.as_os_str(),
         "--wall-tolerance".as_ref(),
-        "1e-5".as_ref(),
+        "5e-6".as_ref(),
     ]);
     assert_ne!(code, Some(0), "{stderr}");
     assert!(

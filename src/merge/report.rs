@@ -279,10 +279,11 @@ impl MergeReport {
                 format!("{:.3e} (given)", w.tolerance_min)
             } else {
                 format!(
-                    "{:.3e}..{:.3e} (local: {} × wall edge)",
+                    "{:.3e}..{:.3e} (local: max({} × wall edge, {} × sagitta))",
                     w.tolerance_min,
                     w.tolerance_max,
-                    crate::sharedwall::TOLERANCE_FACTOR
+                    crate::sharedwall::TOLERANCE_FACTOR,
+                    crate::sharedwall::SAGITTA_FACTOR
                 )
             };
             let _ = writeln!(

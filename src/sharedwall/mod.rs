@@ -14,16 +14,24 @@ pub mod plane;
 
 use serde::Serialize;
 
-/// The default wall tolerance at an edge, as a fraction of the longer of the two wall edges
-/// there. Two discretizations of a curve of radius R with edges of length h differ by up to
-/// the sagitta h²/(8R), which stays below h/4 while h ≤ 2R.
-pub const TOLERANCE_FACTOR: f64 = 0.25;
+/// The default wall tolerance at an edge is the larger of `TOLERANCE_FACTOR` times the
+/// longer of the two wall edges there and [`SAGITTA_FACTOR`] times the larger sagitta of
+/// the two walls there. Two discretizations of a curve of radius R with edges of length h
+/// differ by up to the sagitta h²/(8R) (= h·θ/8, θ the turning angle per edge); on a straight
+/// wall they coincide, so a boundary running beside a straight wall a fraction of a cell
+/// away (a rotor's fringe next to another rotor's wall) is not taken for a second
+/// discretization of it.
+pub const TOLERANCE_FACTOR: f64 = 0.02;
+
+/// See [`TOLERANCE_FACTOR`].
+pub const SAGITTA_FACTOR: f64 = 2.0;
 
 /// Options of the shared-wall stage.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SharedWallOptions {
     /// Largest distance between two discretizations of one wall (model units). None: at each
-    /// edge [`TOLERANCE_FACTOR`] times the local wall edge length.
+    /// edge the local default of [`TOLERANCE_FACTOR`] (from the local wall edge length and
+    /// turning).
     pub tolerance: Option<f64>,
     /// Priorities on shared walls by component index (default: the merge index, so a later
     /// component wins).

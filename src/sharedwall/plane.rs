@@ -22,7 +22,7 @@
 
 use glam::{DVec2, DVec3};
 
-use super::{SharedWallOptions, SharedWallReport, Winner, TOLERANCE_FACTOR};
+use super::{SharedWallOptions, SharedWallReport, Winner, SAGITTA_FACTOR, TOLERANCE_FACTOR};
 use crate::distance::Transferred;
 use crate::geometry::index2::SlabIndex;
 use crate::geometry::{key, EdgeKey, FastMap, FastSet};
@@ -75,6 +75,34 @@ impl Segments {
         self.index.closest(&q3, &mut out)?;
         Ok(out)
     }
+}
+
+/// The local default tolerance at an edge of length `len` turning by up to `sagitta`
+/// (see [`TOLERANCE_FACTOR`]).
+fn local_tolerance(len: f64, sagitta: f64) -> f64 {
+    (TOLERANCE_FACTOR * len).max(SAGITTA_FACTOR * sagitta)
+}
+
+/// Per edge of `loops` (in [`loop_edges`] order): the sagitta of the arc through it and its
+/// neighbours, len · θ / 8 with θ the smaller turning angle at its two ends (h²/(8R) on a
+/// circle of radius R, where θ = h/R). The smaller angle: a corner of the wall is no
+/// curvature.
+fn sagittas(pts: &[DVec2], mesh: &Mesh, loops: &[&BoundaryLoop]) -> Vec<f64> {
+    let mut out = Vec::new();
+    for l in loops {
+        let e = loop_edges(mesh, std::slice::from_ref(l));
+        let n = e.len();
+        let dir = |k: usize| {
+            let [a, b] = e[k % n];
+            pts[b as usize] - pts[a as usize]
+        };
+        let turn = |u: DVec2, v: DVec2| u.perp_dot(v).abs().atan2(u.dot(v).abs());
+        for k in 0..n {
+            let (u, v, w) = (dir(k + n - 1), dir(k), dir(k + 1));
+            out.push(v.length() * turn(u, v).min(turn(v, w)) / 8.0);
+        }
+    }
+    out
 }
 
 /// Edges of `loops` (as the mesh's cells run them, found from `mesh`'s cells).
@@ -145,8 +173,10 @@ pub fn find(
     let Some(bg_walls) = Segments::new(&bp, loop_edges(bg, &walls), backend)? else {
         return Ok(None);
     };
+    let bg_sag = sagittas(&bp, bg, &walls);
     let all_ov: Vec<&BoundaryLoop> = ov_loops.iter().collect();
     let ov_edges = loop_edges(ov, &all_ov);
+    let ov_sag = sagittas(&op, ov, &all_ov);
     let len = |p: &[DVec2], e: [u32; 2]| (p[e[1] as usize] - p[e[0] as usize]).length();
     let probes = |p: &[DVec2], e: [u32; 2]| {
         let (a, b) = (p[e[0] as usize], p[e[1] as usize]);
@@ -168,7 +198,8 @@ pub fn find(
             .zip(probes(&op, e))
             .map(|(c, p)| (c.distance, p))
             .fold((0.0, DVec2::ZERO), |m, x| if x.0 > m.0 { x } else { m });
-        let s = bg_walls.segs[c[1].primitive as usize];
+        let j = c[1].primitive as usize;
+        let s = bg_walls.segs[j];
         let (u, v) = (
             op[e[1] as usize] - op[e[0] as usize],
             bp[s[1] as usize] - bp[s[0] as usize],
@@ -177,9 +208,9 @@ pub fn find(
         if !along {
             continue;
         }
-        let tol = opts
-            .tolerance
-            .unwrap_or_else(|| TOLERANCE_FACTOR * len(&op, e).max(len(&bp, s)));
+        let tol = opts.tolerance.unwrap_or_else(|| {
+            local_tolerance(len(&op, e).max(len(&bp, s)), ov_sag[k].max(bg_sag[j]))
+        });
         if d <= tol {
             shared_ov.push(e);
             tol_range = [tol_range[0].min(tol), tol_range[1].max(tol)];
@@ -206,6 +237,12 @@ pub fn find(
         return Ok(None);
     }
     // The background's side: its wall edges within the tolerance of the overset's.
+    let shared_sag: Vec<f64> = ov_edges
+        .iter()
+        .zip(&ov_sag)
+        .filter(|(e, _)| shared_ov.contains(e))
+        .map(|(_, &g)| g)
+        .collect();
     let ov_shared =
         Segments::new(&op, shared_ov.clone(), backend)?.expect("shared edges are not empty");
     let mut q = Vec::new();
@@ -221,10 +258,11 @@ pub fn find(
             .zip(probes(&bp, e))
             .map(|(c, p)| (c.distance, p))
             .fold((0.0, DVec2::ZERO), |m, x| if x.0 > m.0 { x } else { m });
-        let s = ov_shared.segs[c[1].primitive as usize];
-        let tol = opts
-            .tolerance
-            .unwrap_or_else(|| TOLERANCE_FACTOR * len(&bp, e).max(len(&op, s)));
+        let j = c[1].primitive as usize;
+        let s = ov_shared.segs[j];
+        let tol = opts.tolerance.unwrap_or_else(|| {
+            local_tolerance(len(&bp, e).max(len(&op, s)), bg_sag[k].max(shared_sag[j]))
+        });
         if d <= tol {
             shared_bg.push(e);
             if d > max_d.0 {
