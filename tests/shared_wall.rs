@@ -1,6 +1,8 @@
-//! Shared walls in 2D through the CLI (issue 11, case 1): a structured block over the
+//! Shared walls in 2D through the CLI (issue 11, cases 1 and 2): a structured block over the
 //! NACA0012 leading edge whose bottom side discretizes the near-body mesh's airfoil curve with
-//! other points (tests/fixtures/shared_wall, gmsh transfinite quads). Each output is checked
+//! other points, and a fine patch on the 30P30N flap's upper surface next to its trailing edge
+//! over the flap's coarse near-body mesh (tests/fixtures/shared_wall, gmsh transfinite
+//! quads, regenerate.sh). Each output is checked
 //! by the invariant checker, for one region, the area identity, a boundary that is exactly
 //! the far field plus one closed wall curve, and OpenFOAM's checkMesh.
 #![cfg(feature = "cgal")]
@@ -116,13 +118,40 @@ fn check_output(out: &Mesh, bg: &Mesh, what: &str) -> BTreeSet<Edge> {
 
 #[test]
 fn a_leading_edge_block_sharing_the_airfoil_wall_wins_it_and_is_zipped_in() {
-    let what = "leading-edge block wins";
-    let bg = read_mesh(&fixture(BACKGROUND)).unwrap();
-    let block = read_mesh(&fixture(BLOCK)).unwrap();
-    let (out, report) = merge(&[], what);
+    check_winner(
+        "leading-edge block wins",
+        BACKGROUND,
+        BLOCK,
+        "naca0012_le_block",
+        2e-4,
+    );
+}
+
+#[test]
+fn a_fine_patch_on_the_30p30n_flap_trailing_edge_wins_the_wall_and_is_zipped_in() {
+    check_winner(
+        "flap trailing-edge patch wins",
+        "30p30n/elements/30p30n_flap.msh",
+        "shared_wall/flap_te_patch.msh",
+        "flap_te_patch",
+        2e-4,
+    );
+}
+
+/// The overset `block_file` (component `name`) lies on the wall of `background` and wins
+/// it: the output's wall is the block's kept wall, the background's remaining wall and one
+/// zipper edge per hem, as long as the background's wall within `length_bound` (relative).
+fn check_winner(what: &str, background: &str, block_file: &str, name: &str, length_bound: f64) {
+    let bg = read_mesh(&fixture(background)).unwrap();
+    let block = read_mesh(&fixture(block_file)).unwrap();
+    let inputs = [
+        fixture(background).display().to_string(),
+        fixture(block_file).display().to_string(),
+    ];
+    let (out, report) = merge_args(&inputs, &[], what);
     let wall = check_output(&out, &bg, what);
 
-    // The output wall: the block's wall edges it keeps, the near-body mesh's remaining wall
+    // The output wall: the block's wall edges it keeps, the background's remaining wall
     // edges, and one zipper edge at each hem; nothing else.
     let block_wall = marked_edges(&block, "wall");
     let bg_wall = edge_set(&loops(&bg).1);
@@ -152,48 +181,61 @@ fn a_leading_edge_block_sharing_the_airfoil_wall_wins_it_and_is_zipped_in() {
     assert!((w_out - (lk + lb + lz)).abs() <= 1e-12 * w_out);
     // The winner keeps its wall along nearly all of the shared part (it gives way only
     // within the fringe margin of its two ends).
+    let shared = total(&block_wall);
     assert!(
-        lk >= 0.9 * total(&block_wall),
-        "{what}: block wall kept {lk} of {}",
-        total(&block_wall)
+        lk >= 0.9 * shared,
+        "{what}: block wall kept {lk} of {shared}"
     );
-    // Every near-body wall edge away from the block (x > 0.135, the block ends at x = 0.12)
-    // is kept: only the wall under the block was degenerated.
+    // Every background wall edge away from the block (both ends further than the longest
+    // background wall edge from every block wall point) is kept: only the wall under the
+    // block was degenerated.
+    let pt = |k: &(u64, u64)| DVec2::new(f64::from_bits(k.0), f64::from_bits(k.1));
+    let block_pts: Vec<DVec2> = block_wall.iter().flatten().map(pt).collect();
     let away: Vec<&Edge> = bg_wall
         .iter()
-        .filter(|e| f64::from_bits(e[0].0).min(f64::from_bits(e[1].0)) > 0.135)
+        .filter(|e| {
+            e.iter()
+                .all(|k| block_pts.iter().all(|q| (*q - pt(k)).length() > longest_bg))
+        })
         .collect();
+    assert!(
+        away.len() >= bg_wall.len() / 3,
+        "{what}: {} edges away",
+        away.len()
+    );
     assert!(
         away.iter().all(|e| kept_bg.contains(*e)),
         "{what}: wall away from the block"
     );
-    // Length: the output wall and the near-body wall are two discretizations of one
-    // airfoil; they differ by the chords' shortfall on the curve and the zipper, bounded here
-    // by 2e-4 of the perimeter (measured: see the eprintln).
+    // Length: the output wall and the background's are two discretizations of one curve;
+    // they differ by the chords' shortfall on the curve and the zipper, bounded by
+    // `length_bound` of the perimeter (measured: see the eprintln).
     let p_bg = total(&bg_wall);
     eprintln!(
-        "{what}: wall out {w_out:.6} = block {lk:.6} + near-body {lb:.6} + zipper {lz:.3e}; \
-         near-body wall {p_bg:.6} ({:.2e} relative)",
+        "{what}: wall out {w_out:.6} = block {lk:.6} + background {lb:.6} + zipper {lz:.3e}; \
+         background wall {p_bg:.6} ({:.2e} relative)",
         (w_out - p_bg) / p_bg
     );
     assert!(
-        (w_out - p_bg).abs() <= 2e-4 * p_bg,
+        (w_out - p_bg).abs() <= length_bound * p_bg,
         "{what}: wall {w_out} vs {p_bg}"
     );
 
     let sw = &report["steps"][0]["shared_wall"];
-    assert_eq!(sw["winner"], "naca0012_le_block", "{what}: {sw}");
+    assert_eq!(sw["winner"], name, "{what}: {sw}");
     assert_eq!(sw["zipper_edges"], 2);
     let num = |k: &str| sw[k].as_f64().unwrap_or_else(|| panic!("{k} in {sw}"));
     assert!((num("kept_length") - lk).abs() <= 1e-9 * lk, "{what}: {sw}");
     assert!((num("zipper_length") - lz).abs() <= 1e-9, "{what}: {sw}");
     assert!(
-        num("overset_length") > 0.27 && num("background_length") > 0.27,
-        "{sw}"
+        (num("overset_length") - shared).abs() <= 1e-9 * shared,
+        "{what}: the whole bottom side is found shared: {sw}"
     );
+    assert!(num("background_length") > 0.95 * shared, "{what}: {sw}");
     assert!(num("max_distance") <= num("tolerance_max"), "{sw}");
     let angle = num("zipper_min_angle_deg");
-    eprintln!("{what}: smallest zipper angle {angle:.1}°");
+    let fill_min = report["fill"]["min_angle_deg"].as_f64().unwrap();
+    eprintln!("{what}: smallest zipper angle {angle:.1}°, smallest fill angle {fill_min:.1}°");
     assert!(angle >= 15.0, "{what}: zipper angle {angle}");
 }
 

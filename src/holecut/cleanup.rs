@@ -163,6 +163,19 @@ pub(super) fn conflicts(
             }
         }
     }
+    // With a shared wall the overset lies on a background body, and a cell across a thin
+    // body (a flap's other side) is near but not in conflict: the body separates them.
+    let bodies: Vec<Vec<DVec2>> = if to.on_shared.is_empty() {
+        Vec::new()
+    } else {
+        tb.loops
+            .iter()
+            .filter(|(_, r)| *r == EdgeRole::Wall)
+            .map(|(l, _)| l.iter().map(|&v| tb.pts[v as usize]).collect())
+            .collect()
+    };
+    let body_grids: Vec<PolygonEdgeGrid> = bodies.iter().map(|b| PolygonEdgeGrid::new(b)).collect();
+    let centroid = |c: &[DVec2]| c.iter().copied().sum::<DVec2>() / c.len() as f64;
     let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
     let mut seen: Vec<u32> = vec![u32::MAX; ov_cells.len()];
     for i in 0..bg.cells.len() {
@@ -197,6 +210,10 @@ pub(super) fn conflicts(
                     cell_pts_into(ov, to, j, &mut q);
                     let g = polygon_gap(&p, &q, limit);
                     if g < limit || g == 0.0 {
+                        let seg = [centroid(&p), centroid(&q)];
+                        if g > 0.0 && body_grids.iter().any(|b| b.touches_polygon(&seg)) {
+                            continue;
+                        }
                         pairs.push((g, i, j));
                     }
                 }

@@ -250,14 +250,19 @@ pub fn find(
         q.extend(probes(&bp, e));
     }
     let near = ov_shared.closest(&q)?;
+    // A background edge under the end of the overset's shared part (two of its three
+    // probes within the tolerance) counts too: left in the background's walls it would
+    // claim the overset's wall next to it.
     let mut shared_bg = Vec::new();
     for (k, &e) in bg_walls.segs.iter().enumerate() {
         let c = &near[3 * k..3 * k + 3];
-        let (d, at) = c
+        let mut ds: Vec<(f64, DVec2)> = c
             .iter()
             .zip(probes(&bp, e))
             .map(|(c, p)| (c.distance, p))
-            .fold((0.0, DVec2::ZERO), |m, x| if x.0 > m.0 { x } else { m });
+            .collect();
+        ds.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let (d, at) = ds[1];
         let j = c[1].primitive as usize;
         let s = ov_shared.segs[j];
         let tol = opts.tolerance.unwrap_or_else(|| {
@@ -265,6 +270,9 @@ pub fn find(
         });
         if d <= tol {
             shared_bg.push(e);
+            // A partly covered edge's far end is off the overset's wall, not a distance
+            // between the discretizations.
+            let (d, at) = if ds[2].0 <= tol { ds[2] } else { (d, at) };
             if d > max_d.0 {
                 max_d = (d, at);
             }
@@ -324,9 +332,9 @@ pub fn find(
 pub struct SharedCut {
     /// The overset's wall distance: to its own walls and its shared edges.
     pub distance: Vec<f64>,
-    /// Its distance to the rest of its outer boundary, positive inside its domain or inside
-    /// a background body with a shared wall (so that the level function is continuous across
-    /// the shared wall).
+    /// Its distance to the rest of its outer boundary, positive inside its domain, inside a
+    /// background body with a shared wall or within twice the tolerance of its shared edges
+    /// (so that the level function is continuous across the shared wall).
     pub outer_distance: Vec<f64>,
     /// The background's distance to its walls minus the shared edges (+∞ when none are left).
     rest: Vec<f64>,
@@ -400,9 +408,12 @@ impl SharedCut {
             .zip(&to_shared)
             .map(|(&a, &b)| a.min(b))
             .collect();
+        // Between the two discretizations (a sliver outside both the overset's domain and
+        // the body) the sign must not flip either, or D gets a hole on the wall there.
+        let band = 2.0 * shared.report.tolerance_max;
         let outer_distance = (0..world.len())
             .map(|i| {
-                if own_outer[i] > 0.0 || in_body[i] {
+                if own_outer[i] > 0.0 || in_body[i] || to_shared[i] <= band {
                     to_fringe[i]
                 } else {
                     -to_fringe[i]
