@@ -217,7 +217,7 @@ pub fn find(
             if d > max_d.0 {
                 max_d = (d, at);
             }
-        } else if d <= 3.0 * tol && too_far.is_none_or(|w| d > w.0) {
+        } else if d <= 3.0 * tol && too_far.map_or(true, |w| d > w.0) {
             too_far = Some((d, at, tol));
         }
     }
@@ -580,6 +580,10 @@ pub(crate) fn zipper(
             (best.1, best.0)
         };
         let mean = total / m as f64;
+        // Per chain on this loop: the run of background edges it covers (first edge, edge
+        // count) and its hem points.
+        let mut runs: Vec<(usize, usize, u32, u32)> = Vec::new();
+        let mut order: Vec<(usize, f64)> = Vec::new();
         for chain in &chains {
             let (hs, he) = (chain[0], *chain.last().expect("a chain has points"));
             let (ps, qs) = (to.pts[hs as usize], to.pts[he as usize]);
@@ -622,8 +626,32 @@ pub(crate) fn zipper(
             {
                 k1 = after;
             }
-            let mut k = k0;
-            loop {
+            runs.push((k0, (k1 + m - k0) % m + 1, hs, he));
+            order.push((k0, (sa - s[k0]).rem_euclid(total)));
+        }
+        // Along the loop: by first covered edge, then by where the chain starts on it.
+        let mut idx: Vec<usize> = (0..runs.len()).collect();
+        idx.sort_by(|&a, &b| {
+            order[a]
+                .0
+                .cmp(&order[b].0)
+                .then(order[a].1.total_cmp(&order[b].1))
+        });
+        let runs: Vec<(usize, usize, u32, u32)> = idx.iter().map(|&i| runs[i]).collect();
+        // Two chains whose runs overlap (the winner's wall broken by a few removed cells)
+        // are joined hem to hem along the winner's wall instead of zipped to the loser's.
+        let n = runs.len();
+        let joined: Vec<bool> = (0..n)
+            .map(|i| {
+                if i + 1 < n {
+                    runs[i + 1].0 < runs[i].0 + runs[i].1
+                } else {
+                    n > 1 && runs[i].0 + runs[i].1 > runs[0].0 + m
+                }
+            })
+            .collect();
+        for (i, &(k0, count, hs, he)) in runs.iter().enumerate() {
+            for k in (k0..k0 + count).map(|k| k % m) {
                 let e = key(l[k], l[(k + 1) % m]);
                 if let Some(&c) = edge_cell.get(&e) {
                     if blanked.background.keep[c] {
@@ -638,18 +666,25 @@ pub(crate) fn zipper(
                 if z.marker == NO_MARKER {
                     z.marker = bg_marker.get(&e).copied().unwrap_or(NO_MARKER);
                 }
-                z.drop_background.insert(e);
-                z.degenerated_length += s[k + 1] - s[k];
-                if k == k1 {
-                    break;
+                if z.drop_background.insert(e) {
+                    z.degenerated_length += s[k + 1] - s[k];
                 }
-                k = (k + 1) % m;
             }
-            let (pl, ql) = (l[k0], l[(k1 + 1) % m]);
-            z.segments.push([hs + nb, pl]);
-            z.segments.push([ql, he + nb]);
-            z.zipper_length +=
-                (ps - tb.pts[pl as usize]).length() + (qs - tb.pts[ql as usize]).length();
+            let (ps, qs) = (to.pts[hs as usize], to.pts[he as usize]);
+            if !joined[(i + n - 1) % n] {
+                let pl = l[k0];
+                z.segments.push([hs + nb, pl]);
+                z.zipper_length += (ps - tb.pts[pl as usize]).length();
+            }
+            if joined[i] {
+                let next = runs[(i + 1) % n].2;
+                z.segments.push([next + nb, he + nb]);
+                z.zipper_length += (to.pts[next as usize] - qs).length();
+            } else {
+                let ql = l[(k0 + count) % m];
+                z.segments.push([ql, he + nb]);
+                z.zipper_length += (qs - tb.pts[ql as usize]).length();
+            }
         }
     }
     Ok(z)
