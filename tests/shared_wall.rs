@@ -286,3 +286,38 @@ fn a_shared_wall_further_apart_than_the_tolerance_is_refused() {
     );
     assert!(!out.exists(), "no output after a refusal");
 }
+
+#[test]
+fn the_shared_wall_merge_is_byte_identical_for_one_and_two_threads_with_either_kernel() {
+    let dir = tempfile::tempdir().unwrap();
+    for kernel in ["cgal", "native"] {
+        let runs: Vec<Vec<u8>> = [1, 2]
+            .iter()
+            .map(|&threads| {
+                let out = dir.path().join(format!("{kernel}_{threads}.msh"));
+                let o = std::process::Command::new(env!("CARGO_BIN_EXE_overmend"))
+                    .env("RAYON_NUM_THREADS", threads.to_string())
+                    .arg("merge")
+                    .arg(fixture(BACKGROUND))
+                    .arg(fixture(BLOCK))
+                    .args(["--quiet", "--kernel", kernel, "-o"])
+                    .arg(&out)
+                    .output()
+                    .unwrap();
+                assert!(
+                    o.status.success(),
+                    "{kernel}: {}",
+                    String::from_utf8_lossy(&o.stderr)
+                );
+                std::fs::read(&out).unwrap()
+            })
+            .collect();
+        assert!(
+            runs[0] == runs[1],
+            "{kernel}: output differs between 1 and 2 threads"
+        );
+        // The native kernels (spade, own BVH) merge it too, into one wall curve.
+        let m = read_mesh(&dir.path().join(format!("{kernel}_1.msh"))).unwrap();
+        assert_eq!(loops(&m).1.len(), 1, "{kernel}: one wall curve");
+    }
+}
