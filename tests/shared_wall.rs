@@ -321,3 +321,49 @@ fn the_shared_wall_merge_is_byte_identical_for_one_and_two_threads_with_either_k
         assert_eq!(loops(&m).1.len(), 1, "{kernel}: one wall curve");
     }
 }
+
+#[test]
+fn a_second_mesh_of_the_same_airfoil_takes_the_whole_wall() {
+    // Two meshes of one body: the finer near-body mesh's wall loop lies all round on the
+    // first one's. Its walls "cross" the first one's between the discretizations; they are
+    // not refused, since they lie on one another.
+    let what = "the same airfoil meshed twice";
+    let fine = "shared_wall/naca0012_nearbody_fine.msh";
+    let bg = read_mesh(&fixture(BACKGROUND)).unwrap();
+    let ov = read_mesh(&fixture(fine)).unwrap();
+    let inputs = [
+        fixture(BACKGROUND).display().to_string(),
+        fixture(fine).display().to_string(),
+    ];
+    let (out, report) = merge_args(&inputs, &[], what);
+    let wall = check_output(&out, &bg, what);
+    assert!(
+        wall == edge_set(&loops(&ov).1),
+        "{what}: the finer wall, whole"
+    );
+    let sw = &report["steps"][0]["shared_wall"];
+    assert_eq!(sw["winner"], "naca0012_nearbody_fine", "{what}: {sw}");
+    assert_eq!(sw["zipper_edges"], 0, "{what}: no hem, no zipper: {sw}");
+    let rel = report["area"]["relative_error"].as_f64().unwrap();
+    assert!(rel.abs() <= 1e-4, "{what}: the body counted once: {rel}");
+
+    // The background may not win a wall the overset's own wall lies on (yet): refused.
+    let dir = tempfile::tempdir().unwrap();
+    let o = dir.path().join("out.msh");
+    let (code, _, stderr) = run_overmend([
+        "merge".as_ref(),
+        fixture(BACKGROUND).as_os_str(),
+        fixture(fine).as_os_str(),
+        "-o".as_ref(),
+        o.as_os_str(),
+        "--priority".as_ref(),
+        "0".as_ref(),
+        "3".as_ref(),
+    ]);
+    assert_ne!(code, Some(0), "{stderr}");
+    assert!(
+        stderr.contains("only the overset can win such a wall"),
+        "{stderr}"
+    );
+    assert!(!o.exists());
+}

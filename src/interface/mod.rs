@@ -100,17 +100,20 @@ pub fn hole_region_placed(
     overset: &Placed,
     opts: &CutOptions,
 ) -> Result<HoleCut> {
-    hole_region_shared(background, overset, opts, None)
+    hole_region_shared(background, overset, opts, None, &[])
 }
 
 /// [`hole_region_placed`] where the overset wins a shared wall: the overset's wall and
 /// outer-boundary distances and the background's transferred distance come from `shared`
 /// (see [`crate::sharedwall::plane`]), so the overset's region reaches the shared wall.
+/// Wall edges in `lying` (a shared wall's edges of either side, as placed) lie on the other
+/// component's wall: their crossings with it are no intersection of the bodies.
 pub fn hole_region_shared(
     background: &[Placed],
     overset: &Placed,
     opts: &CutOptions,
     shared: Option<&SharedCut>,
+    lying: &[[DVec2; 2]],
 ) -> Result<HoleCut> {
     if background.is_empty() {
         return Err(Error::BadOption("hole cutting needs a background".into()));
@@ -126,13 +129,28 @@ pub fn hole_region_shared(
         msg,
     };
     let ov_walls = overset.wall_polylines();
+    let bits = |e: &[DVec2; 2]| {
+        let k = |p: DVec2| (p.x.to_bits(), p.y.to_bits());
+        let (a, b) = (k(e[0]), k(e[1]));
+        if a < b {
+            (a, b)
+        } else {
+            (b, a)
+        }
+    };
+    let lying: HashSet<_> = lying.iter().map(bits).collect();
+    let excused =
+        |a: &[DVec2; 2], b: &[DVec2; 2]| lying.contains(&bits(a)) || lying.contains(&bits(b));
     for part in background {
-        if let Some((a, b)) = walls_cross(&part.wall_polylines(), &ov_walls) {
+        if let Some((a, b)) = walls_cross(&part.wall_polylines(), &ov_walls, &excused) {
+            let at = crossing_point(a, b);
             return Err(pair_err(format!(
-                "a wall of '{}' crosses a wall of '{}' (edge {:?}–{:?} crosses {:?}–{:?}); \
-                 bodies must not intersect",
+                "a wall of '{}' crosses a wall of '{}' at ({:.6}, {:.6}) (edge {:?}–{:?} \
+                 crosses {:?}–{:?}); bodies must not intersect",
                 part.name(),
                 overset.name(),
+                at.x,
+                at.y,
                 a[0],
                 a[1],
                 b[0],
@@ -321,9 +339,32 @@ pub fn background_fields(part: &Placed, overset: &Placed, opts: &CutOptions) -> 
     }
 }
 
-/// The first pair of crossing wall edges (an edge of `a`, an edge of `b`), if any. Walls
-/// that only touch at a point also count: a wall may not run into another body.
-fn walls_cross(a: &[Vec<DVec2>], b: &[Vec<DVec2>]) -> Option<([DVec2; 2], [DVec2; 2])> {
+/// A point common to crossing segments `a` and `b` (their intersection, or for collinear
+/// touching segments the touching end).
+fn crossing_point(a: [DVec2; 2], b: [DVec2; 2]) -> DVec2 {
+    let (r, q) = (a[1] - a[0], b[1] - b[0]);
+    let den = r.perp_dot(q);
+    if den != 0.0 {
+        let t = ((b[0] - a[0]).perp_dot(q) / den).clamp(0.0, 1.0);
+        return a[0] + t * r;
+    }
+    [a[0], a[1], b[0], b[1]]
+        .into_iter()
+        .find(|&p| {
+            let on = |s: [DVec2; 2]| segments_intersect(p, p, s[0], s[1]);
+            on(a) && on(b)
+        })
+        .unwrap_or(a[0])
+}
+
+/// The first pair of crossing wall edges (an edge of `a`, an edge of `b`) that `excused`
+/// does not excuse, if any. Walls that only touch at a point also count: a wall may not run
+/// into another body.
+fn walls_cross(
+    a: &[Vec<DVec2>],
+    b: &[Vec<DVec2>],
+    excused: &dyn Fn(&[DVec2; 2], &[DVec2; 2]) -> bool,
+) -> Option<([DVec2; 2], [DVec2; 2])> {
     let edges = |c: &[Vec<DVec2>]| -> Vec<[DVec2; 2]> {
         c.iter()
             .flat_map(|w| {
@@ -369,7 +410,10 @@ fn walls_cross(a: &[Vec<DVec2>], b: &[Vec<DVec2>]) -> Option<([DVec2; 2], [DVec2
         for x in x0..=x1 {
             for y in y0..=y1 {
                 for &j in grid.get(&(x, y)).map(|v| v.as_slice()).unwrap_or(&[]) {
-                    if seen.insert(j) && segments_intersect(e[0], e[1], eb[j][0], eb[j][1]) {
+                    if seen.insert(j)
+                        && segments_intersect(e[0], e[1], eb[j][0], eb[j][1])
+                        && !excused(e, &eb[j])
+                    {
                         return Some((*e, eb[j]));
                     }
                 }

@@ -21,6 +21,8 @@
 use std::sync::Arc;
 use std::time::Instant;
 
+use glam::DVec2;
+
 use crate::component::{Component, Placed, PrepareOptions, Rigid};
 use crate::gapfill::FillOptions;
 use crate::interface::{hole_region_shared, CutOptions, HoleCut};
@@ -191,11 +193,21 @@ fn merge_step(
     let shared = find_shared(&background_mesh, parts, ov, &overset, opts)?;
     lap("shared walls");
     // The hole cutting reports components that do not overlap and walls that cross.
+    let lying = shared.as_ref().map_or_else(Vec::new, |s| {
+        let (bp, op) = (background_mesh.points_2d(), overset.points_2d());
+        let seg = |p: &[DVec2], e: &[u32; 2]| [p[e[0] as usize], p[e[1] as usize]];
+        s.0.background_edges
+            .iter()
+            .map(|e| seg(&bp, e))
+            .chain(s.0.overset_edges.iter().map(|e| seg(&op, e)))
+            .collect()
+    });
     let cut = hole_region_shared(
         parts,
         ov,
         cut_opts,
         shared.as_ref().and_then(|s| s.1.as_ref()),
+        &lying,
     )?;
     check_inside(&parts[0], ov)?;
     lap("hole cutting");

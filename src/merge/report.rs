@@ -202,12 +202,29 @@ impl MergeReport {
         };
         let first = &m.steps[0];
         let domain: f64 = first.components[0].outer.iter().map(loop_area).sum();
-        let bodies: f64 = first.components[0].walls.iter().map(loop_area).sum::<f64>()
-            + m.steps
-                .iter()
-                .flat_map(|s| s.overset_component().walls.iter())
-                .map(loop_area)
-                .sum::<f64>();
+        // A body counts once: an overset's wall loop on an earlier component's (a shared
+        // wall all round; bodies do not intersect otherwise) is that body again. Component
+        // frames are taken as placed by each step.
+        let mut counted: Vec<Vec<glam::DVec2>> = first.components[0]
+            .walls
+            .iter()
+            .map(|w| first.placements[0].apply_all(&w.points))
+            .collect();
+        let mut bodies: f64 = first.components[0].walls.iter().map(loop_area).sum();
+        for step in &m.steps {
+            let rigid = step.placements.last().expect("a step has an overset");
+            for w in &step.overset_component().walls {
+                let pts = rigid.apply_all(&w.points);
+                let c = crate::mesh::polygon_centroid(&pts);
+                if !counted
+                    .iter()
+                    .any(|b| crate::geometry::plane::point_in_polygon(c, b))
+                {
+                    bodies += loop_area(w);
+                    counted.push(pts);
+                }
+            }
+        }
         let output = out.total_measure();
         let want = domain - bodies;
         MergeReport {

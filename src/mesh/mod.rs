@@ -432,6 +432,27 @@ pub fn polygon_signed_area(pts: impl IntoIterator<Item = DVec2>) -> f64 {
     0.5 * a
 }
 
+/// Area centroid of a closed polygon (its vertex mean when the area vanishes).
+pub fn polygon_centroid(pts: &[DVec2]) -> DVec2 {
+    let n = pts.len();
+    if n == 0 {
+        return DVec2::ZERO;
+    }
+    let o = pts[0];
+    let (mut a, mut c) = (0.0, DVec2::ZERO);
+    for k in 1..n.saturating_sub(1) {
+        let (p, q) = (pts[k] - o, pts[k + 1] - o);
+        let w = p.perp_dot(q);
+        a += w;
+        c += w * (p + q) / 3.0;
+    }
+    if a == 0.0 {
+        pts.iter().copied().sum::<DVec2>() / n as f64
+    } else {
+        o + c / a
+    }
+}
+
 /// Signed volume of a linear solid as the sum of tetrahedra from its centroid to its
 /// (fan-triangulated) faces; positive for VTK orientation.
 pub fn solid_signed_volume(kind: CellKind, nodes: &[u32], points: &[DVec3]) -> f64 {

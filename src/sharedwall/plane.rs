@@ -294,6 +294,23 @@ pub fn find(
     } else {
         Winner::Background
     };
+    // The overset's own wall (an inner loop) on the background's: the background's cells
+    // would have to win against the overset's wall cells, which the blanking does not do.
+    let inner: FastSet<EdgeKey> = {
+        let w: Vec<&BoundaryLoop> = ov_loops.iter().filter(|l| !l.outer).collect();
+        loop_edges(ov, &w).iter().map(|e| key(e[0], e[1])).collect()
+    };
+    if winner == Winner::Background && shared_ov.iter().any(|e| inner.contains(&key(e[0], e[1]))) {
+        return Err(Error::Components {
+            first: sides.background.to_string(),
+            second: sides.overset.to_string(),
+            msg: format!(
+                "shared wall: '{owner}' has the priority on a wall that a wall of '{}' lies on; \
+                 only the overset can win such a wall so far (give it the higher --priority)",
+                sides.overset
+            ),
+        });
+    }
     let total = |p: &[DVec2], es: &[[u32; 2]]| es.iter().map(|&e| len(p, e)).sum::<f64>();
     let report = SharedWallReport {
         winner: match winner {
@@ -527,6 +544,20 @@ pub(crate) fn zipper(
             c
         })
         .collect();
+    // Closed chains (the winner keeps a whole wall loop on the loser's wall): one vertex each.
+    let mut visited: FastSet<u32> = chains.iter().flatten().copied().collect();
+    let mut cycle_starts: Vec<u32> = next.keys().copied().collect();
+    cycle_starts.sort_unstable();
+    let mut cycles = Vec::new();
+    for v in cycle_starts {
+        if visited.insert(v) {
+            cycles.push(v);
+            let mut w = next[&v];
+            while visited.insert(w) {
+                w = next.get(&w).copied().unwrap_or(v);
+            }
+        }
+    }
     // The background's wall loops, as its cells run them.
     let bg_marker: FastMap<EdgeKey, u32> = bg
         .boundary
@@ -580,6 +611,37 @@ pub(crate) fn zipper(
             (best.1, best.0)
         };
         let mean = total / m as f64;
+        // Background wall edge k of this loop leaves the wall (its cell must be gone).
+        let degenerate = |z: &mut Zipper, k: usize| -> Result<()> {
+            let e = key(l[k], l[(k + 1) % m]);
+            if let Some(&c) = edge_cell.get(&e) {
+                if blanked.background.keep[c] {
+                    return Err(Error::Unsupported(format!(
+                        "shared wall: background cell {c} still stands on the higher-priority \
+                         wall at ({:.6}, {:.6}) after the clean-up",
+                        p(k).x,
+                        p(k).y
+                    )));
+                }
+            }
+            if z.marker == NO_MARKER {
+                z.marker = bg_marker.get(&e).copied().unwrap_or(NO_MARKER);
+            }
+            if z.drop_background.insert(e) {
+                z.degenerated_length += s[k + 1] - s[k];
+            }
+            Ok(())
+        };
+        // A closed chain on this loop covers it all: no hem, no zipper.
+        let whole = cycles
+            .iter()
+            .any(|&v| project(to.pts[v as usize]).1 <= mean);
+        if whole {
+            for k in 0..m {
+                degenerate(&mut z, k)?;
+            }
+            continue;
+        }
         // Per chain on this loop: the run of background edges it covers (first edge, edge
         // count) and its hem points.
         let mut runs: Vec<(usize, usize, u32, u32)> = Vec::new();
@@ -652,23 +714,7 @@ pub(crate) fn zipper(
             .collect();
         for (i, &(k0, count, hs, he)) in runs.iter().enumerate() {
             for k in (k0..k0 + count).map(|k| k % m) {
-                let e = key(l[k], l[(k + 1) % m]);
-                if let Some(&c) = edge_cell.get(&e) {
-                    if blanked.background.keep[c] {
-                        return Err(Error::Unsupported(format!(
-                            "shared wall: background cell {c} still stands on the \
-                             higher-priority wall at ({:.6}, {:.6}) after the clean-up",
-                            p(k).x,
-                            p(k).y
-                        )));
-                    }
-                }
-                if z.marker == NO_MARKER {
-                    z.marker = bg_marker.get(&e).copied().unwrap_or(NO_MARKER);
-                }
-                if z.drop_background.insert(e) {
-                    z.degenerated_length += s[k + 1] - s[k];
-                }
+                degenerate(&mut z, k)?;
             }
             let (ps, qs) = (to.pts[hs as usize], to.pts[he as usize]);
             if !joined[(i + n - 1) % n] {
