@@ -759,3 +759,77 @@ pub fn zipper_min_angle(
     }
     best
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::{validate, CellKind};
+
+    /// A ring of quads between radii r0 and r1 around the origin, nt around.
+    fn ring(r0: f64, r1: f64, nt: usize, rot: f64) -> Mesh {
+        let mut m = Mesh::new(2);
+        for r in [r0, r1] {
+            for i in 0..nt {
+                let a = rot + std::f64::consts::TAU * i as f64 / nt as f64;
+                m.points
+                    .push((r * DVec2::new(a.cos(), a.sin())).extend(0.0));
+            }
+        }
+        for i in 0..nt {
+            let q = [i, (i + 1) % nt, nt + (i + 1) % nt, nt + i].map(|v| v as u32);
+            m.push_cell(CellKind::Quad, &q, NO_MARKER);
+        }
+        m
+    }
+
+    fn sides() -> (Box<dyn Fn(usize) -> (String, i64)>, i64) {
+        (Box::new(|_| ("a".to_string(), 0)), 1)
+    }
+
+    #[test]
+    fn sagitta_of_a_polygonal_circle_is_its_chords_sagitta() {
+        let m = ring(1.0, 1.5, 64, 0.0);
+        let loops = validate(&m).loops;
+        let walls: Vec<&BoundaryLoop> = loops.iter().filter(|l| !l.outer).collect();
+        let sag = sagittas(&m.points_2d(), &m, &walls);
+        let want = 1.0 - (std::f64::consts::PI / 64.0).cos();
+        for g in sag {
+            assert!((g - want).abs() <= 0.01 * want, "{g} vs {want}");
+        }
+    }
+
+    #[test]
+    fn two_discretizations_of_one_circle_share_their_wall_and_an_offset_one_is_refused() {
+        let backend = Backend::default_available();
+        let a = ring(1.0, 1.5, 64, 0.0);
+        let (owner, prio) = sides();
+        let s = Sides {
+            background: "a",
+            overset: "b",
+            overset_priority: prio,
+            owner: &*owner,
+        };
+        let opts = SharedWallOptions::default();
+        let la = validate(&a).loops;
+        // Other points on the same circle: shared all round, the overset wins.
+        let b = ring(1.0, 1.3, 90, 0.01);
+        let found = find(&a, &la, &b, &validate(&b).loops, &opts, &s, backend)
+            .unwrap()
+            .expect("a shared wall");
+        assert_eq!(found.winner, Winner::Overset);
+        assert_eq!(found.overset_edges.len(), 90);
+        assert_eq!(found.background_edges.len(), 64);
+        let r = &found.report;
+        assert!(r.max_distance <= r.tolerance_min, "{r:?}");
+        // The circle's sagitta bounds the distance between the two polygons.
+        assert!(r.max_distance <= 1.0 - (std::f64::consts::PI / 64.0).cos() + 1e-12);
+        // The same ring 0.5 % larger: along the wall, but further than the tolerance.
+        let c = ring(1.005, 1.3, 90, 0.01);
+        let e = find(&a, &la, &c, &validate(&c).loops, &opts, &s, backend).unwrap_err();
+        assert!(e.to_string().contains("shared wall too far apart"), "{e}");
+        // 5 % larger: a separate boundary, no shared wall.
+        let d = ring(1.05, 1.3, 90, 0.01);
+        let none = find(&a, &la, &d, &validate(&d).loops, &opts, &s, backend).unwrap();
+        assert!(none.is_none());
+    }
+}
