@@ -782,10 +782,6 @@ mod tests {
         m
     }
 
-    fn sides() -> (Box<dyn Fn(usize) -> (String, i64)>, i64) {
-        (Box::new(|_| ("a".to_string(), 0)), 1)
-    }
-
     #[test]
     fn sagitta_of_a_polygonal_circle_is_its_chords_sagitta() {
         let m = ring(1.0, 1.5, 64, 0.0);
@@ -802,12 +798,12 @@ mod tests {
     fn two_discretizations_of_one_circle_share_their_wall_and_an_offset_one_is_refused() {
         let backend = Backend::default_available();
         let a = ring(1.0, 1.5, 64, 0.0);
-        let (owner, prio) = sides();
+        let owner = |_: usize| ("a".to_string(), 0);
         let s = Sides {
             background: "a",
             overset: "b",
-            overset_priority: prio,
-            owner: &*owner,
+            overset_priority: 1,
+            owner: &owner,
         };
         let opts = SharedWallOptions::default();
         let la = validate(&a).loops;
