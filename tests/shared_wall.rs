@@ -367,3 +367,45 @@ fn a_second_mesh_of_the_same_airfoil_takes_the_whole_wall() {
     );
     assert!(!o.exists());
 }
+
+#[test]
+fn three_components_the_shared_wall_of_the_second_step_belongs_to_the_near_body_mesh() {
+    // Far-field disc, then the near-body mesh, then the block on its wall: step 2's
+    // background is the merge so far, and its wall is the near-body mesh's (by `origin`).
+    let what = "disc + near-body + block";
+    let disc = read_mesh(&fixture("naca0012/naca0012_background.msh")).unwrap();
+    let body = read_mesh(&fixture(BACKGROUND)).unwrap();
+    let inputs = [
+        fixture("naca0012/naca0012_background.msh")
+            .display()
+            .to_string(),
+        fixture(BACKGROUND).display().to_string(),
+        fixture(BLOCK).display().to_string(),
+    ];
+    let (out, report) = merge_args(&inputs, &[], what);
+    assert_valid(&out, what);
+    let r = validate(&out);
+    assert_eq!(r.regions, 1, "{what}: regions");
+    assert_eq!(r.unmarked_boundary_facets, 0, "{what}");
+    let (outer, walls) = loops(&out);
+    assert!(
+        edge_set(&outer) == edge_set(&loops(&disc).0),
+        "{what}: far field"
+    );
+    assert_eq!(walls.len(), 1, "{what}: one wall curve");
+    let want = area(&loops(&disc).0[0]) - area(&loops(&body).1[0]);
+    let got = out.total_measure();
+    assert!(
+        (got - want).abs() <= 1e-4 * want,
+        "{what}: area {got} vs {want}"
+    );
+    assert!(
+        report["steps"][0].get("shared_wall").is_none(),
+        "{what}: step 1"
+    );
+    let sw = &report["steps"][1]["shared_wall"];
+    assert_eq!(sw["background"], "naca0012_nearbody", "{what}: {sw}");
+    assert_eq!(sw["winner"], "naca0012_le_block", "{what}: {sw}");
+    assert_eq!(sw["zipper_edges"], 2, "{what}: {sw}");
+    check_mesh(&out, what);
+}
