@@ -409,3 +409,24 @@ fn three_components_the_shared_wall_of_the_second_step_belongs_to_the_near_body_
     assert_eq!(sw["zipper_edges"], 2, "{what}: {sw}");
     check_mesh(&out, what);
 }
+
+#[test]
+fn the_debug_dump_has_the_kept_degenerated_and_zipper_edges() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, debug) = (dir.path().join("out.msh"), dir.path().join("debug"));
+    let (code, _, stderr) = run_overmend([
+        "merge".as_ref(),
+        fixture(BACKGROUND).as_os_str(),
+        fixture(BLOCK).as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+        "--debug-dir".as_ref(),
+        debug.as_os_str(),
+    ]);
+    assert_eq!(code, Some(0), "{stderr}");
+    let text = std::fs::read_to_string(debug.join("step1_shared_wall.vtu")).unwrap();
+    for name in ["\"kept\"", "\"degenerated\"", "\"zipper\""] {
+        assert!(text.contains(name), "{name} in the dump");
+    }
+}

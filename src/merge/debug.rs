@@ -19,8 +19,9 @@ fn placed_aux(c: &Component, r: &Rigid, fields: Option<&crate::interface::CutFie
 /// auxiliary quadtree with its distance and criterion fields (`aux_background.vtu` for the
 /// background's first part, `aux_background_NAME.vtu` for the components merged after it,
 /// `aux_overset.vtu`), region D with the interface, and each input with a cell field `kept`
-/// (1 kept, 0 removed), all in world coordinates. Every file name starts with `prefix`
-/// (e.g. `step1_`).
+/// (1 kept, 0 removed), all in world coordinates; with a shared wall won by the overset,
+/// `shared_wall.vtu` (the kept, degenerated and zipper edges). Every file name starts with
+/// `prefix` (e.g. `step1_`).
 pub fn write_debug(dir: &Path, prefix: &str, merged: &Merged) -> Result<()> {
     let cut_opts = &merged.cut_options;
     std::fs::create_dir_all(dir).map_err(|e| crate::Error::io(dir, e))?;
@@ -43,6 +44,10 @@ pub fn write_debug(dir: &Path, prefix: &str, merged: &Merged) -> Result<()> {
         &file("aux_overset.vtu"),
     )?;
     write_mesh(&region_mesh(cut), &file("region_d.vtu"))?;
+    let lines = &merged.outcome.shared_wall_lines;
+    if !lines.is_empty() {
+        write_mesh(&shared_wall_mesh(lines), &file("shared_wall.vtu"))?;
+    }
     let blanked = &merged.outcome.blanked;
     for (mesh, keep, name) in [
         (
@@ -65,6 +70,19 @@ pub fn write_debug(dir: &Path, prefix: &str, merged: &Merged) -> Result<()> {
         write_mesh(&m, &file(name))?;
     }
     Ok(())
+}
+
+/// A shared wall's pieces as line elements marked `kept`, `degenerated` and `zipper`.
+fn shared_wall_mesh(lines: &[(&'static str, [glam::DVec2; 2])]) -> Mesh {
+    let mut m = Mesh::new(2);
+    for (what, [a, b]) in lines {
+        let mk = m.marker_index(what, 1);
+        let n = m.points.len() as u32;
+        m.points.push(a.extend(0.0));
+        m.points.push(b.extend(0.0));
+        m.push_boundary(crate::mesh::CellKind::Line, &[n, n + 1], mk);
+    }
+    m
 }
 
 /// [`write_debug`] for every step of an N-component merge: `step1_*`, `step2_*`, ...

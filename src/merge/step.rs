@@ -3,6 +3,8 @@
 
 use std::borrow::Cow;
 
+use glam::DVec2;
+
 use crate::error::{Error, Result};
 use crate::gapfill::{
     assemble_topo_with, fill, hull_topo_with, CellSource, FillOptions, FillStats,
@@ -30,6 +32,9 @@ pub struct MergeOutcome {
     pub polygon_points_added: [usize; 2],
     /// The shared wall of the step, when the two share one.
     pub shared_wall: Option<SharedWallReport>,
+    /// Its pieces for the debug dump, as placed: the winner's kept shared edges
+    /// (`kept`), the loser's degenerated wall edges (`degenerated`) and the zipper edges.
+    pub shared_wall_lines: Vec<(&'static str, [DVec2; 2])>,
 }
 
 /// Blanking, clean-up, hull, fill and assembly for one background and one overset mesh.
@@ -143,6 +148,31 @@ pub fn merge_pair_shared(
         }
         r
     });
+    let mut shared_wall_lines = Vec::new();
+    if let Some(z) = &zip {
+        let nb = bg.points.len() as u32;
+        let at = |v: u32| {
+            if v < nb {
+                tb.pts[v as usize]
+            } else {
+                to.pts[(v - nb) as usize]
+            }
+        };
+        let mut sorted = |set: &crate::geometry::FastSet<crate::geometry::EdgeKey>,
+                          what: &'static str,
+                          pts: &[DVec2]| {
+            let mut v: Vec<_> = set.iter().copied().collect();
+            v.sort_unstable();
+            for (a, b) in v {
+                shared_wall_lines.push((what, [pts[a as usize], pts[b as usize]]));
+            }
+        };
+        sorted(&z.kept_overset, "kept", &to.pts);
+        sorted(&z.drop_background, "degenerated", &tb.pts);
+        for s in &z.segments {
+            shared_wall_lines.push(("zipper", [at(s[0]), at(s[1])]));
+        }
+    }
     Ok(MergeOutcome {
         mesh,
         sources,
@@ -151,5 +181,6 @@ pub fn merge_pair_shared(
         polygons_split: split,
         polygon_points_added: added,
         shared_wall,
+        shared_wall_lines,
     })
 }
