@@ -66,6 +66,9 @@ pub struct StepReport {
     pub earlier_fill_removed: usize,
     pub cleanup_passes: usize,
     pub times: Vec<StageTime>,
+    /// The shared wall of the step (found, over which lengths, who won, the zipper).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shared_wall: Option<crate::sharedwall::SharedWallReport>,
 }
 
 /// Angles of the fill triangles of the final mesh (each triangle's smallest angle).
@@ -177,6 +180,7 @@ impl MergeReport {
                 earlier_fill_removed,
                 cleanup_passes: b.passes,
                 times: step.times.clone(),
+                shared_wall: step.outcome.shared_wall.clone(),
             });
         }
         let mut fill_angles = Vec::new();
@@ -198,12 +202,29 @@ impl MergeReport {
         };
         let first = &m.steps[0];
         let domain: f64 = first.components[0].outer.iter().map(loop_area).sum();
-        let bodies: f64 = first.components[0].walls.iter().map(loop_area).sum::<f64>()
-            + m.steps
-                .iter()
-                .flat_map(|s| s.overset_component().walls.iter())
-                .map(loop_area)
-                .sum::<f64>();
+        // A body counts once: an overset's wall loop on an earlier component's (a shared
+        // wall all round; bodies do not intersect otherwise) is that body again. Component
+        // frames are taken as placed by each step.
+        let mut counted: Vec<Vec<glam::DVec2>> = first.components[0]
+            .walls
+            .iter()
+            .map(|w| first.placements[0].apply_all(&w.points))
+            .collect();
+        let mut bodies: f64 = first.components[0].walls.iter().map(loop_area).sum();
+        for step in &m.steps {
+            let rigid = step.placements.last().expect("a step has an overset");
+            for w in &step.overset_component().walls {
+                let pts = rigid.apply_all(&w.points);
+                let c = crate::mesh::polygon_centroid(&pts);
+                if !counted
+                    .iter()
+                    .any(|b| crate::geometry::plane::point_in_polygon(c, b))
+                {
+                    bodies += loop_area(w);
+                    counted.push(pts);
+                }
+            }
+        }
         let output = out.total_measure();
         let want = domain - bodies;
         MergeReport {
@@ -268,6 +289,40 @@ impl MergeReport {
                 },
                 c.quads_kept,
                 c.quads_in
+            );
+        }
+        for w in self.steps.iter().filter_map(|st| st.shared_wall.as_ref()) {
+            let tol = if w.tolerance_given {
+                format!("{:.3e} (given)", w.tolerance_min)
+            } else {
+                format!(
+                    "{:.3e}..{:.3e} (local: max({} × wall edge, {} × sagitta))",
+                    w.tolerance_min,
+                    w.tolerance_max,
+                    crate::sharedwall::TOLERANCE_FACTOR,
+                    crate::sharedwall::SAGITTA_FACTOR
+                )
+            };
+            let _ = writeln!(
+                s,
+                "shared wall: {} ({:.6} long) and {} ({:.6} long), {} wins (priority {} vs {}); \
+                 tolerance {tol}, largest distance {:.3e} at ({:.6}, {:.6}); kept {:.6}, \
+                 degenerated {:.6}, zipper {} edges {:.3e} long, smallest zipper angle {:.1}°",
+                w.background,
+                w.background_length,
+                w.overset,
+                w.overset_length,
+                w.winner,
+                w.background_priority,
+                w.overset_priority,
+                w.max_distance,
+                w.max_distance_at[0],
+                w.max_distance_at[1],
+                w.kept_length,
+                w.degenerated_length,
+                w.zipper_edges,
+                w.zipper_length,
+                w.zipper_min_angle_deg
             );
         }
         let moved: Vec<String> = self
