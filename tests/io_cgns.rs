@@ -140,12 +140,20 @@ fn cgns_round_trips_with_markers_and_origin_and_passes_cgnscheck() {
     if tools() {
         cgnscheck(&p);
         cgnscheck(&p2);
-        // ADF: the same file through the library's converter reads the same.
+        // ADF: the same file through the library's converter reads the same, and overmend
+        // writes ADF for a `.adf.cgns` name.
         let adf = d.join("m_adf.cgns");
         run(Command::new("hdf2adf").arg(&p).arg(&adf));
         let a = read_mesh(&adf).unwrap();
         assert_eq!(cells(&a), cells(&m));
         assert_eq!(faces(&a), faces(&m));
+        let ours = d.join("m.adf.cgns");
+        write_mesh(&m, &ours).unwrap();
+        cgnscheck(&ours);
+        let head = std::fs::read(&ours).unwrap();
+        assert!(!head.starts_with(b"\x89HDF"), "ADF, not HDF5");
+        assert!(std::fs::read(&p).unwrap().starts_with(b"\x89HDF"));
+        assert_eq!(cells(&read_mesh(&ours).unwrap()), cells(&m));
     }
 }
 
@@ -371,6 +379,24 @@ fn bad_cgns_files_are_named_errors() {
     let e = write_mesh(&poly, &out).unwrap_err().to_string();
     assert!(e.contains("polygon"), "{e}");
     assert!(!out.exists());
+    // Mutated files, read by the CLI in a child process each: an error or a mesh, never a
+    // crash of the C library (exit codes 0, 1 or 2 only).
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let target = d.join("mutated.cgns");
+    for _ in 0..40 {
+        let mut b = bytes.clone();
+        for _ in 0..8 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let i = (state as usize) % b.len();
+            b[i] = (state >> 24) as u8;
+        }
+        std::fs::write(&target, &b).unwrap();
+        let (code, _, err) = common::run_overmend(["check", target.to_str().unwrap()]);
+        assert!(matches!(code, Some(0..=2)), "{code:?}: {err}");
+    }
+    std::fs::remove_file(&target).unwrap();
     let leftovers: Vec<_> = std::fs::read_dir(d)
         .unwrap()
         .filter_map(|e| e.ok())

@@ -13,7 +13,8 @@
 //!   weld their coincident points (bit-equal coordinates, as zone interfaces are written)
 //!   and drop the boundary faces that become interior; [`read_zones`] keeps one mesh per
 //!   zone (`merge --zones-as-components`).
-//! - **Write**: one base and one unstructured zone, HDF5; one section per cell kind (volume
+//! - **Write**: one base and one unstructured zone, HDF5 (ADF for a name ending in
+//!   `.adf.cgns`); one section per cell kind (volume
 //!   elements first, so element numbers 1..N are the cells in that order), then per marker
 //!   one section per face kind, each marker a family (`FamilyBC` wall for walls, the markers
 //!   on the boundary around a body, else far field) and a face-centred BC over its element

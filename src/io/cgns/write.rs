@@ -8,7 +8,8 @@ use super::{cgns_name, check, element_type, ffi, File, LOCK};
 use crate::error::{Error, Result};
 use crate::mesh::{CellKind, Mesh, NO_MARKER};
 
-/// Writes `mesh` as a CGNS file (HDF5) of one zone, atomically (see the module doc).
+/// Writes `mesh` as a CGNS file of one zone, atomically (see the module doc): HDF5, or ADF
+/// when the name ends in `.adf.cgns`.
 pub fn write(mesh: &Mesh, path: &Path) -> Result<()> {
     write_zones(&[("Zone", mesh)], path)
 }
@@ -43,9 +44,20 @@ pub fn write_zones(zones: &[(&str, &Mesh)], path: &Path) -> Result<()> {
     }
     super::super::atomic_write_path(path, |tmp| {
         let _guard = LOCK.lock().unwrap_or_else(|e| e.into_inner());
+        // `NAME.adf.cgns` asks for the older ADF layout, every other name for HDF5.
+        let adf = path.file_name().is_some_and(|n| {
+            n.to_string_lossy()
+                .to_ascii_lowercase()
+                .ends_with(".adf.cgns")
+        });
+        let kind = if adf {
+            ffi::CG_FILE_ADF
+        } else {
+            ffi::CG_FILE_HDF5
+        };
         // SAFETY: a plain setting of the library, before the file is opened.
-        check(path, "set HDF5", unsafe {
-            ffi::cg_set_file_type(ffi::CG_FILE_HDF5 as c_int)
+        check(path, "set the file type", unsafe {
+            ffi::cg_set_file_type(kind as c_int)
         })?;
         let file = File::open(tmp, ffi::CG_MODE_WRITE, path)?;
         let f = file.index;
