@@ -16,4 +16,5 @@ fi
 if command -v ccache >/dev/null && [ -z "${CXX:-}" ]; then export CXX="ccache g++"; fi
 echo "date: $(date -u)"; echo "commit: $(git rev-parse --short HEAD)"; echo "uptime: $(uptime)"
 lscpu | grep 'Model name'
-OVERMEND_BENCH_MESH="$PWD/$msh" cargo bench --bench formats
+case $msh in /*) ;; *) msh="$PWD/$msh" ;; esac
+OVERMEND_BENCH_MESH="$msh" cargo bench --bench formats

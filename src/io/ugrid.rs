@@ -148,7 +148,7 @@ pub fn read_bytes(bytes: &[u8], path: &Path, mapbc: Option<(&Path, &[u8])>) -> R
         "hexahedra",
     ];
     for (c, what) in counts.iter_mut().zip(WHAT) {
-        let v = src.int(&format!("the number of {what}"))?;
+        let v = src.int(&|| format!("the number of {what}"))?;
         if !(0..=MAX_COUNT as i64).contains(&v) {
             return Err(src.err(format!("the header's number of {what} is {v}")));
         }
@@ -177,7 +177,7 @@ pub fn read_bytes(bytes: &[u8], path: &Path, mapbc: Option<(&Path, &[u8])>) -> R
     for i in 0..nn {
         let mut p = [0.0; 3];
         for x in &mut p {
-            *x = src.real(&format!("a coordinate of node {}", i + 1))?;
+            *x = src.real(&|| format!("a coordinate of node {}", i + 1))?;
         }
         mesh.points.push(DVec3::from_array(p));
     }
@@ -185,7 +185,7 @@ pub fn read_bytes(bytes: &[u8], path: &Path, mapbc: Option<(&Path, &[u8])>) -> R
         let mut v = Vec::with_capacity(n * k);
         for e in 0..n {
             for _ in 0..k {
-                let x = src.int(&format!("a node of {what} {}", e + 1))?;
+                let x = src.int(&|| format!("a node of {what} {}", e + 1))?;
                 if x < 1 || x as u64 > nn as u64 {
                     return Err(src.err(format!(
                         "{what} {} has node {x}, but nodes are numbered 1..{nn}",
@@ -201,7 +201,7 @@ pub fn read_bytes(bytes: &[u8], path: &Path, mapbc: Option<(&Path, &[u8])>) -> R
     let quads = conn(&mut src, nquad, 4, "boundary quad")?;
     let mut ids = Vec::with_capacity(ntri + nquad);
     for f in 0..ntri + nquad {
-        ids.push(src.int(&format!("the surface ID of boundary face {}", f + 1))?);
+        ids.push(src.int(&|| format!("the surface ID of boundary face {}", f + 1))?);
     }
     // Markers in the order of first appearance, named by the .mapbc.
     let mut marker_of: Vec<(i64, u32)> = Vec::new();
@@ -315,8 +315,8 @@ fn parse_mapbc(path: &Path, b: &[u8]) -> Result<Vec<(i64, String)>> {
 
 /// Numbers from the file, ASCII or binary; errors say where.
 trait Source {
-    fn int(&mut self, what: &str) -> Result<i64>;
-    fn real(&mut self, what: &str) -> Result<f64>;
+    fn int(&mut self, what: &dyn Fn() -> String) -> Result<i64>;
+    fn real(&mut self, what: &dyn Fn() -> String) -> Result<f64>;
     fn err(&self, msg: String) -> Error;
     /// Bytes the sections need (binary files: checked before any allocation).
     fn bytes_needed(&self, counts: &[u64; 7]) -> Option<u64>;
@@ -330,7 +330,7 @@ struct Ascii<'a> {
 }
 
 impl<'a> Ascii<'a> {
-    fn token(&mut self, what: &str) -> Result<&'a str> {
+    fn token(&mut self, what: &dyn Fn() -> String) -> Result<&'a str> {
         let b: &'a [u8] = self.b;
         while self.pos < self.b.len() && self.b[self.pos].is_ascii_whitespace() {
             if self.b[self.pos] == b'\n' {
@@ -346,31 +346,31 @@ impl<'a> Ascii<'a> {
             return Err(Error::parse(
                 self.path,
                 Some(self.line),
-                format!("the file ends where {what} was expected"),
+                format!("the file ends where {} was expected", what()),
             ));
         }
         std::str::from_utf8(&b[start..self.pos]).map_err(|_| {
             Error::parse(
                 self.path,
                 Some(self.line),
-                format!("not text where {what} was expected"),
+                format!("not text where {} was expected", what()),
             )
         })
     }
 }
 
 impl Source for Ascii<'_> {
-    fn int(&mut self, what: &str) -> Result<i64> {
+    fn int(&mut self, what: &dyn Fn() -> String) -> Result<i64> {
         let t = self.token(what)?;
         t.parse().map_err(|_| {
             Error::parse(
                 self.path,
                 Some(self.line),
-                format!("'{t}' is not an integer ({what})"),
+                format!("'{t}' is not an integer ({})", what()),
             )
         })
     }
-    fn real(&mut self, what: &str) -> Result<f64> {
+    fn real(&mut self, what: &dyn Fn() -> String) -> Result<f64> {
         let t = self.token(what)?;
         // Fortran writers may use D exponents.
         let v = t
@@ -381,7 +381,7 @@ impl Source for Ascii<'_> {
             _ => Err(Error::parse(
                 self.path,
                 Some(self.line),
-                format!("'{t}' is not a finite number ({what})"),
+                format!("'{t}' is not a finite number ({})", what()),
             )),
         }
     }
@@ -403,9 +403,9 @@ struct Binary<'a> {
 }
 
 impl Binary<'_> {
-    fn take<const N: usize>(&mut self, what: &str) -> Result<[u8; N]> {
+    fn take<const N: usize>(&mut self, what: &dyn Fn() -> String) -> Result<[u8; N]> {
         let Some(s) = self.b.get(self.pos..self.pos + N) else {
-            return Err(self.err(format!("the file ends where {what} was expected")));
+            return Err(self.err(format!("the file ends where {} was expected", what())));
         };
         self.pos += N;
         Ok(s.try_into().expect("N bytes"))
@@ -413,7 +413,7 @@ impl Binary<'_> {
 }
 
 impl Source for Binary<'_> {
-    fn int(&mut self, what: &str) -> Result<i64> {
+    fn int(&mut self, what: &dyn Fn() -> String) -> Result<i64> {
         Ok(match (self.int8, self.big_endian) {
             (false, true) => i32::from_be_bytes(self.take(what)?) as i64,
             (false, false) => i32::from_le_bytes(self.take(what)?) as i64,
@@ -421,7 +421,7 @@ impl Source for Binary<'_> {
             (true, false) => i64::from_le_bytes(self.take(what)?),
         })
     }
-    fn real(&mut self, what: &str) -> Result<f64> {
+    fn real(&mut self, what: &dyn Fn() -> String) -> Result<f64> {
         let at = self.pos;
         let x = match (self.real8, self.big_endian) {
             (true, true) => f64::from_be_bytes(self.take(what)?),
@@ -433,7 +433,7 @@ impl Source for Binary<'_> {
             return Err(Error::parse(
                 self.path,
                 None,
-                format!("byte {at}: {what} is not finite ({x})"),
+                format!("byte {at}: {} is not finite ({x})", what()),
             ));
         }
         Ok(x)

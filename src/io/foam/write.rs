@@ -42,11 +42,21 @@ pub fn output_dirs(path: &Path) -> (PathBuf, PathBuf) {
     }
 }
 
-/// A patch: name, type, and its faces (vertex lists pointing out of the domain).
+/// A cell face: the cell and the face's index in [`crate::mesh::CellKind::faces`] (so its
+/// vertices run out of that cell).
+type FaceRef = (u32, u8);
+
+/// A patch: name, type, and its faces (each out of its only cell: out of the domain).
 struct Patch {
     name: String,
     kind: &'static str,
-    faces: Vec<Vec<u32>>,
+    faces: Vec<FaceRef>,
+}
+
+/// A face's vertices, out of its cell.
+fn nodes_of(m: &Mesh, (c, f): FaceRef) -> impl Iterator<Item = u32> + '_ {
+    let (kind, nodes) = (m.cells.kind(c as usize), m.cells.nodes(c as usize));
+    kind.faces()[f as usize].iter().map(move |&k| nodes[k])
 }
 
 /// Writes `mesh` (2D or 3D) as an OpenFOAM case at `path` (see the module doc).
@@ -87,30 +97,30 @@ pub fn write_polymesh(mesh: &Mesh, path: &Path) -> Result<()> {
     super::super::atomic_write(&pm.join("faces"), |w| {
         header(w, "faceList", "faces", None)?;
         writeln!(w, "{n_faces}\n(")?;
-        let all = internal.iter().map(|f| f.0.as_slice()).chain(
-            patches
-                .iter()
-                .flat_map(|p| p.faces.iter().map(Vec::as_slice)),
-        );
+        let all = internal
+            .iter()
+            .map(|&(o, f, _)| (o, f))
+            .chain(patches.iter().flat_map(|p| p.faces.iter().copied()));
         for f in all {
-            write!(w, "{}(", f.len())?;
-            for (k, v) in f.iter().enumerate() {
+            let n = m.cells.kind(f.0 as usize).faces()[f.1 as usize].len();
+            write!(w, "{n}(")?;
+            for (k, v) in nodes_of(m, f).enumerate() {
                 write!(w, "{}{v}", if k == 0 { "" } else { " " })?;
             }
             writeln!(w, ")")?;
         }
         writeln!(w, ")")
     })?;
-    // Boundary faces' owners: the cell each one bounds, found again by its vertex set.
-    let owner_of = boundary_owners(m, &patches)?;
     super::super::atomic_write(&pm.join("owner"), |w| {
         header(w, "labelList", "owner", Some(&note))?;
         writeln!(w, "{n_faces}\n(")?;
         for f in &internal {
-            writeln!(w, "{}", f.1)?;
+            writeln!(w, "{}", f.0)?;
         }
-        for c in &owner_of {
-            writeln!(w, "{c}")?;
+        for p in &patches {
+            for f in &p.faces {
+                writeln!(w, "{}", f.0)?;
+            }
         }
         writeln!(w, ")")
     })?;
@@ -179,65 +189,73 @@ pub fn write_polymesh(mesh: &Mesh, path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The sorted vertex set of a face: its key for matching.
-fn key(f: &[u32]) -> Vec<u32> {
-    let mut k = f.to_vec();
-    k.sort_unstable();
+/// A face's sorted vertices, padded: its key for matching (faces here have at most four
+/// vertices: polyhedra were split when read, 2D cells become prisms and hexahedra).
+type Key = [u32; 4];
+
+fn key(f: impl Iterator<Item = u32>) -> Key {
+    let mut k = [u32::MAX; 4];
+    let mut n = 0;
+    for v in f {
+        k[n] = v;
+        n += 1;
+    }
+    k[..n].sort_unstable();
     k
 }
 
-/// Internal faces as (vertices out of the owner, owner, neighbour) in upper-triangular
-/// order, and the patches. Errors: a face in more than two cells.
-type Internal = Vec<(Vec<u32>, usize, usize)>;
+/// Internal faces as (owner, its face, neighbour) in upper-triangular order.
+type Internal = Vec<(u32, u8, u32)>;
 
+/// The internal faces and the patches. Errors: a face in more than two cells.
 fn faces_of(m: &Mesh, walls: &[bool], caps: Option<u32>) -> Result<(Internal, Vec<Patch>)> {
-    // Every cell face: key → (cell, its vertices out of that cell), at most two cells.
-    let mut seen: FastMap<Vec<u32>, (usize, Vec<u32>, Option<usize>)> = FastMap::default();
+    // Every cell face: key → (the first cell and its face, the second cell).
+    let total: usize = m.cells.kinds().iter().map(|k| k.faces().len()).sum();
+    let mut seen: FastMap<Key, (FaceRef, u32)> = FastMap::default();
+    seen.reserve(total / 2 + 16);
     for (c, (kind, nodes)) in m.cells.iter().enumerate() {
-        for lf in kind.faces() {
-            let f: Vec<u32> = lf.iter().map(|&k| nodes[k]).collect();
-            match seen.entry(key(&f)) {
+        for (fi, lf) in kind.faces().iter().enumerate() {
+            let k = key(lf.iter().map(|&i| nodes[i]));
+            match seen.entry(k) {
                 std::collections::hash_map::Entry::Vacant(e) => {
-                    e.insert((c, f, None));
+                    e.insert(((c as u32, fi as u8), u32::MAX));
                 }
                 std::collections::hash_map::Entry::Occupied(mut e) => {
                     let v = e.get_mut();
-                    if v.2.is_some() {
+                    if v.1 != u32::MAX {
+                        let f: Vec<u32> = lf.iter().map(|&i| nodes[i]).collect();
                         return Err(Error::InvalidMesh(format!(
                             "face {f:?} belongs to more than two cells ({}, {}, {c}): an \
                              OpenFOAM face has one owner and one neighbour",
-                            v.0,
-                            v.2.unwrap_or(0)
+                            v.0 .0, v.1
                         )));
                     }
-                    v.2 = Some(c);
+                    v.1 = c as u32;
                 }
             }
         }
     }
-    let mut internal: Internal = Vec::new();
-    let mut open: FastMap<Vec<u32>, Vec<u32>> = FastMap::default();
-    for (k, (c, f, other)) in seen {
-        match other {
+    let mut internal: Internal = Vec::with_capacity(seen.len());
+    let mut open: FastMap<Key, FaceRef> = FastMap::default();
+    for (k, (first, other)) in seen {
+        if other == u32::MAX {
+            open.insert(k, first);
+        } else {
             // The first cell met has the lower index, so it owns the face as it was met.
-            Some(n) => internal.push((f, c, n)),
-            None => {
-                open.insert(k, f);
-            }
+            internal.push((first.0, first.1, other));
         }
     }
-    // (A pair of cells may share two faces in a degenerate mesh: the key breaks the tie.)
-    internal.sort_unstable_by_key(|f| (f.1, f.2, key(&f.0)));
+    // (A pair of cells may share two faces in a degenerate mesh: the face breaks the tie.)
+    internal.sort_unstable_by_key(|&(o, f, n)| (o, n, f));
     // Boundary elements claim their faces; the order of the patches is the markers'.
-    let mut by_marker: Vec<Vec<Vec<u32>>> = vec![Vec::new(); m.markers.len()];
+    let mut by_marker: Vec<Vec<FaceRef>> = vec![Vec::new(); m.markers.len()];
     for (e, (_, nodes)) in m.boundary.iter().enumerate() {
         let mk = m.boundary_marker[e];
-        if let Some(f) = open.remove(&key(nodes)) {
-            if mk == NO_MARKER {
-                open.insert(key(nodes), f);
-            } else {
-                by_marker[mk as usize].push(f);
-            }
+        if mk == NO_MARKER {
+            continue;
+        }
+        if let Some(f) = open.remove(&key(nodes.iter().copied())) {
+            by_marker[mk as usize].push(f);
         }
     }
     let mut patches: Vec<Patch> = by_marker
@@ -257,46 +275,16 @@ fn faces_of(m: &Mesh, walls: &[bool], caps: Option<u32>) -> Result<(Internal, Ve
         })
         .collect();
     if !open.is_empty() {
-        let mut rest: Vec<Vec<u32>> = open.into_values().collect();
-        rest.sort_unstable();
         patches.push(Patch {
             name: "defaultFaces".into(),
             kind: "patch",
-            faces: rest,
+            faces: open.into_values().collect(),
         });
     }
     for p in &mut patches {
-        p.faces.sort_unstable_by_key(|f| key(f));
+        p.faces.sort_unstable_by_key(|&f| key(nodes_of(m, f)));
     }
     Ok((internal, patches))
-}
-
-/// The owner cell of each boundary face, in patch order.
-fn boundary_owners(m: &Mesh, patches: &[Patch]) -> Result<Vec<usize>> {
-    let mut cell_of: FastMap<Vec<u32>, usize> = FastMap::default();
-    let wanted: std::collections::HashSet<Vec<u32>> = patches
-        .iter()
-        .flat_map(|p| p.faces.iter().map(|f| key(f)))
-        .collect();
-    for (c, (kind, nodes)) in m.cells.iter().enumerate() {
-        for lf in kind.faces() {
-            let f: Vec<u32> = lf.iter().map(|&k| nodes[k]).collect();
-            let k = key(&f);
-            if wanted.contains(&k) {
-                cell_of.insert(k, c);
-            }
-        }
-    }
-    patches
-        .iter()
-        .flat_map(|p| p.faces.iter())
-        .map(|f| {
-            cell_of
-                .get(&key(f))
-                .copied()
-                .ok_or_else(|| Error::InvalidMesh(format!("boundary face {f:?} has no cell")))
-        })
-        .collect()
 }
 
 /// An OpenFOAM word: no whitespace, quotes, braces, parentheses or semicolons.
