@@ -404,3 +404,64 @@ fn bad_cgns_files_are_named_errors() {
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }
+
+/// A MIXED section (cells and boundary faces of several kinds in one section) and a BC over an
+/// element range, written by the CGNS library itself driven from Python (ctypes on Debian's
+/// libcgns.so): a unit hexahedron with a pyramid on its top face.
+#[test]
+fn mixed_sections_written_by_the_library_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("mixed.cgns");
+    let script = r#"
+import ctypes as C, sys
+lib = C.CDLL("libcgns.so")
+fn, B, Z, X, S, BC = (C.c_int() for _ in range(6))
+ok = lambda r: r == 0 or sys.exit("cgns call failed: %s" % lib.cg_get_error())
+lib.cg_get_error.restype = C.c_char_p
+ok(lib.cg_open(sys.argv[1].encode(), 1, C.byref(fn)))
+ok(lib.cg_base_write(fn, b"Base", 3, 3, C.byref(B)))
+ok(lib.cg_zone_write(fn, B, b"Block", (C.c_int * 3)(9, 2, 0), 3, C.byref(Z)))
+pts = [(0,0,0),(1,0,0),(1,1,0),(0,1,0),(0,0,1),(1,0,1),(1,1,1),(0,1,1),(0.5,0.5,1.5)]
+for k, name in enumerate([b"CoordinateX", b"CoordinateY", b"CoordinateZ"]):
+    ok(lib.cg_coord_write(fn, B, Z, 4, name, (C.c_double * 9)(*[q[k] for q in pts]), C.byref(X)))
+HEX, PYRA, QUAD, TRI, MIXED = 17, 12, 7, 5, 20
+cells = [HEX, 1,2,3,4,5,6,7,8, PYRA, 5,6,7,8,9]
+# CGNS 3.4 writes MIXED sections with their start offsets.
+npe = {HEX: 8, PYRA: 5, QUAD: 4, TRI: 3}
+def offsets(types):
+    o = [0]
+    for t in types:
+        o.append(o[-1] + 1 + npe[t])
+    return (C.c_int * len(o))(*o)
+ok(lib.cg_poly_section_write(fn, B, Z, b"Cells", MIXED, 1, 2, 0, (C.c_int * len(cells))(*cells), offsets([HEX, PYRA]), C.byref(S)))
+faces = [QUAD, 1,4,3,2, QUAD, 1,2,6,5, QUAD, 2,3,7,6, QUAD, 3,4,8,7, QUAD, 4,1,5,8,
+         TRI, 5,6,9, TRI, 6,7,9, TRI, 7,8,9, TRI, 8,5,9]
+ok(lib.cg_poly_section_write(fn, B, Z, b"Skin", MIXED, 3, 11, 0, (C.c_int * len(faces))(*faces), offsets([QUAD] * 5 + [TRI] * 4), C.byref(S)))
+ok(lib.cg_boco_write(fn, B, Z, b"walls", 20, 6, 2, (C.c_int * 2)(3, 11), C.byref(BC)))
+ok(lib.cg_close(fn))
+"#;
+    let out = Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(&p)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let m = read_mesh(&p).unwrap();
+    common::assert_valid(&m, "MIXED sections");
+    assert_eq!(m.cells.kinds(), [CellKind::Hexahedron, CellKind::Pyramid]);
+    assert_eq!(m.boundary.len(), 9);
+    assert!(m
+        .boundary_marker
+        .iter()
+        .all(|&k| m.marker_name(k) == Some("walls")));
+    let v = m.total_measure();
+    assert!((v - (1.0 + 0.5 / 3.0)).abs() < 1e-12, "{v}");
+    if tools() {
+        cgnscheck(&p);
+    }
+}

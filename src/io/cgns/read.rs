@@ -230,10 +230,27 @@ impl Ctx<'_> {
                 ffi::cg_ElementDataSize(f, 1, z, *s, &mut data_size)
             })?;
             let mut conn = vec![0 as c_int; data_size.max(0) as usize];
-            check(path, "read elements", unsafe {
-                ffi::cg_elements_read(f, 1, z, *s, conn.as_mut_ptr(), std::ptr::null_mut())
-            })?;
             let count = (end - start + 1).max(0) as usize;
+            if *et == ffi::ElementType_t_MIXED {
+                // MIXED sections carry start offsets (CGNS 3.4's layout); the type codes stay
+                // inline before each element's nodes, which the loop below reads.
+                let mut offsets = vec![0 as c_int; count + 1];
+                check(path, "read elements", unsafe {
+                    ffi::cg_poly_elements_read(
+                        f,
+                        1,
+                        z,
+                        *s,
+                        conn.as_mut_ptr(),
+                        offsets.as_mut_ptr(),
+                        std::ptr::null_mut(),
+                    )
+                })?;
+            } else {
+                check(path, "read elements", unsafe {
+                    ffi::cg_elements_read(f, 1, z, *s, conn.as_mut_ptr(), std::ptr::null_mut())
+                })?;
+            }
             let marker = mesh.marker_index(sname, self.cell_dim - 1);
             let mut at = 0usize;
             for e in 0..count {
