@@ -3,8 +3,11 @@
 //! checked against independent brute-force oracles: the D rule, no overlap (vertex-inside by
 //! ray parity, cell edges against the other hull), closed 2-manifold hulls, the gap bound.
 
+mod common;
+
 use std::collections::HashMap;
 
+use common::hex_grid::hex_grid;
 use glam::{DQuat, DVec3};
 use overmend::holecut::blank3::{blank3, Cleanup3Options};
 use overmend::holecut::{Blanked, Reason};
@@ -15,34 +18,12 @@ use overmend::mesh::{validate, CellKind, Mesh, NO_MARKER};
 
 /// n³ hexes on [lo, hi]³, rotated by `rot` about the origin.
 fn hex_block(n: usize, lo: f64, hi: f64, rot: DQuat) -> Mesh {
-    let mut m = Mesh::new(3);
-    let id = |i: usize, j: usize, k: usize| (i + (n + 1) * (j + (n + 1) * k)) as u32;
-    for k in 0..=n {
-        for j in 0..=n {
-            for i in 0..=n {
-                let s = |a: usize| lo + (hi - lo) * a as f64 / n as f64;
-                m.points.push(rot * DVec3::new(s(i), s(j), s(k)));
-            }
-        }
-    }
-    for k in 0..n {
-        for j in 0..n {
-            for i in 0..n {
-                let c = [
-                    id(i, j, k),
-                    id(i + 1, j, k),
-                    id(i + 1, j + 1, k),
-                    id(i, j + 1, k),
-                    id(i, j, k + 1),
-                    id(i + 1, j, k + 1),
-                    id(i + 1, j + 1, k + 1),
-                    id(i, j + 1, k + 1),
-                ];
-                m.push_cell(CellKind::Hexahedron, &c, NO_MARKER);
-            }
-        }
-    }
-    m
+    let s = |a: usize| lo + (hi - lo) * a as f64 / n as f64;
+    hex_grid(
+        [n; 3],
+        |i, j, k| rot * DVec3::new(s(i), s(j), s(k)),
+        |_, _, _| true,
+    )
 }
 
 /// `hex_block` with every hex split into the six Kuhn tetrahedra of its 0–6 diagonal

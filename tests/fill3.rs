@@ -2,6 +2,9 @@
 
 #![cfg(feature = "tetgen")]
 
+mod common;
+
+use common::hex_grid::{hex_grid, hex_nodes};
 use glam::{DMat3, DVec3};
 use overmend::gapfill::fill3::{merge_pair3, Fill3Options, Merged3};
 use overmend::gapfill::{CellSource, ORIGIN_FILL};
@@ -26,19 +29,6 @@ fn hex_block(
     volume: Option<&str>,
 ) -> Mesh {
     let h = (hi - lo) / n as f64;
-    let id = |i: usize, j: usize, k: usize| (i + (n + 1) * (j + (n + 1) * k)) as u32;
-    let mut m = Mesh::new(3);
-    for k in 0..=n {
-        for j in 0..=n {
-            for i in 0..=n {
-                let p = DVec3::new(i as f64, j as f64, k as f64) * h + DVec3::splat(lo);
-                m.points.push(map(p));
-            }
-        }
-    }
-    let outer_m = m.marker_index(outer, 2);
-    let inner_m = m.marker_index(inner, 2);
-    let vol_m = volume.map_or(NO_MARKER, |v| m.marker_index(v, 3));
     let centre = |i: usize, j: usize, k: usize| {
         DVec3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5) * h + DVec3::splat(lo)
     };
@@ -48,31 +38,31 @@ fn hex_block(
         }
         Some(!skip(centre(i as usize, j as usize, k as usize)))
     };
+    let point = |i: usize, j: usize, k: usize| {
+        map(DVec3::new(i as f64, j as f64, k as f64) * h + DVec3::splat(lo))
+    };
+    let kept = |i: usize, j: usize, k: usize| present(i as i64, j as i64, k as i64) == Some(true);
+    let mut m = hex_grid([n; 3], point, kept);
+    let outer_m = m.marker_index(outer, 2);
+    let inner_m = m.marker_index(inner, 2);
+    let vol_m = volume.map_or(NO_MARKER, |v| m.marker_index(v, 3));
+    m.cell_marker.fill(vol_m);
+    // The boundary quads of each kept hex, in the order of the hexes.
+    let dirs = [
+        (0, 0, -1),
+        (0, 0, 1),
+        (0, -1, 0),
+        (1, 0, 0),
+        (0, 1, 0),
+        (-1, 0, 0),
+    ];
     for k in 0..n {
         for j in 0..n {
             for i in 0..n {
-                if present(i as i64, j as i64, k as i64) != Some(true) {
+                if !kept(i, j, k) {
                     continue;
                 }
-                let v = [
-                    id(i, j, k),
-                    id(i + 1, j, k),
-                    id(i + 1, j + 1, k),
-                    id(i, j + 1, k),
-                    id(i, j, k + 1),
-                    id(i + 1, j, k + 1),
-                    id(i + 1, j + 1, k + 1),
-                    id(i, j + 1, k + 1),
-                ];
-                m.push_cell(CellKind::Hexahedron, &v, vol_m);
-                let dirs = [
-                    (0, 0, -1),
-                    (0, 0, 1),
-                    (0, -1, 0),
-                    (1, 0, 0),
-                    (0, 1, 0),
-                    (-1, 0, 0),
-                ];
+                let v = hex_nodes(n, n, i, j, k);
                 for (f, face) in CellKind::Hexahedron.faces().iter().enumerate() {
                     let d = dirs[f];
                     let nb = present(i as i64 + d.0, j as i64 + d.1, k as i64 + d.2);

@@ -61,53 +61,6 @@ fn round_trip(mesh: &Mesh, version: Version) -> Mesh {
     r.unwrap_or_else(|e| panic!("reading back {version:?}: {e}"))
 }
 
-fn sorted(nodes: &[u32]) -> Vec<u32> {
-    let mut v = nodes.to_vec();
-    v.sort_unstable();
-    v
-}
-
-/// Sides of a cell: edges in 2D, faces in 3D.
-fn sides(kind: CellKind, nodes: &[u32]) -> Vec<Vec<u32>> {
-    if kind.dim() == 2 {
-        (0..nodes.len())
-            .map(|k| vec![nodes[k], nodes[(k + 1) % nodes.len()]])
-            .collect()
-    } else {
-        kind.faces()
-            .iter()
-            .map(|f| f.iter().map(|&k| nodes[k]).collect())
-            .collect()
-    }
-}
-
-/// Every side is shared by at most two cells, and the sides used once are exactly the
-/// boundary elements (each once).
-fn assert_conformal_and_closed(m: &Mesh) {
-    let mut uses: HashMap<Vec<u32>, usize> = HashMap::new();
-    for (kind, nodes) in m.cells.iter() {
-        for s in sides(kind, nodes) {
-            *uses.entry(sorted(&s)).or_default() += 1;
-        }
-    }
-    assert!(
-        uses.values().all(|&n| n <= 2),
-        "a side is used by more than two cells"
-    );
-    let mut once: Vec<Vec<u32>> = uses
-        .into_iter()
-        .filter(|&(_, n)| n == 1)
-        .map(|(s, _)| s)
-        .collect();
-    let mut bnd: Vec<Vec<u32>> = m.boundary.iter().map(|(_, n)| sorted(n)).collect();
-    once.sort();
-    bnd.sort();
-    assert_eq!(
-        once, bnd,
-        "boundary elements differ from the sides used once"
-    );
-}
-
 fn kind_counts(cells: &overmend::Cells) -> HashMap<CellKind, usize> {
     let mut c = HashMap::new();
     for &k in cells.kinds() {
@@ -271,7 +224,7 @@ fn hole_markers_and_area() {
             "{f}: {total} vs {expected}"
         );
         assert!(expected < 16.0 && expected > 16.0 - std::f64::consts::PI * 0.25);
-        assert_conformal_and_closed(&m);
+        common::assert_conformal(&m, f);
     }
 }
 
@@ -314,7 +267,7 @@ fn box_reads_every_solid_kind_and_fills_the_box() {
             "{f}: volume {}",
             m.total_measure()
         );
-        assert_conformal_and_closed(&m);
+        common::assert_conformal(&m, f);
         let solid = marker_named(&m, "solid");
         assert!(m.cell_marker.iter().all(|&c| c == solid));
         assert_eq!(m.markers[solid as usize].dim, 3);
@@ -371,7 +324,7 @@ fn element_in_two_groups_takes_the_first() {
             .iter()
             .all(|&c| m.marker_name(c) == Some("physical_7")));
         assert!((m.total_measure() - 1.0).abs() < 1e-14);
-        assert_conformal_and_closed(&m);
+        common::assert_conformal(&m, f);
     }
 }
 
@@ -390,7 +343,7 @@ fn no_physical_groups_means_no_markers_and_points_dropped() {
         // gmsh saved point elements too; they are not boundary elements of a 2D mesh.
         assert!(m.boundary.kinds().iter().all(|&k| k == CellKind::Line));
         assert!((m.total_measure() - 1.0).abs() < 1e-14);
-        assert_conformal_and_closed(&m);
+        common::assert_conformal(&m, "plain");
     }
 }
 

@@ -6,12 +6,11 @@
 
 mod common;
 
-use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::Command;
 
 use common::solid_checks::{fill_min_dihedral, merge_and_check, regions};
-use common::{assert_valid, fixture, have_meshio};
+use common::{assert_conformal, assert_valid, fixture, have_meshio};
 use overmend::io::foam::read_with_stats;
 use overmend::io::read_mesh;
 use overmend::mesh::Mesh;
@@ -28,39 +27,6 @@ fn count(mesh: &Mesh, marker: &str) -> usize {
         .iter()
         .filter(|&&m| m as usize == k)
         .count()
-}
-
-/// Every cell face in one or two cells; those in one are exactly the boundary elements.
-fn assert_conformal(mesh: &Mesh, what: &str) {
-    let mut n: HashMap<Vec<u32>, usize> = HashMap::new();
-    for (kind, nodes) in mesh.cells.iter() {
-        for f in kind.faces() {
-            let mut k: Vec<u32> = f.iter().map(|&l| nodes[l]).collect();
-            k.sort_unstable();
-            *n.entry(k).or_default() += 1;
-        }
-    }
-    assert!(n.values().all(|&c| c <= 2), "{what}: a face in 3 cells");
-    let mut open: Vec<Vec<u32>> = n
-        .into_iter()
-        .filter(|&(_, c)| c == 1)
-        .map(|(k, _)| k)
-        .collect();
-    let mut bnd: Vec<Vec<u32>> = mesh
-        .boundary
-        .iter()
-        .map(|(_, v)| {
-            let mut k = v.to_vec();
-            k.sort_unstable();
-            k
-        })
-        .collect();
-    open.sort();
-    bnd.sort();
-    assert_eq!(
-        open, bnd,
-        "{what}: open cell faces are the boundary elements"
-    );
 }
 
 #[test]
@@ -85,7 +51,6 @@ fn refine_mesh_polyhedra_split_conformally() {
     // The block [-0.5, 1] × [-0.5, 0.5] × [-0.7, 0.7]: volume 2.1, exactly filled.
     let v = bg.total_measure();
     assert!((v - 2.1).abs() < 1e-12, "volume {v}");
-    assert_valid(&bg, "background");
     assert_conformal(&bg, "background");
     assert_eq!(regions(&bg), 1);
     assert_eq!(count(&bg, "atmosphere"), 840);

@@ -1,5 +1,8 @@
 //! The quality report against values known in closed form or recomputed by brute force.
 
+mod common;
+
+use common::hex_grid::hex_grid;
 use glam::{DVec2, DVec3};
 use overmend::mesh::{CellKind, Mesh, NO_MARKER};
 use overmend::quality::{quality, WORST};
@@ -205,54 +208,32 @@ fn reflex_corner_and_inverted_cell() {
     assert!(close(q.worst.measure[0].value, -0.5));
 }
 
-fn hex_nodes(nx: usize, ny: usize, i: usize, j: usize, k: usize) -> [u32; 8] {
-    let p = |i: usize, j: usize, k: usize| (i + (nx + 1) * (j + (ny + 1) * k)) as u32;
-    [
-        p(i, j, k),
-        p(i + 1, j, k),
-        p(i + 1, j + 1, k),
-        p(i, j + 1, k),
-        p(i, j, k + 1),
-        p(i + 1, j, k + 1),
-        p(i + 1, j + 1, k + 1),
-        p(i, j + 1, k + 1),
-    ]
-}
-
+/// n³ cells of 1 × 1 × 2: hexahedra (`split` 0), each split into six tetrahedra around its
+/// 0–6 diagonal (1) or into two prisms (2).
 fn box_mesh(n: usize, split: u8) -> Mesh {
-    let mut m = Mesh::new(3);
-    for k in 0..=n {
-        for j in 0..=n {
-            for i in 0..=n {
-                m.points
-                    .push(DVec3::new(i as f64, j as f64, k as f64 * 2.0));
-            }
-        }
+    let point = |i: usize, j: usize, k: usize| DVec3::new(i as f64, j as f64, k as f64 * 2.0);
+    let hexes = hex_grid([n; 3], point, |_, _, _| true);
+    if split == 0 {
+        return hexes;
     }
-    for k in 0..n {
-        for j in 0..n {
-            for i in 0..n {
-                let h = hex_nodes(n, n, i, j, k);
-                match split {
-                    0 => m.push_cell(CellKind::Hexahedron, &h, NO_MARKER),
-                    1 => {
-                        for t in [
-                            [0, 1, 2, 6],
-                            [0, 2, 3, 6],
-                            [0, 3, 7, 6],
-                            [0, 7, 4, 6],
-                            [0, 4, 5, 6],
-                            [0, 5, 1, 6],
-                        ] {
-                            m.push_cell(CellKind::Tetra, &t.map(|l| h[l]), NO_MARKER);
-                        }
-                    }
-                    _ => {
-                        for p in [[0, 1, 2, 4, 5, 6], [0, 2, 3, 4, 6, 7]] {
-                            m.push_cell(CellKind::Prism, &p.map(|l| h[l]), NO_MARKER);
-                        }
-                    }
-                }
+    let mut m = Mesh::new(3);
+    m.points = hexes.points.clone();
+    for c in 0..hexes.cells.len() {
+        let h = hexes.cells.nodes(c);
+        if split == 1 {
+            for t in [
+                [0, 1, 2, 6],
+                [0, 2, 3, 6],
+                [0, 3, 7, 6],
+                [0, 7, 4, 6],
+                [0, 4, 5, 6],
+                [0, 5, 1, 6],
+            ] {
+                m.push_cell(CellKind::Tetra, &t.map(|l| h[l]), NO_MARKER);
+            }
+        } else {
+            for p in [[0, 1, 2, 4, 5, 6], [0, 2, 3, 4, 6, 7]] {
+                m.push_cell(CellKind::Prism, &p.map(|l| h[l]), NO_MARKER);
             }
         }
     }

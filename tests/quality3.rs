@@ -26,37 +26,11 @@ fn kinds(m: &Mesh) -> Vec<FindingKind> {
 
 /// nx × ny × nz unit hexahedra, x shifted by `shear` × z.
 fn hex_grid(nx: usize, ny: usize, nz: usize, shear: f64) -> Mesh {
-    let mut m = Mesh::new(3);
-    for k in 0..=nz {
-        for j in 0..=ny {
-            for i in 0..=nx {
-                let z = k as f64;
-                m.points.push(DVec3::new(i as f64 + shear * z, j as f64, z));
-            }
-        }
-    }
-    let p = |i: usize, j: usize, k: usize| (i + (nx + 1) * (j + (ny + 1) * k)) as u32;
-    for k in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                m.push_cell(
-                    CellKind::Hexahedron,
-                    &[
-                        p(i, j, k),
-                        p(i + 1, j, k),
-                        p(i + 1, j + 1, k),
-                        p(i, j + 1, k),
-                        p(i, j, k + 1),
-                        p(i + 1, j, k + 1),
-                        p(i + 1, j + 1, k + 1),
-                        p(i, j + 1, k + 1),
-                    ],
-                    NO_MARKER,
-                );
-            }
-        }
-    }
-    m
+    let point = |i: usize, j: usize, k: usize| {
+        let z = k as f64;
+        DVec3::new(i as f64 + shear * z, j as f64, z)
+    };
+    common::hex_grid::hex_grid([nx, ny, nz], point, |_, _, _| true)
 }
 
 fn regular_tet() -> Mesh {

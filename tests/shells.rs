@@ -2,9 +2,12 @@
 //! signed distance to closed triangle surfaces and its inside test, against analytic
 //! volumes, distances and an independent winding-number oracle.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use common::hex_grid::hex_grid;
 use glam::DVec3;
 use overmend::auxgrid::piercing3::{pierce3, pierce3_with_rays, Lattice3, Ray3};
 use overmend::distance::signed3::{signed_distance_3d, InsideTest};
@@ -17,36 +20,8 @@ use rand_chacha::ChaCha8Rng;
 
 /// An n³ grid of unit-spaced hexes scaled to [0, 1]³, keeping the cells `keep(i, j, k)`.
 fn hex_box(n: usize, keep: impl Fn(usize, usize, usize) -> bool) -> Mesh {
-    let mut m = Mesh::new(3);
-    let id = |i: usize, j: usize, k: usize| (i + (n + 1) * (j + (n + 1) * k)) as u32;
-    for k in 0..=n {
-        for j in 0..=n {
-            for i in 0..=n {
-                m.points
-                    .push(DVec3::new(i as f64, j as f64, k as f64) / n as f64);
-            }
-        }
-    }
-    for k in 0..n {
-        for j in 0..n {
-            for i in 0..n {
-                if keep(i, j, k) {
-                    let c = [
-                        id(i, j, k),
-                        id(i + 1, j, k),
-                        id(i + 1, j + 1, k),
-                        id(i, j + 1, k),
-                        id(i, j, k + 1),
-                        id(i + 1, j, k + 1),
-                        id(i + 1, j + 1, k + 1),
-                        id(i, j + 1, k + 1),
-                    ];
-                    m.push_cell(CellKind::Hexahedron, &c, NO_MARKER);
-                }
-            }
-        }
-    }
-    m
+    let point = |i: usize, j: usize, k: usize| DVec3::new(i as f64, j as f64, k as f64) / n as f64;
+    hex_grid([n; 3], point, keep)
 }
 
 fn in_range(i: usize, lo: usize, hi: usize) -> bool {

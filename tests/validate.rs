@@ -1,8 +1,11 @@
 //! The invariant checker on meshes built here: structured grids and their splits, and
 //! deliberately broken variants whose expected findings are derived by hand or by brute force.
 
+mod common;
+
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 
+use common::hex_grid::hex_nodes;
 use glam::DVec3;
 use overmend::mesh::validate::{validate, FindingKind, ValidationReport};
 use overmend::mesh::{CellKind, Mesh, NO_MARKER};
@@ -740,20 +743,6 @@ fn hex_grid_points(nx: usize, ny: usize, nz: usize) -> Vec<DVec3> {
         }
     }
     pts
-}
-
-fn hex_nodes(nx: usize, ny: usize, i: usize, j: usize, k: usize) -> [u32; 8] {
-    let p = |i: usize, j: usize, k: usize| (i + (nx + 1) * (j + (ny + 1) * k)) as u32;
-    [
-        p(i, j, k),
-        p(i + 1, j, k),
-        p(i + 1, j + 1, k),
-        p(i, j + 1, k),
-        p(i, j, k + 1),
-        p(i + 1, j, k + 1),
-        p(i + 1, j + 1, k + 1),
-        p(i, j + 1, k + 1),
-    ]
 }
 
 /// Every cell face lying on a side of the box [0, size] gets that side's marker.

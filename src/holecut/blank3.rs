@@ -59,6 +59,7 @@ use rayon::prelude::*;
 use crate::geometry::space::closest_on_triangle;
 use crate::geometry::FastMap;
 use crate::holecut::{Blanked, ComponentCut, Reason, Removal};
+use crate::mesh::shells::{add_face_volume, outer_shell};
 use crate::mesh::Mesh;
 
 /// Clean-up parameters of [`blank3`].
@@ -257,20 +258,23 @@ impl<'a> Topo3<'a> {
             shell_of[bi] = *shell_of_root.entry(r).or_insert(next);
         }
         let nshells = shell_of_root.len();
-        // Outer shell: the one through the boundary vertex of largest x (lowest index on a
-        // tie): no body can hold the extreme point.
-        let mut outer = None;
-        let mut best = (f64::NEG_INFINITY, u32::MAX);
-        for (bi, &s) in bslots.iter().enumerate() {
-            let c = slot_cell[s as usize] as usize;
-            for &v in face_of(mesh, c, (s - face_off[c]) as usize).as_slice() {
-                let x = mesh.points[v as usize].x;
-                if x > best.0 || (x == best.0 && v < best.1) {
-                    best = (x, v);
-                    outer = Some(shell_of[bi]);
-                }
+        // Outer shell: the one rule of `mesh::shells` (largest enclosed volume), so a step
+        // tells the outer shell from the walls as the prepare does.
+        let mut volume = vec![0.0f64; nshells];
+        if let Some(&v0) = mesh.cells.flat_nodes().first() {
+            let o = mesh.points[v0 as usize];
+            for (bi, &s) in bslots.iter().enumerate() {
+                let c = slot_cell[s as usize] as usize;
+                let f = face_of(mesh, c, (s - face_off[c]) as usize);
+                add_face_volume(
+                    &mut volume[shell_of[bi] as usize],
+                    &mesh.points,
+                    o,
+                    f.as_slice(),
+                );
             }
         }
+        let outer = outer_shell(&volume).map(|o| o as u32);
         let mut shell_outer = vec![false; nshells];
         if let Some(o) = outer {
             shell_outer[o as usize] = true;

@@ -229,6 +229,35 @@ fn check_cells(mesh: &Mesh) -> Result<(), String> {
     Ok(())
 }
 
+/// Adds to `volume` what an outward face (3 or 4 vertices) of a closed shell adds to the
+/// volume the shell encloses, taken relative to `o` (a point of the mesh, to keep round-off
+/// small far from the origin). Quads are fanned from their centre, as `solid_signed_volume`
+/// does, so the enclosed volume equals the sum of the cells' volumes for non-planar quads
+/// too. Term by term into `volume`, so a shell's volume has the same round-off wherever it
+/// is summed.
+pub(crate) fn add_face_volume(volume: &mut f64, points: &[DVec3], o: DVec3, face: &[u32]) {
+    let p = |k: usize| points[face[k] as usize] - o;
+    let len = face.len();
+    if len == 3 {
+        *volume += p(0).dot(p(1).cross(p(2))) / 6.0;
+    } else {
+        let m = (0..len).map(p).sum::<DVec3>() / len as f64;
+        for k in 0..len {
+            *volume += m.dot(p(k).cross(p((k + 1) % len))) / 6.0;
+        }
+    }
+}
+
+/// The outer one of a mesh's boundary shells, from the volumes they enclose
+/// ([`add_face_volume`] over each shell's faces): the largest, the lowest index on a tie;
+/// None without shells. The one rule for the outer shell (far field or fringe) against the
+/// walls, used by [`shells`] and by the per-step topology of `holecut::blank3`: the outer
+/// shell encloses the whole mesh, walls included, so its volume is the largest of a mesh
+/// that is one piece.
+pub(crate) fn outer_shell(volume: &[f64]) -> Option<usize> {
+    (0..volume.len()).max_by(|&a, &b| volume[a].total_cmp(&volume[b]).then(b.cmp(&a)))
+}
+
 /// The shells of `bfaces`, the faces of exactly one cell ordered by (cell, local face).
 fn shells_from(mesh: &Mesh, bfaces: Vec<BFace>) -> Result<Vec<Shell>, String> {
     let (comp, ncomp, bad) = edge_components(mesh, &bfaces);
@@ -245,21 +274,9 @@ fn shells_from(mesh: &Mesh, bfaces: Vec<BFace>) -> Result<Vec<Shell>, String> {
         }
         faces_of[c].push(i);
         let (v, len) = facet_nodes(mesh, f.cell as usize, f.local as usize);
-        let p = |k: usize| mesh.points[v[k] as usize] - o;
-        // Quads fanned from their centre, as `solid_signed_volume` does, so the enclosed
-        // volume equals the sum of the cells' volumes for non-planar quads too.
-        if len == 3 {
-            volume[c] += p(0).dot(p(1).cross(p(2))) / 6.0;
-        } else {
-            let m = (0..len).map(p).sum::<DVec3>() / len as f64;
-            for k in 0..len {
-                volume[c] += m.dot(p(k).cross(p((k + 1) % len))) / 6.0;
-            }
-        }
+        add_face_volume(&mut volume[c], &mesh.points, o, &v[..len]);
     }
-    let outer = (0..ncomp)
-        .max_by(|&a, &b| volume[a].total_cmp(&volume[b]).then(b.cmp(&a)))
-        .unwrap_or(0);
+    let outer = outer_shell(&volume).unwrap_or(0);
     if let Some(b) = bad {
         let what = if comp[b.face as usize] as usize == outer {
             "outer"

@@ -4,8 +4,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use overmend::mesh::{validate, Mesh};
+use overmend::mesh::{validate, Mesh, ValidationReport};
 
+pub mod hex_grid;
 pub mod solid_checks;
 
 /// Runs the `overmend` binary with `args`: (exit code, None if killed by a signal; stdout;
@@ -32,14 +33,32 @@ pub fn fixture(rel: &str) -> PathBuf {
         .join(rel)
 }
 
-/// Asserts the invariant checker finds nothing, printing its findings otherwise.
-pub fn assert_valid(mesh: &Mesh, what: &str) {
+/// Asserts the invariant checker finds nothing, printing its findings otherwise; returns its
+/// report.
+pub fn assert_valid(mesh: &Mesh, what: &str) -> ValidationReport {
     let report = validate(mesh);
     assert!(
         report.is_valid(),
         "{what}: {} findings, first: {:#?}",
         report.findings.len(),
         &report.findings[..report.findings.len().min(5)]
+    );
+    report
+}
+
+/// [`assert_valid`] (no face in three cells, every boundary element a face of one cell
+/// only), and every face of one cell only has exactly one boundary element: the mesh is
+/// conformal and its boundary fully marked.
+pub fn assert_conformal(mesh: &Mesh, what: &str) {
+    let report = assert_valid(mesh, what);
+    assert_eq!(
+        report.unmarked_boundary_facets, 0,
+        "{what}: open cell faces without a boundary element"
+    );
+    assert_eq!(
+        mesh.boundary.len(),
+        report.boundary_facets,
+        "{what}: boundary elements against the open cell faces"
     );
 }
 
