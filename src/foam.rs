@@ -15,6 +15,7 @@ use std::path::Path;
 use std::process::Command;
 
 use crate::error::{Error, Result};
+use crate::io::foam::write::{CONTROL_DICT, FV_SCHEMES, FV_SOLUTION};
 use crate::io::{read_mesh, write_mesh_as, Format};
 use crate::mesh::Mesh;
 
@@ -48,16 +49,6 @@ impl FoamCheck {
         self.mesh_ok && self.regions == 1 && self.failed_checks.is_empty()
     }
 }
-
-const CONTROL_DICT: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
-dictionary;\n    object controlDict;\n}\napplication none;\nstartFrom startTime;\nstartTime \
-0;\nstopAt endTime;\nendTime 1;\ndeltaT 1;\nwriteControl timeStep;\nwriteInterval 1;\n";
-// checkMesh builds fvMesh geometry, which reads (but does not use) the schemes.
-const FV_SCHEMES: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
-dictionary;\n    object fvSchemes;\n}\nddtSchemes {}\ngradSchemes {}\ndivSchemes \
-{}\nlaplacianSchemes {}\ninterpolationSchemes {}\nsnGradSchemes {}\n";
-const FV_SOLUTION: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
-dictionary;\n    object fvSolution;\n}\n";
 
 /// The Debian package's installation, used when the environment names none.
 const DEFAULT_PROJECT_DIR: &str = "/usr/share/openfoam";

@@ -69,38 +69,9 @@ fn faces(m: &Mesh) -> Vec<(String, Vec<u32>)> {
     v
 }
 
-fn tools() -> bool {
-    let ok = Command::new("sh")
-        .args([
-            "-c",
-            "command -v cgnscheck cgns_to_vtk cgns_to_aflr3 aflr3_to_cgns plot3d_to_cgns hdf2adf",
-        ])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must have cgns-convert (scripts/setup.sh installs it)"
-        );
-        eprintln!("skipping: Debian's cgns-convert is not installed");
-    }
-    ok
-}
-
-fn run(cmd: &mut Command) -> String {
-    let out = cmd.output().expect("the tool runs");
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success(), "{cmd:?}: {text}");
-    text
-}
-
 /// `cgnscheck` finds no error (warnings about optional data-class nodes are allowed).
 fn cgnscheck(p: &Path) {
-    let text = run(Command::new("cgnscheck").arg(p));
+    let text = common::tools::run_tool(Command::new("cgnscheck").arg(p));
     assert!(
         !text.to_ascii_lowercase().contains("error"),
         "cgnscheck {}: {text}",
@@ -137,13 +108,13 @@ fn cgns_round_trips_with_markers_and_origin_and_passes_cgnscheck() {
     assert_eq!(back2.points, m2.points);
     assert_eq!(cells(&back2), cells(&m2));
     assert_eq!(faces(&back2), faces(&m2));
-    if tools() {
+    if common::tools::have_cgns_tools() {
         cgnscheck(&p);
         cgnscheck(&p2);
         // ADF: the same file through the library's converter reads the same, and overmend
         // writes ADF for a `.adf.cgns` name.
         let adf = d.join("m_adf.cgns");
-        run(Command::new("hdf2adf").arg(&p).arg(&adf));
+        common::tools::run_tool(Command::new("hdf2adf").arg(&p).arg(&adf));
         let a = read_mesh(&adf).unwrap();
         assert_eq!(cells(&a), cells(&m));
         assert_eq!(faces(&a), faces(&m));
@@ -159,7 +130,7 @@ fn cgns_round_trips_with_markers_and_origin_and_passes_cgnscheck() {
 
 #[test]
 fn cgns_tools_read_what_overmend_writes_and_the_reverse() {
-    if !tools() {
+    if !common::tools::have_cgns_tools() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -171,7 +142,7 @@ fn cgns_tools_read_what_overmend_writes_and_the_reverse() {
     if common::have_meshio() {
         let out = d.join("vtk");
         std::fs::create_dir_all(&out).unwrap();
-        run(Command::new("cgns_to_vtk").arg("-a").arg(&p).arg(&out));
+        common::tools::run_tool(Command::new("cgns_to_vtk").arg("-a").arg(&p).arg(&out));
         let s = common::meshio_summary(&out.join("Zone.vtk"));
         assert_eq!(s.points, m.points.len());
         let count = |k: CellKind| m.cells.kinds().iter().filter(|&&x| x == k).count();
@@ -186,10 +157,12 @@ fn cgns_tools_read_what_overmend_writes_and_the_reverse() {
     }
     // cgns_to_aflr3 of overmend's CGNS: the same cells, faces in the same groups.
     let ug = d.join("t.b8.ugrid");
-    run(Command::new("cgns_to_aflr3")
-        .arg(&p)
-        .arg(&ug)
-        .arg(d.join("t.mapbc")));
+    common::tools::run_tool(
+        Command::new("cgns_to_aflr3")
+            .arg(&p)
+            .arg(&ug)
+            .arg(d.join("t.mapbc")),
+    );
     let u = read_mesh(&ug).unwrap();
     common::assert_valid(&u, "cgns_to_aflr3 output");
     assert_eq!(u.points, m.points);
@@ -211,7 +184,7 @@ fn cgns_tools_read_what_overmend_writes_and_the_reverse() {
     let ours = d.join("o.b8.ugrid");
     write_mesh(&m, &ours).unwrap();
     let theirs = d.join("theirs.cgns");
-    run(Command::new("aflr3_to_cgns").arg(&ours).arg(&theirs));
+    common::tools::run_tool(Command::new("aflr3_to_cgns").arg(&ours).arg(&theirs));
     let t = read_mesh(&theirs).unwrap();
     assert_eq!(strip(cells(&t)), strip(cells(&m)));
     assert_eq!(groups(&t), groups(&m));
@@ -222,7 +195,7 @@ fn cgns_tools_read_what_overmend_writes_and_the_reverse() {
 /// come out re-oriented, and the blocks share their interface points.
 #[test]
 fn structured_zones_read_as_hexahedra() {
-    if !tools() {
+    if !common::tools::have_cgns_tools() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -260,7 +233,7 @@ fn structured_zones_read_as_hexahedra() {
     let xyz = d.join("two.xyz");
     std::fs::write(&xyz, text).unwrap();
     let cg = d.join("two.cgns");
-    run(Command::new("plot3d_to_cgns").arg("-f").arg(&xyz).arg(&cg));
+    common::tools::run_tool(Command::new("plot3d_to_cgns").arg("-f").arg(&xyz).arg(&cg));
     let m = read_mesh(&cg).unwrap();
     common::assert_valid(&m, "two structured zones");
     assert_eq!(m.cells.len(), 4 * 6 * 2 * 2);
@@ -317,7 +290,7 @@ fn a_3d_merge_from_cgns_to_cgns_and_zones_as_components() {
         m.cell_field("origin").is_some(),
         "origin read back from FlowSolution"
     );
-    if tools() {
+    if common::tools::have_cgns_tools() {
         cgnscheck(&out);
     }
     // The two components as two zones of one file (written by the CGNS library from
@@ -345,7 +318,7 @@ fn a_3d_merge_from_cgns_to_cgns_and_zones_as_components() {
 fn write_two_zones(a: &Path, b: &Path, out: &Path) {
     let (ma, mb) = (read_mesh(a).unwrap(), read_mesh(b).unwrap());
     overmend::io::cgns::write_zones(&[("box_tet", &ma), ("sphere_overset", &mb)], out).unwrap();
-    if tools() {
+    if common::tools::have_cgns_tools() {
         cgnscheck(out);
     }
     let zones = read_zones(out).unwrap();
@@ -461,7 +434,7 @@ ok(lib.cg_close(fn))
         .all(|&k| m.marker_name(k) == Some("walls")));
     let v = m.total_measure();
     assert!((v - (1.0 + 0.5 / 3.0)).abs() < 1e-12, "{v}");
-    if tools() {
+    if common::tools::have_cgns_tools() {
         cgnscheck(&p);
     }
 }

@@ -127,38 +127,9 @@ fn meshio_reads_every_variant_with_the_same_cells() {
     }
 }
 
-fn have_cgns_tools() -> bool {
-    let ok = Command::new("sh")
-        .args([
-            "-c",
-            "command -v aflr3_to_cgns cgns_to_aflr3 cgns_to_vtk cgnscheck",
-        ])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must have cgns-convert (scripts/setup.sh installs it)"
-        );
-        eprintln!("skipping: Debian's cgns-convert is not installed");
-    }
-    ok
-}
-
-fn run(cmd: &mut Command) -> String {
-    let out = cmd.output().expect("the tool runs");
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success(), "{cmd:?}: {text}");
-    text
-}
-
 #[test]
 fn cgns_tools_convert_overmend_ugrid_both_ways() {
-    if !have_cgns_tools() {
+    if !common::tools::have_cgns_tools() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -169,19 +140,23 @@ fn cgns_tools_convert_overmend_ugrid_both_ways() {
         let p = d.join(format!("m{v}.ugrid"));
         write_mesh(&m, &p).unwrap();
         let cgns = d.join(format!("m{}.cgns", v.replace('.', "_")));
-        run(Command::new("aflr3_to_cgns")
-            .args(&flags)
-            .arg(&p)
-            .arg(&cgns));
-        let check = run(Command::new("cgnscheck").arg(&cgns));
+        common::tools::run_tool(
+            Command::new("aflr3_to_cgns")
+                .args(&flags)
+                .arg(&p)
+                .arg(&cgns),
+        );
+        let check = common::tools::run_tool(Command::new("cgnscheck").arg(&cgns));
         assert!(!check.contains("ERROR"), "cgnscheck {v}: {check}");
         // Back to AFLR3 by the CGNS tool, read by overmend: the same mesh.
         let back = d.join(format!("back{}.b8.ugrid", v.replace('.', "_")));
         let back_map = d.join(format!("back{}.mapbc", v.replace('.', "_")));
-        run(Command::new("cgns_to_aflr3")
-            .arg(&cgns)
-            .arg(&back)
-            .arg(&back_map));
+        common::tools::run_tool(
+            Command::new("cgns_to_aflr3")
+                .arg(&cgns)
+                .arg(&back)
+                .arg(&back_map),
+        );
         let b = read_mesh(&back).unwrap();
         common::assert_valid(&b, "cgns_to_aflr3 output");
         assert_eq!(b.points, m.points, "{v}");
@@ -219,7 +194,7 @@ fn cgns_tools_convert_overmend_ugrid_both_ways() {
         if common::have_meshio() {
             let out = d.join(format!("vtk{}", v.replace('.', "_")));
             std::fs::create_dir_all(&out).unwrap();
-            run(Command::new("cgns_to_vtk").arg("-a").arg(&cgns).arg(&out));
+            common::tools::run_tool(Command::new("cgns_to_vtk").arg("-a").arg(&cgns).arg(&out));
             let s = common::meshio_summary(&out.join("Zone.vtk"));
             assert_eq!(s.points, m.points.len());
             let n: usize = ["tetra", "pyramid", "wedge", "hexahedron"]

@@ -207,18 +207,7 @@ pub fn atomic_write(
             Error::io(path, e)
         });
     }
-    let pair = (tmp, path.to_path_buf());
-    let deferred = BATCH.with(|b| match b.borrow_mut().as_mut() {
-        Some(pending) => {
-            pending.push(pair.clone());
-            true
-        }
-        None => false,
-    });
-    if deferred {
-        return Ok(());
-    }
-    signals::commit(std::slice::from_ref(&pair)).map_err(|(file, e)| Error::io(file, e))
+    rename_into_place(tmp, path)
 }
 
 /// [`atomic_write`] for a writer that needs a file name rather than a stream (a C library
@@ -234,18 +223,7 @@ pub(crate) fn atomic_write_path(path: &Path, body: impl FnOnce(&Path) -> Result<
         signals::discard(std::slice::from_ref(&tmp));
         return Err(e);
     }
-    let pair = (tmp, path.to_path_buf());
-    let deferred = BATCH.with(|b| match b.borrow_mut().as_mut() {
-        Some(pending) => {
-            pending.push(pair.clone());
-            true
-        }
-        None => false,
-    });
-    if deferred {
-        return Ok(());
-    }
-    signals::commit(std::slice::from_ref(&pair)).map_err(|(file, e)| Error::io(file, e))
+    rename_into_place(tmp, path)
 }
 
 /// Which markers are walls, for the formats that type their patches (OpenFOAM, CGNS): a
@@ -286,6 +264,23 @@ pub(crate) fn wall_markers(mesh: &Mesh) -> Result<Vec<bool>> {
         .zip(&on_outer)
         .map(|(&w, &o)| w && !o)
         .collect())
+}
+
+/// Renames a written temporary file over `path`, or, inside an open [`OutputBatch`] on this
+/// thread, leaves the rename to its commit.
+fn rename_into_place(tmp: PathBuf, path: &Path) -> Result<()> {
+    let pair = (tmp, path.to_path_buf());
+    let deferred = BATCH.with(|b| match b.borrow_mut().as_mut() {
+        Some(pending) => {
+            pending.push(pair.clone());
+            true
+        }
+        None => false,
+    });
+    if deferred {
+        return Ok(());
+    }
+    signals::commit(std::slice::from_ref(&pair)).map_err(|(file, e)| Error::io(file, e))
 }
 
 thread_local! {

@@ -100,6 +100,23 @@ impl CellKind {
     }
 }
 
+/// The vertex ids of hexahedron (i, j, k) of a structured block of nx × ny × nz cells
+/// (points numbered i fastest, then j, k), in [`CellKind::Hexahedron`] order: positively
+/// oriented when the block's ijk is right-handed. (CGNS structured zones; test blocks.)
+pub fn structured_hex(nx: usize, ny: usize, i: usize, j: usize, k: usize) -> [u32; 8] {
+    let id = |i: usize, j: usize, k: usize| (i + (nx + 1) * (j + (ny + 1) * k)) as u32;
+    [
+        id(i, j, k),
+        id(i + 1, j, k),
+        id(i + 1, j + 1, k),
+        id(i, j + 1, k),
+        id(i, j, k + 1),
+        id(i + 1, j, k + 1),
+        id(i + 1, j + 1, k + 1),
+        id(i, j + 1, k + 1),
+    ]
+}
+
 /// Mixed cells in compressed-row storage: cell `i` has kind `kinds[i]` and vertices
 /// `nodes[offsets[i]..offsets[i + 1]]`.
 #[derive(Debug, Clone, PartialEq)]

@@ -144,7 +144,6 @@ mod tests {
     /// An n³ hexahedral grid on [0,1]³, each hex also as 5 or 6 tets would do the same.
     fn cube(n: usize) -> Mesh {
         let mut m = Mesh::new(3);
-        let id = |i: usize, j: usize, k: usize| (i + (n + 1) * (j + (n + 1) * k)) as u32;
         for k in 0..=n {
             for j in 0..=n {
                 for i in 0..=n {
@@ -156,16 +155,7 @@ mod tests {
         for k in 0..n {
             for j in 0..n {
                 for i in 0..n {
-                    let h = [
-                        id(i, j, k),
-                        id(i + 1, j, k),
-                        id(i + 1, j + 1, k),
-                        id(i, j + 1, k),
-                        id(i, j, k + 1),
-                        id(i + 1, j, k + 1),
-                        id(i + 1, j + 1, k + 1),
-                        id(i, j + 1, k + 1),
-                    ];
+                    let h = crate::mesh::structured_hex(n, n, i, j, k);
                     m.push_cell(CellKind::Hexahedron, &h, NO_MARKER);
                 }
             }

@@ -3,21 +3,9 @@
 use glam::DVec3;
 use overmend::mesh::{CellKind, Mesh, NO_MARKER};
 
-/// The vertex ids of hex (i, j, k) of a block of nx × ny × nz hexes (points numbered i
-/// fastest, then j, k), in [`CellKind::Hexahedron`] order: positively oriented when the
-/// block's points are.
+/// The vertex ids of hex (i, j, k) of a block of nx × ny × nz hexes (the library's rule).
 pub fn hex_nodes(nx: usize, ny: usize, i: usize, j: usize, k: usize) -> [u32; 8] {
-    let id = |i: usize, j: usize, k: usize| (i + (nx + 1) * (j + (ny + 1) * k)) as u32;
-    [
-        id(i, j, k),
-        id(i + 1, j, k),
-        id(i + 1, j + 1, k),
-        id(i, j + 1, k),
-        id(i, j, k + 1),
-        id(i + 1, j, k + 1),
-        id(i + 1, j + 1, k + 1),
-        id(i, j + 1, k + 1),
-    ]
+    overmend::mesh::structured_hex(nx, ny, i, j, k)
 }
 
 /// A block of `[nx, ny, nz]` hexahedra: the points `point(i, j, k)` (i fastest, then j, k),

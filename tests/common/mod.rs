@@ -8,6 +8,7 @@ use overmend::mesh::{validate, Mesh, ValidationReport};
 
 pub mod hex_grid;
 pub mod solid_checks;
+pub mod tools;
 
 /// Runs the `overmend` binary with `args`: (exit code, None if killed by a signal; stdout;
 /// stderr). A panic message on stderr fails the test: bad input must get an error, not a panic.

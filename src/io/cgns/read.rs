@@ -484,16 +484,7 @@ impl Ctx<'_> {
             for k in 0..nk - 1 {
                 for j in 0..nj - 1 {
                     for i in 0..ni - 1 {
-                        let h = [
-                            id(i, j, k),
-                            id(i + 1, j, k),
-                            id(i + 1, j + 1, k),
-                            id(i, j + 1, k),
-                            id(i, j, k + 1),
-                            id(i + 1, j, k + 1),
-                            id(i + 1, j + 1, k + 1),
-                            id(i, j + 1, k + 1),
-                        ];
+                        let h = crate::mesh::structured_hex(ni - 1, nj - 1, i, j, k);
                         mesh.push_cell(CellKind::Hexahedron, &h, NO_MARKER);
                     }
                 }

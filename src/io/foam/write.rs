@@ -316,12 +316,15 @@ fn header(w: &mut dyn Write, class: &str, object: &str, note: Option<&str>) -> s
     )
 }
 
-const CONTROL_DICT: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
+/// The `system/` dictionaries that let `checkMesh` (which builds fvMesh geometry, reading
+/// but not using the schemes) run on a case; shared with the checkMesh harness (crate::foam).
+pub(crate) const CONTROL_DICT: &str =
+    "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
 dictionary;\n    object controlDict;\n}\n// written by overmend so that checkMesh runs; set \
 up the solver here\napplication simpleFoam;\nstartFrom startTime;\nstartTime 0;\nstopAt \
 endTime;\nendTime 1;\ndeltaT 1;\nwriteControl timeStep;\nwriteInterval 1;\n";
-const FV_SCHEMES: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
+pub(crate) const FV_SCHEMES: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
 dictionary;\n    object fvSchemes;\n}\nddtSchemes {}\ngradSchemes {}\ndivSchemes \
 {}\nlaplacianSchemes {}\ninterpolationSchemes {}\nsnGradSchemes {}\n";
-const FV_SOLUTION: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
+pub(crate) const FV_SOLUTION: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
 dictionary;\n    object fvSolution;\n}\n";
