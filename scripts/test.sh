@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Sets up (scripts/setup.sh) and runs the whole test suite: default build (CGAL + TetGen),
+# Sets up (scripts/setup.sh) and runs the whole test suite: default build (CGAL, TetGen, CGNS),
 # then the pure-Rust comparison build, then clippy and rustfmt checks, then the Debian package
 # (scripts/deb-smoke.sh: build, install, run, remove; OVERMEND_SKIP_DEB=1 skips it).
 set -euo pipefail
