@@ -124,6 +124,9 @@ fn a_leading_edge_block_sharing_the_airfoil_wall_wins_it_and_is_zipped_in() {
         BLOCK,
         "naca0012_le_block",
         2e-4,
+        // Measured 10.2 degrees (4.7 before the bare wall was split and the background
+        // gave way); what is left comes from the cut boundary layer's steps.
+        10.0,
     );
 }
 
@@ -135,13 +138,25 @@ fn a_fine_patch_on_the_30p30n_flap_trailing_edge_wins_the_wall_and_is_zipped_in(
         "shared_wall/flap_te_patch.msh",
         "flap_te_patch",
         2e-4,
+        // Measured 3.6 degrees (0.4 before): the background's boundary layer, trimmed to a
+        // thin stack of long cells, meets the fill at a reflex corner its long top edge
+        // blocks Steiner points at (see the report).
+        3.5,
     );
 }
 
 /// The overset `block_file` (component `name`) lies on the wall of `background` and wins
 /// it: the output's wall is the block's kept wall, the background's remaining wall and one
-/// zipper edge per hem, as long as the background's wall within `length_bound` (relative).
-fn check_winner(what: &str, background: &str, block_file: &str, name: &str, length_bound: f64) {
+/// zipper chain per hem, as long as the background's wall within `length_bound` (relative);
+/// the fill's smallest angle is at least `fill_bound` degrees.
+fn check_winner(
+    what: &str,
+    background: &str,
+    block_file: &str,
+    name: &str,
+    length_bound: f64,
+    fill_bound: f64,
+) {
     let bg = read_mesh(&fixture(background)).unwrap();
     let block = read_mesh(&fixture(block_file)).unwrap();
     let inputs = [
@@ -152,21 +167,21 @@ fn check_winner(what: &str, background: &str, block_file: &str, name: &str, leng
     let wall = check_output(&out, &bg, what);
 
     // The output wall: the block's wall edges it keeps, the background's remaining wall
-    // edges, and one zipper edge at each hem; nothing else.
+    // edges, and a zipper chain at each hem; nothing else.
     let block_wall = marked_edges(&block, "wall");
     let bg_wall = edge_set(&loops(&bg).1);
+    let pt = |k: &(u64, u64)| DVec2::new(f64::from_bits(k.0), f64::from_bits(k.1));
     let kept_block: BTreeSet<Edge> = wall.intersection(&block_wall).copied().collect();
     let kept_bg: BTreeSet<Edge> = wall.intersection(&bg_wall).copied().collect();
+    // The rest: the zipper edges and the pieces of the background's bare wall beside them
+    // that the hull split (a bare wall has no kept cell to stay conformal with); one chain
+    // per hem, every new point on the background's wall within the tolerance.
     let zipper: Vec<Edge> = wall
         .iter()
         .filter(|e| !block_wall.contains(*e) && !bg_wall.contains(*e))
         .copied()
         .collect();
-    assert_eq!(
-        zipper.len(),
-        2,
-        "{what}: one zipper edge per hem: {zipper:?}"
-    );
+    assert_eq!(chains(&zipper), 2, "{what}: one chain per hem: {zipper:?}");
     let longest_bg = bg_wall.iter().map(edge_len).fold(0.0, f64::max);
     for z in &zipper {
         assert!(
@@ -189,7 +204,6 @@ fn check_winner(what: &str, background: &str, block_file: &str, name: &str, leng
     // Every background wall edge away from the block (both ends further than the longest
     // background wall edge from every block wall point) is kept: only the wall under the
     // block was degenerated.
-    let pt = |k: &(u64, u64)| DVec2::new(f64::from_bits(k.0), f64::from_bits(k.1));
     let block_pts: Vec<DVec2> = block_wall.iter().flatten().map(pt).collect();
     let away: Vec<&Edge> = bg_wall
         .iter()
@@ -226,7 +240,24 @@ fn check_winner(what: &str, background: &str, block_file: &str, name: &str, leng
     assert_eq!(sw["zipper_edges"], 2);
     let num = |k: &str| sw[k].as_f64().unwrap_or_else(|| panic!("{k} in {sw}"));
     assert!((num("kept_length") - lk).abs() <= 1e-9 * lk, "{what}: {sw}");
-    assert!((num("zipper_length") - lz).abs() <= 1e-9, "{what}: {sw}");
+    assert!(num("zipper_length") <= lz + 1e-12, "{what}: {sw}");
+    let inputs: BTreeSet<(u64, u64)> = bg_wall
+        .iter()
+        .chain(&block_wall)
+        .flatten()
+        .copied()
+        .collect();
+    let bg_segs: Vec<[DVec2; 2]> = bg_wall.iter().map(|e| [pt(&e[0]), pt(&e[1])]).collect();
+    for k in zipper.iter().flatten().filter(|k| !inputs.contains(*k)) {
+        let d = bg_segs
+            .iter()
+            .map(|s| segment_distance(pt(k), s[0], s[1]))
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            d <= num("tolerance_max"),
+            "{what}: split point {d} off the wall"
+        );
+    }
     assert!(
         (num("overset_length") - shared).abs() <= 1e-9 * shared,
         "{what}: the whole bottom side is found shared: {sw}"
@@ -237,6 +268,43 @@ fn check_winner(what: &str, background: &str, block_file: &str, name: &str, leng
     let fill_min = report["fill"]["min_angle_deg"].as_f64().unwrap();
     eprintln!("{what}: smallest zipper angle {angle:.1}°, smallest fill angle {fill_min:.1}°");
     assert!(angle >= 15.0, "{what}: zipper angle {angle}");
+    assert!(fill_min >= fill_bound, "{what}: fill angle {fill_min}");
+}
+
+fn segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
+    let e = b - a;
+    let t = ((p - a).dot(e) / e.length_squared()).clamp(0.0, 1.0);
+    (a + t * e - p).length()
+}
+
+/// Connected components of a set of edges.
+fn chains(edges: &[Edge]) -> usize {
+    let mut parent: std::collections::BTreeMap<(u64, u64), (u64, u64)> = Default::default();
+    fn root(
+        p: &mut std::collections::BTreeMap<(u64, u64), (u64, u64)>,
+        k: (u64, u64),
+    ) -> (u64, u64) {
+        let mut r = k;
+        while let Some(&q) = p.get(&r) {
+            if q == r {
+                break;
+            }
+            r = q;
+        }
+        r
+    }
+    for e in edges {
+        for k in e {
+            parent.entry(*k).or_insert(*k);
+        }
+        let (a, b) = (root(&mut parent, e[0]), root(&mut parent, e[1]));
+        if a != b {
+            parent.insert(a, b);
+        }
+    }
+    let keys: Vec<(u64, u64)> = parent.keys().copied().collect();
+    let roots: BTreeSet<(u64, u64)> = keys.into_iter().map(|k| root(&mut parent, k)).collect();
+    roots.len()
 }
 
 #[test]

@@ -39,7 +39,7 @@ use glam::{DVec2, DVec3};
 use crate::error::{Error, Result};
 use crate::geometry::plane::{bbox, point_segment_distance};
 use crate::geometry::{key, EdgeKey, FastMap, FastSet};
-use crate::holecut::{Blanked, CleanupOptions, Topo};
+use crate::holecut::{Blanked, CleanupOptions, EdgeRole, Topo};
 use crate::interface::HoleRegion;
 use crate::kernels::{Backend, Cdt2Input, CrossingPolicy};
 use crate::mesh::polysplit::min_angle;
@@ -110,7 +110,19 @@ pub struct Hull {
     pub boundary_segments: usize,
     /// Points with a combined index at or above this are the overset's.
     pub overset_offset: u32,
+    /// Bare wall segments (a shared wall's zipper, and walls of removed cells next to it)
+    /// split before the fill: per split segment, the combined key of its ends and its
+    /// pieces' points into `points`, from the end with the smaller combined index. The
+    /// points between have no combined index (`global` is [`NO_GLOBAL`] there).
+    pub splits: Vec<(EdgeKey, Vec<u32>)>,
 }
+
+/// `Hull::global` of a point that is no input point (a split point of a bare wall).
+pub const NO_GLOBAL: u32 = u32::MAX;
+
+/// Growth of the pieces of a split bare wall segment away from the hull segments at its
+/// ends (as the fill's size target grades away from the hull).
+const SPLIT_GRADING: f64 = 0.3;
 
 /// Triangles of the fill over the hull points followed by the Steiner points.
 #[derive(Debug, Clone, PartialEq)]
@@ -189,11 +201,28 @@ pub(crate) fn hull_topo_with(
             }
         }
     }
+    let mut splittable = vec![false; segs.len()];
     if let Some(z) = zip {
+        // A bare wall next to the zipper has no kept cell to stay conformal with: its long
+        // edges beside a boundary layer's short sides would block every Steiner point near
+        // the corner (their diametral circles) and force slivers, so they are split.
+        splittable.extend(boundary_segs.iter().map(|s| {
+            let (a, b) = (s[0].min(s[1]), s[0].max(s[1]));
+            let role = if b < nb {
+                tb.roles.get(&key(a, b))
+            } else if a >= nb {
+                to.roles.get(&key(a - nb, b - nb))
+            } else {
+                None
+            };
+            role == Some(&EdgeRole::Wall)
+        }));
+        splittable.extend(std::iter::repeat(true).take(z.segments.len()));
         boundary_segs.extend(&z.segments);
     }
     let boundary_segments = boundary_segs.len();
     segs.extend(boundary_segs);
+    splittable.resize(segs.len(), false);
     let mut local: FastMap<u32, u32> = FastMap::default();
     let mut global = Vec::new();
     let mut points = Vec::new();
@@ -204,7 +233,7 @@ pub(crate) fn hull_topo_with(
             to.pts[(g - nb) as usize]
         }
     };
-    let segments = segs
+    let mut segments: Vec<[u32; 2]> = segs
         .iter()
         .map(|s| {
             s.map(|g| {
@@ -216,13 +245,103 @@ pub(crate) fn hull_topo_with(
             })
         })
         .collect();
+    let splits = split_bare_walls(&mut points, &mut global, &mut segments, &splittable);
+    let segments_len = segments.len();
     Hull {
         points,
         global,
         segments,
-        boundary_segments,
+        boundary_segments: boundary_segments + segments_len - segs.len(),
         overset_offset: nb,
+        splits,
     }
+}
+
+/// Splits the `splittable` segments into pieces graded from the shortest other segment at
+/// their ends ([`SPLIT_GRADING`]; across a run of splittable segments the size carries on),
+/// appending the new points. Returns the splits for [`Hull::splits`].
+fn split_bare_walls(
+    points: &mut Vec<DVec2>,
+    global: &mut Vec<u32>,
+    segments: &mut Vec<[u32; 2]>,
+    splittable: &[bool],
+) -> Vec<(EdgeKey, Vec<u32>)> {
+    if !splittable.iter().any(|&s| s) {
+        return Vec::new();
+    }
+    let len = |s: &[u32; 2], p: &[DVec2]| (p[s[0] as usize] - p[s[1] as usize]).length();
+    let mut h = vec![f64::INFINITY; points.len()];
+    for (s, &free) in segments.iter().zip(splittable) {
+        if !free {
+            let l = len(s, points);
+            for v in s {
+                h[*v as usize] = h[*v as usize].min(l);
+            }
+        }
+    }
+    // The size carries along runs of splittable segments (a few passes: runs are short).
+    for _ in 0..8 {
+        let mut changed = false;
+        for (s, &free) in segments.iter().zip(splittable) {
+            if free {
+                let l = len(s, points);
+                for (u, v) in [(s[0], s[1]), (s[1], s[0])] {
+                    let want = (h[v as usize] + SPLIT_GRADING * l).min(l);
+                    if want < h[u as usize] * (1.0 - 1e-12) {
+                        h[u as usize] = want;
+                        changed = true;
+                    }
+                }
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    let mut out = Vec::new();
+    let mut new_segs = Vec::with_capacity(segments.len());
+    for (s, &free) in segments.iter().zip(splittable) {
+        let (a, b) = (points[s[0] as usize], points[s[1] as usize]);
+        let l = (b - a).length();
+        let (ha, hb) = (h[s[0] as usize].min(l), h[s[1] as usize].min(l));
+        // Arclength positions with piece sizes min(ha + g·t, hb + g·(l − t), l).
+        let size = |t: f64| (ha + SPLIT_GRADING * t).min(hb + SPLIT_GRADING * (l - t));
+        let mut ts = vec![0.0];
+        if free {
+            loop {
+                let t = *ts.last().expect("starts at 0");
+                let step = size(t).max(1e-3 * l);
+                if t + 1.5 * step >= l {
+                    break;
+                }
+                ts.push(t + step);
+            }
+        }
+        if ts.len() == 1 {
+            new_segs.push(*s);
+            continue;
+        }
+        // Spread the shortfall of the last piece over all of them.
+        let scale = l / (*ts.last().expect("points") + size(*ts.last().expect("points")));
+        let mut chain = vec![s[0]];
+        for &t in &ts[1..] {
+            let f = (t * scale / l).clamp(0.0, 1.0);
+            points.push(a + f * (b - a));
+            global.push(NO_GLOBAL);
+            chain.push((points.len() - 1) as u32);
+        }
+        chain.push(s[1]);
+        for w in chain.windows(2) {
+            new_segs.push([w[0], w[1]]);
+        }
+        let (ga, gb) = (global[s[0] as usize], global[s[1] as usize]);
+        if ga > gb {
+            chain.reverse();
+        }
+        out.push((key(ga, gb), chain));
+    }
+    *segments = new_segs;
+    out
 }
 
 /// Triangulates and refines the fill region bounded by `hull`.
@@ -268,7 +387,14 @@ pub fn fill(hull: &Hull, opts: &FillOptions, backend: Backend) -> Result<Fill> {
     let sides: Option<Vec<bool>> = opts.blend.then(|| {
         hull.segments
             .iter()
-            .map(|s| hull.global[s[0] as usize] >= hull.overset_offset)
+            .map(|s| {
+                let g = s
+                    .map(|v| hull.global[v as usize])
+                    .into_iter()
+                    .min()
+                    .unwrap_or(0);
+                g >= hull.overset_offset && g != NO_GLOBAL
+            })
             .collect()
     });
     let sizing = Sizing::new(&hull.points, &hull.segments, opts.grading.max(0.0), sides);
@@ -785,16 +911,16 @@ pub(crate) fn assemble_topo_with(
 ) -> (Mesh, Vec<CellSource>) {
     let nb = bg.points.len();
     let no = ov.points.len();
-    let nh = hull.points.len();
     // Combined numbering: background, overset, Steiner points.
+    // Combined numbering: background, overset, then the fill's own points (bare wall split
+    // points and Steiner points) by their fill index.
     let fill_global = |v: u32| -> usize {
-        if (v as usize) < nh {
-            hull.global[v as usize] as usize
-        } else {
-            nb + no + (v as usize - nh)
+        match hull.global.get(v as usize) {
+            Some(&g) if g != NO_GLOBAL => g as usize,
+            _ => nb + no + v as usize,
         }
     };
-    let total = nb + no + fill.points.len().saturating_sub(nh);
+    let total = nb + no + fill.points.len();
     let mut new_index = vec![u32::MAX; total];
     let mut points: Vec<DVec3> = Vec::new();
     let coord = |g: usize| -> DVec3 {
@@ -803,7 +929,7 @@ pub(crate) fn assemble_topo_with(
         } else if g < nb + no {
             ov.points[g - nb]
         } else {
-            fill.points[nh + g - nb - no].extend(0.0)
+            fill.points[g - nb - no].extend(0.0)
         }
     };
     let mut map = |g: usize, points: &mut Vec<DVec3>| -> u32 {
@@ -848,6 +974,11 @@ pub(crate) fn assemble_topo_with(
         }
     }
     let fluid = fill_marker(&mut out, [bg, ov]);
+    let splits: FastMap<EdgeKey, &[u32]> = hull
+        .splits
+        .iter()
+        .map(|(k, c)| (*k, c.as_slice()))
+        .collect();
     for (k, t) in fill.triangles.iter().enumerate() {
         let tri = t.map(|v| map(fill_global(v), &mut points));
         out.push_cell(CellKind::Triangle, &tri, fluid);
@@ -875,6 +1006,11 @@ pub(crate) fn assemble_topo_with(
                 }
             }
             let (a, b) = (nodes[0] as usize + off, nodes[1] as usize + off);
+            let marker = remap_marker(m.boundary_marker[i], is_ov);
+            if let Some(chain) = splits.get(&key(a as u32, b as u32)) {
+                push_split(&mut out, &new_index, chain, &fill_global, a < b, marker);
+                continue;
+            }
             if new_index[a] == u32::MAX || new_index[b] == u32::MAX {
                 continue; // not reached by any output cell (cannot happen for a closed fill)
             }
@@ -888,6 +1024,11 @@ pub(crate) fn assemble_topo_with(
     if let Some(z) = zip {
         for s in &z.segments {
             let (a, b) = (s[0] as usize, s[1] as usize);
+            if let Some(chain) = splits.get(&key(s[0], s[1])) {
+                // Fill on the right of a → b: the boundary edge runs b → a.
+                push_split(&mut out, &new_index, chain, &fill_global, b < a, z.marker);
+                continue;
+            }
             if new_index[a] != u32::MAX && new_index[b] != u32::MAX {
                 out.push_boundary(CellKind::Line, &[new_index[b], new_index[a]], z.marker);
             }
@@ -901,4 +1042,24 @@ pub(crate) fn assemble_topo_with(
     });
     out.drop_unused_markers();
     (out, sources)
+}
+
+/// The output boundary edges of a split bare wall segment: `chain` (hull points, from the
+/// end with the smaller combined index) forward when `forward`, else backward.
+fn push_split(
+    out: &mut Mesh,
+    new_index: &[u32],
+    chain: &[u32],
+    fill_global: &dyn Fn(u32) -> usize,
+    forward: bool,
+    marker: u32,
+) {
+    let ids: Vec<u32> = chain.iter().map(|&v| new_index[fill_global(v)]).collect();
+    if ids.contains(&u32::MAX) {
+        return; // not reached by any output cell (cannot happen for a closed fill)
+    }
+    for w in ids.windows(2) {
+        let e = if forward { [w[0], w[1]] } else { [w[1], w[0]] };
+        out.push_boundary(CellKind::Line, &e, marker);
+    }
 }

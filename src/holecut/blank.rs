@@ -6,7 +6,7 @@
 use glam::DVec2;
 
 use super::cleanup::{conflicts, forbidden, topology};
-use super::{Blanked, CleanupOptions, ComponentCut, Topo};
+use super::{Blanked, CleanupOptions, ComponentCut, Reason, Removal, Topo};
 use crate::interface::HoleRegion;
 use crate::mesh::Mesh;
 
@@ -78,19 +78,50 @@ pub(crate) fn blank_topo(
     forbidden(bg, tb, &mut cb, to, true);
     forbidden(ov, to, &mut co, tb, false);
 
-    let mut passes = 0;
+    let mut b = Blanked {
+        background: cb,
+        overset: co,
+        passes: 0,
+    };
+    sweep(bg, ov, tb, to, &mut b, opts);
+    b
+}
+
+/// The overlap, narrow-gap and topology clean-up, repeated until nothing changes.
+fn sweep(bg: &Mesh, ov: &Mesh, tb: &Topo, to: &Topo, b: &mut Blanked, opts: &CleanupOptions) {
     loop {
-        passes += 1;
-        let mut changed = conflicts(bg, ov, tb, to, &mut cb, &mut co, opts);
-        changed |= topology(bg, tb, &mut cb, opts);
-        changed |= topology(ov, to, &mut co, opts);
-        if !changed || passes >= opts.max_passes {
+        b.passes += 1;
+        let (cb, co) = (&mut b.background, &mut b.overset);
+        let mut changed = conflicts(bg, ov, tb, to, cb, co, opts);
+        changed |= topology(bg, tb, cb, opts);
+        changed |= topology(ov, to, co, opts);
+        if !changed || b.passes >= opts.max_passes {
             break;
         }
     }
-    Blanked {
-        background: cb,
-        overset: co,
-        passes,
+}
+
+/// The clean-up gives way for the fill's quality: the kept background cells `cells` go
+/// ([`Reason::FillQuality`]) and the clean-up is swept again. Returns the cells removed.
+pub(crate) fn give_way_2d(
+    bg: &Mesh,
+    ov: &Mesh,
+    tb: &Topo,
+    to: &Topo,
+    b: &mut Blanked,
+    cells: &[usize],
+    opts: &CleanupOptions,
+) -> usize {
+    let before = b.background.removed.len() + b.overset.removed.len();
+    for &c in cells {
+        if b.background.keep[c] {
+            b.background.keep[c] = false;
+            b.background.removed.push(Removal {
+                cell: c,
+                reason: Reason::FillQuality,
+            });
+        }
     }
+    sweep(bg, ov, tb, to, b, opts);
+    b.background.removed.len() + b.overset.removed.len() - before
 }

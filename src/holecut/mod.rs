@@ -14,8 +14,8 @@ mod topo;
 #[cfg(test)]
 mod tests;
 
-pub(crate) use blank::blank_topo;
 pub use blank::{blank, blank_with};
+pub(crate) use blank::{blank_topo, give_way_2d};
 pub(crate) use topo::Topo;
 
 /// Clean-up parameters.
@@ -59,7 +59,8 @@ pub enum Reason {
     /// 3D: one of its hull faces makes a notch (a sharp gap angle) with a neighbouring hull
     /// face of its mesh.
     Notch,
-    /// 3D: its hull faces or vertices forced a fill sliver or a concave pyramid.
+    /// Its hull vertices forced a fill sliver (3D: or a concave pyramid; 2D: beside a shared
+    /// wall's zipper).
     FillQuality,
 }
 

@@ -9,7 +9,7 @@ use crate::error::{Error, Result};
 use crate::gapfill::{
     assemble_topo_with, fill, hull_topo_with, CellSource, FillOptions, FillStats,
 };
-use crate::holecut::{blank_topo, Blanked, Topo};
+use crate::holecut::{blank_topo, give_way_2d, Blanked, Topo};
 use crate::interface::HoleRegion;
 use crate::kernels::Backend;
 use crate::mesh::polysplit::split_polygons_with_stats;
@@ -17,6 +17,48 @@ use crate::mesh::validate::BoundaryLoop;
 use crate::mesh::{validate, CellKind, Mesh};
 use crate::sharedwall::plane::{zipper, zipper_min_angle, SharedWall};
 use crate::sharedwall::{SharedWallReport, Winner};
+
+/// Fill triangles below this fraction of the target smallest angle make the background give
+/// way beside a shared wall.
+const SLIVER_FRACTION: f64 = 0.75;
+
+/// Most fills of a step with a shared wall: the first and the refills after giving way.
+const MAX_FILL_ROUNDS: usize = 6;
+
+/// The kept background cells, not on a wall or the far field, around the background hull
+/// vertices of the fill triangles with a smallest angle under `limit` (degrees). Sorted.
+fn sliver_cells(
+    tb: &Topo,
+    b: &Blanked,
+    h: &crate::gapfill::Hull,
+    f: &crate::gapfill::Fill,
+    limit: f64,
+    nb: u32,
+) -> Vec<usize> {
+    let mut out = Vec::new();
+    for t in &f.triangles {
+        let [p, q, r] = t.map(|v| f.points[v as usize]);
+        if crate::mesh::polysplit::min_angle(p, q, r).to_degrees() >= limit {
+            continue;
+        }
+        for &v in t {
+            let Some(&g) = h.global.get(v as usize) else {
+                continue;
+            };
+            if g < nb {
+                out.extend(
+                    tb.star(g)
+                        .iter()
+                        .map(|&c| c as usize)
+                        .filter(|&c| b.background.keep[c] && !tb.protected[c]),
+                );
+            }
+        }
+    }
+    out.sort_unstable();
+    out.dedup();
+    out
+}
 
 /// Everything a merge produced.
 #[derive(Debug, Clone)]
@@ -120,7 +162,7 @@ pub fn merge_pair_shared(
         to.share_walls(ov, &s.overset_edges, true);
         tb.share_walls(bg, &s.background_edges, false);
     }
-    let blanked = blank_topo(bg, ov, &tb, &to, d, &opts.cleanup);
+    let mut blanked = blank_topo(bg, ov, &tb, &to, d, &opts.cleanup);
     if blanked.overset.kept() == 0 {
         return Err(Error::InvalidMesh(
             "overset: no cell lies inside the hole-cutting region D (do the components \
@@ -128,11 +170,42 @@ pub fn merge_pair_shared(
                 .into(),
         ));
     }
-    let zip = shared
+    let mut zip = shared
         .map(|s| zipper(bg, ov, &tb, &to, &blanked, s))
         .transpose()?;
-    let h = hull_topo_with(bg, ov, &tb, &to, &blanked, zip.as_ref());
-    let f = fill(&h, opts, backend)?;
+    let mut h = hull_topo_with(bg, ov, &tb, &to, &blanked, zip.as_ref());
+    let mut f = fill(&h, opts, backend)?;
+    if let Some(s) = shared {
+        // Beside a shared wall the background's cut boundary layer meets the fill in steps
+        // its kept cells force slivers at; it gives way (never the winner's cells), and the
+        // best fill is kept.
+        let mut trial = blanked.clone();
+        let limit = SLIVER_FRACTION * opts.min_angle_deg;
+        let (mut ht, mut ft) = (h.clone(), f.clone());
+        for _ in 1..MAX_FILL_ROUNDS {
+            if f.stats.min_angle_deg >= limit {
+                break;
+            }
+            let pick = sliver_cells(&tb, &trial, &ht, &ft, limit, bg.points.len() as u32);
+            if pick.is_empty()
+                || give_way_2d(bg, ov, &tb, &to, &mut trial, &pick, &opts.cleanup) == 0
+                || trial.overset != blanked.overset
+            {
+                break;
+            }
+            let Ok(z) = zipper(bg, ov, &tb, &to, &trial, s) else {
+                break;
+            };
+            ht = hull_topo_with(bg, ov, &tb, &to, &trial, Some(&z));
+            let Ok(f2) = fill(&ht, opts, backend) else {
+                break;
+            };
+            ft = f2;
+            if ft.stats.min_angle_deg > f.stats.min_angle_deg {
+                (blanked, zip, h, f) = (trial.clone(), Some(z), ht.clone(), ft.clone());
+            }
+        }
+    }
     let (mesh, sources) = assemble_topo_with(bg, ov, &tb, &to, &blanked, &h, &f, zip.as_ref());
     let shared_wall = report.map(|mut r| {
         // The background wins: the overset's shared edges stayed fringe, its cells on them
@@ -144,7 +217,7 @@ pub fn merge_pair_shared(
             r.degenerated_length = z.degenerated_length;
             r.zipper_length = z.zipper_length;
             r.zipper_edges = z.segments.len();
-            r.zipper_min_angle_deg = zipper_min_angle(z, &h.global, &f.points, &f.triangles);
+            r.zipper_min_angle_deg = zipper_min_angle(z, &h, &f.points, &f.triangles);
         }
         r
     });

@@ -24,6 +24,7 @@ use glam::{DVec2, DVec3};
 
 use super::{SharedWallOptions, SharedWallReport, Winner, SAGITTA_FACTOR, TOLERANCE_FACTOR};
 use crate::distance::Transferred;
+use crate::gapfill::{Hull, NO_GLOBAL};
 use crate::geometry::index2::SlabIndex;
 use crate::geometry::{key, EdgeKey, FastMap, FastSet};
 use crate::holecut::{Blanked, Topo};
@@ -736,23 +737,32 @@ pub(crate) fn zipper(
     Ok(z)
 }
 
-/// The smallest angle of the fill triangles with an edge on a zipper segment (degrees; 90
-/// when there are none). `global`: the hull points' combined indices.
-pub fn zipper_min_angle(
-    z: &Zipper,
-    global: &[u32],
-    points: &[DVec2],
-    triangles: &[[u32; 3]],
-) -> f64 {
-    let zs: FastSet<EdgeKey> = z.segments.iter().map(|s| key(s[0], s[1])).collect();
-    let g = |v: u32| global.get(v as usize).copied().unwrap_or(u32::MAX);
+/// The smallest angle of the fill triangles with an edge on a zipper segment (or on a piece
+/// of it, when the hull split it; degrees; 90 when there are none).
+pub fn zipper_min_angle(z: &Zipper, hull: &Hull, points: &[DVec2], triangles: &[[u32; 3]]) -> f64 {
+    let local: FastMap<u32, u32> = hull
+        .global
+        .iter()
+        .enumerate()
+        .filter(|(_, &g)| g != NO_GLOBAL)
+        .map(|(v, &g)| (g, v as u32))
+        .collect();
+    let splits: FastMap<EdgeKey, &[u32]> = hull
+        .splits
+        .iter()
+        .map(|(k, c)| (*k, c.as_slice()))
+        .collect();
+    let mut zs: FastSet<EdgeKey> = FastSet::default();
+    for s in &z.segments {
+        if let Some(chain) = splits.get(&key(s[0], s[1])) {
+            zs.extend(chain.windows(2).map(|w| key(w[0], w[1])));
+        } else if let (Some(&a), Some(&b)) = (local.get(&s[0]), local.get(&s[1])) {
+            zs.insert(key(a, b));
+        }
+    }
     let mut best: f64 = 90.0;
     for t in triangles {
-        let on = (0..3).any(|k| {
-            let (a, b) = (g(t[k]), g(t[(k + 1) % 3]));
-            a != u32::MAX && b != u32::MAX && zs.contains(&key(a, b))
-        });
-        if on {
+        if (0..3).any(|k| zs.contains(&key(t[k], t[(k + 1) % 3]))) {
             let [a, b, c] = t.map(|v| points[v as usize]);
             best = best.min(min_angle(a, b, c).to_degrees());
         }
