@@ -498,3 +498,131 @@ fn the_debug_dump_has_the_kept_degenerated_and_zipper_edges() {
         assert!(text.contains(name), "{name} in the dump");
     }
 }
+
+#[test]
+fn a_block_moved_along_the_wall_is_merged_again_reusing_the_prepared_work() {
+    // A moving-body loop's second step: the block slides 2e-5 along the leading edge (the
+    // wall runs along y there), the prepared work of both components comes from the cache,
+    // and the shared wall is found again within the tolerance.
+    let what = "block moved along the wall";
+    let bg = read_mesh(&fixture(BACKGROUND)).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let cache = dir.path().join("cache").display().to_string();
+    let (_, first) = merge(&["--cache", &cache], "first run");
+    let (out, report) = merge(
+        &[
+            "--cache",
+            &cache,
+            "--move",
+            "naca0012_le_block",
+            "0",
+            "2e-5",
+            "0",
+        ],
+        what,
+    );
+    check_output(&out, &bg, what);
+    for k in 0..2 {
+        assert_eq!(first["components"][k]["prepare"]["source"], "prepared");
+        let p = &report["components"][k]["prepare"];
+        assert_eq!(p["source"], "cache", "{what}: {p}");
+        assert_eq!(p["reused"], true, "{what}: {p}");
+    }
+    assert_eq!(report["reused"].as_array().unwrap().len(), 2);
+    assert_eq!(report["components"][1]["motion"]["dy"], 2e-5);
+    let sw = &report["steps"][0]["shared_wall"];
+    assert_eq!(sw["winner"], "naca0012_le_block", "{what}: {sw}");
+    assert_eq!(sw["zipper_edges"], 2, "{what}: {sw}");
+    let num = |k: &str| sw[k].as_f64().unwrap();
+    assert!(num("max_distance") <= num("tolerance_max"), "{what}: {sw}");
+    // Moved off the wall's other discretization: the largest distance grew.
+    let d0 = first["steps"][0]["shared_wall"]["max_distance"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        num("max_distance") > d0,
+        "{what}: {} vs {d0}",
+        num("max_distance")
+    );
+    assert_eq!(loops(&out).1.len(), 1, "{what}: one wall curve");
+}
+
+#[test]
+fn a_picture_of_the_shared_wall_merge_leaves_the_merge_unchanged() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |picture: bool| {
+        let out = dir.path().join(format!("out_{picture}.msh"));
+        let png = dir.path().join("merge.png");
+        let mut args = vec![
+            "merge".into(),
+            fixture(BACKGROUND).into_os_string(),
+            fixture(BLOCK).into_os_string(),
+            "--quiet".into(),
+            "-o".into(),
+            out.clone().into_os_string(),
+        ];
+        if picture {
+            args.extend(["--picture".into(), png.clone().into_os_string()]);
+        }
+        let (code, _, stderr) = run_overmend(&args);
+        assert_eq!(code, Some(0), "{stderr}");
+        std::fs::read(&out).unwrap()
+    };
+    assert!(run(true) == run(false), "the picture changes nothing");
+    let png = dir.path().join("merge.png");
+    let decoder = png::Decoder::new(std::fs::File::open(&png).unwrap());
+    let reader = decoder.read_info().unwrap();
+    let info = reader.info();
+    assert!(
+        info.width >= 400 && info.height >= 200,
+        "{}x{}",
+        info.width,
+        info.height
+    );
+}
+
+#[test]
+fn a_flap_wall_touching_the_background_flap_wall_at_its_trailing_edge_is_refused_clearly() {
+    // The 30P30N flap's near-body mesh a second time, turned about its trailing-edge point:
+    // by 120 degrees the two flap walls meet at that point only (the merged domain would
+    // pinch there), by 60 degrees the bodies overlap near the trailing edge.
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("flap_deflected.msh");
+    std::fs::copy(fixture("30p30n/elements/30p30n_flap.msh"), &copy).unwrap();
+    let out = dir.path().join("out.msh");
+    let run = |angle: &str| {
+        let (code, _, stderr) = run_overmend([
+            "merge".as_ref(),
+            fixture("30p30n/elements/30p30n_background.msh").as_os_str(),
+            fixture("30p30n/elements/30p30n_flap.msh").as_os_str(),
+            copy.as_os_str(),
+            "--move".as_ref(),
+            "flap_deflected".as_ref(),
+            "0".as_ref(),
+            "0".as_ref(),
+            angle.as_ref(),
+            "--pivot".as_ref(),
+            "flap_deflected".as_ref(),
+            // The trailing-edge point of 30p30n_flap.dat.
+            "0.5169720073".as_ref(),
+            "-0.0644374055".as_ref(),
+            "-o".as_ref(),
+            out.as_os_str(),
+        ]);
+        assert_ne!(code, Some(0), "{angle}: {stderr}");
+        assert!(!out.exists(), "{angle}: no output after a refusal");
+        stderr
+    };
+    let touch = run("-120");
+    assert!(
+        touch.contains(
+            "touches a wall of 'flap_deflected' at the single point (0.516972, -0.064437)"
+        ) && !touch.contains("crosses"),
+        "{touch}"
+    );
+    let cross = run("-60");
+    assert!(
+        cross.contains("crosses a wall of 'flap_deflected'"),
+        "{cross}"
+    );
+}

@@ -142,7 +142,20 @@ pub fn hole_region_shared(
     let excused =
         |a: &[DVec2; 2], b: &[DVec2; 2]| lying.contains(&bits(a)) || lying.contains(&bits(b));
     for part in background {
-        if let Some((a, b)) = walls_cross(&part.wall_polylines(), &ov_walls, &excused) {
+        let bg_walls = part.wall_polylines();
+        if let Some(at) = walls_touch(&bg_walls, &ov_walls, &excused) {
+            return Err(pair_err(format!(
+                "a wall of '{}' touches a wall of '{}' at the single point ({:.6}, {:.6}) \
+                 (a trailing edge on the other body, say): the merged fluid domain would \
+                 pinch there, which a conformal mesh cannot hold; move one body off the \
+                 other (by at least a wall cell) or mesh the two bodies as one",
+                part.name(),
+                overset.name(),
+                at.x,
+                at.y
+            )));
+        }
+        if let Some((a, b)) = walls_cross(&bg_walls, &ov_walls, &excused) {
             let at = crossing_point(a, b);
             return Err(pair_err(format!(
                 "a wall of '{}' crosses a wall of '{}' at ({:.6}, {:.6}) (edge {:?}–{:?} \
@@ -360,11 +373,65 @@ fn crossing_point(a: [DVec2; 2], b: [DVec2; 2]) -> DVec2 {
 /// The first pair of crossing wall edges (an edge of `a`, an edge of `b`) that `excused`
 /// does not excuse, if any. Walls that only touch at a point also count: a wall may not run
 /// into another body.
+/// The point where the walls `a` and `b` touch, when they meet at one point only (a wall
+/// vertex of one lying on the other) and neither body enters the other there (the edges at
+/// the point lie outside the other's loops). None when they do not meet or truly cross.
+fn walls_touch(
+    a: &[Vec<DVec2>],
+    b: &[Vec<DVec2>],
+    excused: &dyn Fn(&[DVec2; 2], &[DVec2; 2]) -> bool,
+) -> Option<DVec2> {
+    let pairs = wall_crossings(a, b, excused, usize::MAX);
+    let (ea, eb) = pairs.first()?;
+    let at = [ea[0], ea[1], eb[0], eb[1]].into_iter().find(|&p| {
+        // p is an end of one edge of each pair and on the other, and no other end of
+        // either lies on the other edge: the pair meets at p only.
+        let on = |q: DVec2, s: &[DVec2; 2]| segments_intersect(q, q, s[0], s[1]);
+        let only_p = |s: &[DVec2; 2], o: &[DVec2; 2]| s.iter().all(|&q| q == p || !on(q, o));
+        pairs.iter().all(|(x, y)| {
+            (x.contains(&p) || y.contains(&p))
+                && on(p, x)
+                && on(p, y)
+                && only_p(x, y)
+                && only_p(y, x)
+        })
+    })?;
+    // Each side's edges at the point: their midpoints outside the other's bodies.
+    let outside = |walls: &[Vec<DVec2>], others: &[Vec<DVec2>]| {
+        walls.iter().all(|w| {
+            let n = w.len();
+            (0..n).all(|k| {
+                let (u, v) = (w[k], w[(k + 1) % n]);
+                if u != at && v != at {
+                    return true;
+                }
+                let m = 0.5 * (u + v);
+                !others
+                    .iter()
+                    .any(|o| crate::geometry::plane::point_in_closed_polygon(m, o))
+            })
+        })
+    };
+    (outside(a, b) && outside(b, a)).then_some(at)
+}
+
+/// The first pair of edges of `a` and `b` that intersect (not excused).
 fn walls_cross(
     a: &[Vec<DVec2>],
     b: &[Vec<DVec2>],
     excused: &dyn Fn(&[DVec2; 2], &[DVec2; 2]) -> bool,
 ) -> Option<([DVec2; 2], [DVec2; 2])> {
+    wall_crossings(a, b, excused, 1).into_iter().next()
+}
+
+/// Up to `most` pairs of edges of `a` and `b` that intersect (not excused).
+fn wall_crossings(
+    a: &[Vec<DVec2>],
+    b: &[Vec<DVec2>],
+    excused: &dyn Fn(&[DVec2; 2], &[DVec2; 2]) -> bool,
+    most: usize,
+) -> Vec<([DVec2; 2], [DVec2; 2])> {
+    let mut out = Vec::new();
     let edges = |c: &[Vec<DVec2>]| -> Vec<[DVec2; 2]> {
         c.iter()
             .flat_map(|w| {
@@ -375,7 +442,7 @@ fn walls_cross(
     };
     let (ea, eb) = (edges(a), edges(b));
     if ea.is_empty() || eb.is_empty() {
-        return None;
+        return out;
     }
     // Bucket b's edges on a grid sized by a's edge count.
     let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
@@ -414,13 +481,16 @@ fn walls_cross(
                         && segments_intersect(e[0], e[1], eb[j][0], eb[j][1])
                         && !excused(e, &eb[j])
                     {
-                        return Some((*e, eb[j]));
+                        out.push((*e, eb[j]));
+                        if out.len() >= most {
+                            return out;
+                        }
                     }
                 }
             }
         }
     }
-    None
+    out
 }
 
 /// Closed segments a–b and c–d share a point.
