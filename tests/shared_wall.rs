@@ -124,9 +124,9 @@ fn a_leading_edge_block_sharing_the_airfoil_wall_wins_it_and_is_zipped_in() {
         BLOCK,
         "naca0012_le_block",
         2e-4,
-        // Measured 10.2 degrees (4.7 before the bare wall was split and the background
-        // gave way); what is left comes from the cut boundary layer's steps.
-        10.0,
+        // Measured 19.4 degrees (4.7 before the bare wall was split, 7.7 with the split
+        // alone; the background gave way at four cells).
+        19.0,
     );
 }
 
@@ -138,9 +138,10 @@ fn a_fine_patch_on_the_30p30n_flap_trailing_edge_wins_the_wall_and_is_zipped_in(
         "shared_wall/flap_te_patch.msh",
         "flap_te_patch",
         2e-4,
-        // Measured 3.6 degrees (0.4 before): the background's boundary layer, trimmed to a
-        // thin stack of long cells, meets the fill at a reflex corner its long top edge
-        // blocks Steiner points at (see the report).
+        // Measured 3.6 degrees (0.4 before, the bare wall split): the background's boundary
+        // layer, trimmed to a thin stack of long cells, meets the fill at a corner its long
+        // top edge blocks Steiner points at; giving way there only lays thinner rows bare
+        // (1.4, 1.2, ... degrees), so the first fill is kept.
         3.5,
     );
 }

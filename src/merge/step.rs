@@ -26,7 +26,8 @@ const SLIVER_FRACTION: f64 = 0.75;
 const MAX_FILL_ROUNDS: usize = 6;
 
 /// The kept background cells, not on a wall or the far field, around the background hull
-/// vertices of the fill triangles with a smallest angle under `limit` (degrees). Sorted.
+/// vertices of the worst fill triangle under `limit` (degrees) that has some. Sorted. One
+/// sliver at a time: the cut boundary layer steps back one cell, not a whole front.
 fn sliver_cells(
     tb: &Topo,
     b: &Blanked,
@@ -35,13 +36,21 @@ fn sliver_cells(
     limit: f64,
     nb: u32,
 ) -> Vec<usize> {
-    let mut out = Vec::new();
-    for t in &f.triangles {
-        let [p, q, r] = t.map(|v| f.points[v as usize]);
-        if crate::mesh::polysplit::min_angle(p, q, r).to_degrees() >= limit {
-            continue;
-        }
-        for &v in t {
+    let mut bad: Vec<(f64, usize)> = f
+        .triangles
+        .iter()
+        .enumerate()
+        .map(|(k, t)| {
+            let [p, q, r] = t.map(|v| f.points[v as usize]);
+            (crate::mesh::polysplit::min_angle(p, q, r).to_degrees(), k)
+        })
+        .filter(|&(a, _)| a < limit)
+        .collect();
+    bad.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+    // The worst sliver whose background vertices have cells that may go.
+    for (_, k) in bad {
+        let mut out = Vec::new();
+        for &v in &f.triangles[k] {
             let Some(&g) = h.global.get(v as usize) else {
                 continue;
             };
@@ -54,10 +63,13 @@ fn sliver_cells(
                 );
             }
         }
+        if !out.is_empty() {
+            out.sort_unstable();
+            out.dedup();
+            return out;
+        }
     }
-    out.sort_unstable();
-    out.dedup();
-    out
+    Vec::new()
 }
 
 /// Everything a merge produced.
