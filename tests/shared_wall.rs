@@ -124,6 +124,9 @@ fn a_leading_edge_block_sharing_the_airfoil_wall_wins_it_and_is_zipped_in() {
         BLOCK,
         "naca0012_le_block",
         2e-4,
+        // Measured 19.4 degrees (4.7 before the bare wall was split, 7.7 with the split
+        // alone; the background gave way at four cells).
+        19.0,
     );
 }
 
@@ -135,13 +138,26 @@ fn a_fine_patch_on_the_30p30n_flap_trailing_edge_wins_the_wall_and_is_zipped_in(
         "shared_wall/flap_te_patch.msh",
         "flap_te_patch",
         2e-4,
+        // Measured 3.6 degrees (0.4 before, the bare wall split): the background's boundary
+        // layer, trimmed to a thin stack of long cells, meets the fill at a corner its long
+        // top edge blocks Steiner points at; giving way there only lays thinner rows bare
+        // (1.4, 1.2, ... degrees), so the first fill is kept.
+        3.5,
     );
 }
 
 /// The overset `block_file` (component `name`) lies on the wall of `background` and wins
 /// it: the output's wall is the block's kept wall, the background's remaining wall and one
-/// zipper edge per hem, as long as the background's wall within `length_bound` (relative).
-fn check_winner(what: &str, background: &str, block_file: &str, name: &str, length_bound: f64) {
+/// zipper chain per hem, as long as the background's wall within `length_bound` (relative);
+/// the fill's smallest angle is at least `fill_bound` degrees.
+fn check_winner(
+    what: &str,
+    background: &str,
+    block_file: &str,
+    name: &str,
+    length_bound: f64,
+    fill_bound: f64,
+) {
     let bg = read_mesh(&fixture(background)).unwrap();
     let block = read_mesh(&fixture(block_file)).unwrap();
     let inputs = [
@@ -152,21 +168,21 @@ fn check_winner(what: &str, background: &str, block_file: &str, name: &str, leng
     let wall = check_output(&out, &bg, what);
 
     // The output wall: the block's wall edges it keeps, the background's remaining wall
-    // edges, and one zipper edge at each hem; nothing else.
+    // edges, and a zipper chain at each hem; nothing else.
     let block_wall = marked_edges(&block, "wall");
     let bg_wall = edge_set(&loops(&bg).1);
+    let pt = |k: &(u64, u64)| DVec2::new(f64::from_bits(k.0), f64::from_bits(k.1));
     let kept_block: BTreeSet<Edge> = wall.intersection(&block_wall).copied().collect();
     let kept_bg: BTreeSet<Edge> = wall.intersection(&bg_wall).copied().collect();
+    // The rest: the zipper edges and the pieces of the background's bare wall beside them
+    // that the hull split (a bare wall has no kept cell to stay conformal with); one chain
+    // per hem, every new point on the background's wall within the tolerance.
     let zipper: Vec<Edge> = wall
         .iter()
         .filter(|e| !block_wall.contains(*e) && !bg_wall.contains(*e))
         .copied()
         .collect();
-    assert_eq!(
-        zipper.len(),
-        2,
-        "{what}: one zipper edge per hem: {zipper:?}"
-    );
+    assert_eq!(chains(&zipper), 2, "{what}: one chain per hem: {zipper:?}");
     let longest_bg = bg_wall.iter().map(edge_len).fold(0.0, f64::max);
     for z in &zipper {
         assert!(
@@ -189,7 +205,6 @@ fn check_winner(what: &str, background: &str, block_file: &str, name: &str, leng
     // Every background wall edge away from the block (both ends further than the longest
     // background wall edge from every block wall point) is kept: only the wall under the
     // block was degenerated.
-    let pt = |k: &(u64, u64)| DVec2::new(f64::from_bits(k.0), f64::from_bits(k.1));
     let block_pts: Vec<DVec2> = block_wall.iter().flatten().map(pt).collect();
     let away: Vec<&Edge> = bg_wall
         .iter()
@@ -226,7 +241,24 @@ fn check_winner(what: &str, background: &str, block_file: &str, name: &str, leng
     assert_eq!(sw["zipper_edges"], 2);
     let num = |k: &str| sw[k].as_f64().unwrap_or_else(|| panic!("{k} in {sw}"));
     assert!((num("kept_length") - lk).abs() <= 1e-9 * lk, "{what}: {sw}");
-    assert!((num("zipper_length") - lz).abs() <= 1e-9, "{what}: {sw}");
+    assert!(num("zipper_length") <= lz + 1e-12, "{what}: {sw}");
+    let inputs: BTreeSet<(u64, u64)> = bg_wall
+        .iter()
+        .chain(&block_wall)
+        .flatten()
+        .copied()
+        .collect();
+    let bg_segs: Vec<[DVec2; 2]> = bg_wall.iter().map(|e| [pt(&e[0]), pt(&e[1])]).collect();
+    for k in zipper.iter().flatten().filter(|k| !inputs.contains(*k)) {
+        let d = bg_segs
+            .iter()
+            .map(|s| segment_distance(pt(k), s[0], s[1]))
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            d <= num("tolerance_max"),
+            "{what}: split point {d} off the wall"
+        );
+    }
     assert!(
         (num("overset_length") - shared).abs() <= 1e-9 * shared,
         "{what}: the whole bottom side is found shared: {sw}"
@@ -237,6 +269,43 @@ fn check_winner(what: &str, background: &str, block_file: &str, name: &str, leng
     let fill_min = report["fill"]["min_angle_deg"].as_f64().unwrap();
     eprintln!("{what}: smallest zipper angle {angle:.1}°, smallest fill angle {fill_min:.1}°");
     assert!(angle >= 15.0, "{what}: zipper angle {angle}");
+    assert!(fill_min >= fill_bound, "{what}: fill angle {fill_min}");
+}
+
+fn segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
+    let e = b - a;
+    let t = ((p - a).dot(e) / e.length_squared()).clamp(0.0, 1.0);
+    (a + t * e - p).length()
+}
+
+/// Connected components of a set of edges.
+fn chains(edges: &[Edge]) -> usize {
+    let mut parent: std::collections::BTreeMap<(u64, u64), (u64, u64)> = Default::default();
+    fn root(
+        p: &mut std::collections::BTreeMap<(u64, u64), (u64, u64)>,
+        k: (u64, u64),
+    ) -> (u64, u64) {
+        let mut r = k;
+        while let Some(&q) = p.get(&r) {
+            if q == r {
+                break;
+            }
+            r = q;
+        }
+        r
+    }
+    for e in edges {
+        for k in e {
+            parent.entry(*k).or_insert(*k);
+        }
+        let (a, b) = (root(&mut parent, e[0]), root(&mut parent, e[1]));
+        if a != b {
+            parent.insert(a, b);
+        }
+    }
+    let keys: Vec<(u64, u64)> = parent.keys().copied().collect();
+    let roots: BTreeSet<(u64, u64)> = keys.into_iter().map(|k| root(&mut parent, k)).collect();
+    roots.len()
 }
 
 #[test]
@@ -429,4 +498,132 @@ fn the_debug_dump_has_the_kept_degenerated_and_zipper_edges() {
     for name in ["\"kept\"", "\"degenerated\"", "\"zipper\""] {
         assert!(text.contains(name), "{name} in the dump");
     }
+}
+
+#[test]
+fn a_block_moved_along_the_wall_is_merged_again_reusing_the_prepared_work() {
+    // A moving-body loop's second step: the block slides 2e-5 along the leading edge (the
+    // wall runs along y there), the prepared work of both components comes from the cache,
+    // and the shared wall is found again within the tolerance.
+    let what = "block moved along the wall";
+    let bg = read_mesh(&fixture(BACKGROUND)).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let cache = dir.path().join("cache").display().to_string();
+    let (_, first) = merge(&["--cache", &cache], "first run");
+    let (out, report) = merge(
+        &[
+            "--cache",
+            &cache,
+            "--move",
+            "naca0012_le_block",
+            "0",
+            "2e-5",
+            "0",
+        ],
+        what,
+    );
+    check_output(&out, &bg, what);
+    for k in 0..2 {
+        assert_eq!(first["components"][k]["prepare"]["source"], "prepared");
+        let p = &report["components"][k]["prepare"];
+        assert_eq!(p["source"], "cache", "{what}: {p}");
+        assert_eq!(p["reused"], true, "{what}: {p}");
+    }
+    assert_eq!(report["reused"].as_array().unwrap().len(), 2);
+    assert_eq!(report["components"][1]["motion"]["dy"], 2e-5);
+    let sw = &report["steps"][0]["shared_wall"];
+    assert_eq!(sw["winner"], "naca0012_le_block", "{what}: {sw}");
+    assert_eq!(sw["zipper_edges"], 2, "{what}: {sw}");
+    let num = |k: &str| sw[k].as_f64().unwrap();
+    assert!(num("max_distance") <= num("tolerance_max"), "{what}: {sw}");
+    // Moved off the wall's other discretization: the largest distance grew.
+    let d0 = first["steps"][0]["shared_wall"]["max_distance"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        num("max_distance") > d0,
+        "{what}: {} vs {d0}",
+        num("max_distance")
+    );
+    assert_eq!(loops(&out).1.len(), 1, "{what}: one wall curve");
+}
+
+#[test]
+fn a_picture_of_the_shared_wall_merge_leaves_the_merge_unchanged() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |picture: bool| {
+        let out = dir.path().join(format!("out_{picture}.msh"));
+        let png = dir.path().join("merge.png");
+        let mut args = vec![
+            "merge".into(),
+            fixture(BACKGROUND).into_os_string(),
+            fixture(BLOCK).into_os_string(),
+            "--quiet".into(),
+            "-o".into(),
+            out.clone().into_os_string(),
+        ];
+        if picture {
+            args.extend(["--picture".into(), png.clone().into_os_string()]);
+        }
+        let (code, _, stderr) = run_overmend(&args);
+        assert_eq!(code, Some(0), "{stderr}");
+        std::fs::read(&out).unwrap()
+    };
+    assert!(run(true) == run(false), "the picture changes nothing");
+    let png = dir.path().join("merge.png");
+    let decoder = png::Decoder::new(std::fs::File::open(&png).unwrap());
+    let reader = decoder.read_info().unwrap();
+    let info = reader.info();
+    assert!(
+        info.width >= 400 && info.height >= 200,
+        "{}x{}",
+        info.width,
+        info.height
+    );
+}
+
+#[test]
+fn a_flap_wall_touching_the_background_flap_wall_at_its_trailing_edge_is_refused_clearly() {
+    // The 30P30N flap's near-body mesh a second time, turned about its trailing-edge point:
+    // by 120 degrees the two flap walls meet at that point only (the merged domain would
+    // pinch there), by 60 degrees the bodies overlap near the trailing edge.
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("flap_deflected.msh");
+    std::fs::copy(fixture("30p30n/elements/30p30n_flap.msh"), &copy).unwrap();
+    let out = dir.path().join("out.msh");
+    let run = |angle: &str| {
+        let (code, _, stderr) = run_overmend([
+            "merge".as_ref(),
+            fixture("30p30n/elements/30p30n_background.msh").as_os_str(),
+            fixture("30p30n/elements/30p30n_flap.msh").as_os_str(),
+            copy.as_os_str(),
+            "--move".as_ref(),
+            "flap_deflected".as_ref(),
+            "0".as_ref(),
+            "0".as_ref(),
+            angle.as_ref(),
+            "--pivot".as_ref(),
+            "flap_deflected".as_ref(),
+            // The trailing-edge point of 30p30n_flap.dat.
+            "0.5169720073".as_ref(),
+            "-0.0644374055".as_ref(),
+            "-o".as_ref(),
+            out.as_os_str(),
+        ]);
+        assert_ne!(code, Some(0), "{angle}: {stderr}");
+        assert!(!out.exists(), "{angle}: no output after a refusal");
+        stderr
+    };
+    let touch = run("-120");
+    assert!(
+        touch.contains(
+            "touches a wall of 'flap_deflected' at the single point (0.516972, -0.064437)"
+        ) && !touch.contains("crosses"),
+        "{touch}"
+    );
+    let cross = run("-60");
+    assert!(
+        cross.contains("crosses a wall of 'flap_deflected'"),
+        "{cross}"
+    );
 }
