@@ -69,6 +69,22 @@ fn check(path: &Path, what: &str, status: c_int) -> Result<()> {
     }
 }
 
+/// HDF5 (1.10, under CGNS) `flock`s every file it opens, and its descriptors are inherited by
+/// child processes that any thread forks meanwhile (HDF5 does not open with close-on-exec):
+/// such a child, e.g. a checker started by a test, keeps the lock for its whole life, and a
+/// later open of the same file then fails ("cgio_open_file: File-open error"). overmend opens
+/// each file once, under [`LOCK`], and renames its outputs into place itself, so HDF5's
+/// locks protect nothing here: they are switched off (HDF5's own `HDF5_USE_FILE_LOCKING`),
+/// unless the environment already says otherwise.
+fn avoid_hdf5_file_locks() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        if std::env::var_os("HDF5_USE_FILE_LOCKING").is_none() {
+            std::env::set_var("HDF5_USE_FILE_LOCKING", "FALSE");
+        }
+    });
+}
+
 /// An open file, closed when dropped.
 struct File {
     index: c_int,
@@ -76,6 +92,7 @@ struct File {
 
 impl File {
     fn open(path: &Path, mode: u32, shown: &Path) -> Result<File> {
+        avoid_hdf5_file_locks();
         let name = CString::new(path.as_os_str().as_encoded_bytes())
             .map_err(|_| Error::parse(shown, None, "CGNS: the file name holds a NUL byte"))?;
         let mut index = 0;
