@@ -35,6 +35,7 @@ use crate::{Error, Result};
 mod cache;
 mod cache3;
 mod debug;
+mod entries;
 mod report;
 mod session;
 mod session3;

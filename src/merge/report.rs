@@ -247,20 +247,8 @@ impl MergeReport {
             cells: out.cells.len(),
             points: out.points.len(),
             io_times: Vec::new(),
-            reused: m
-                .names
-                .iter()
-                .zip(&m.prepare)
-                .filter(|(_, p)| p.reused)
-                .map(|(n, _)| n.clone())
-                .collect(),
-            time_saved_seconds: m
-                .prepare
-                .iter()
-                .filter(|p| p.reused)
-                .map(|p| (p.prepare_seconds - p.seconds).max(0.0))
-                .sum::<f64>()
-                + 0.0, // an empty sum is -0.0
+            reused: reused_names(&m.names, &m.prepare),
+            time_saved_seconds: time_saved(&m.prepare),
             prepare_seconds: m.prepare.iter().map(|p| p.seconds).sum(),
         }
     }
@@ -417,4 +405,26 @@ fn quads(m: &Mesh) -> usize {
         .iter()
         .filter(|&&k| k == CellKind::Quad)
         .count()
+}
+
+/// The names of the components whose prepared work was reused (kept or read from the cache),
+/// for the 2D and 3D reports.
+pub(super) fn reused_names(names: &[String], prepare: &[PrepareInfo]) -> Vec<String> {
+    names
+        .iter()
+        .zip(prepare)
+        .filter(|(_, p)| p.reused)
+        .map(|(n, _)| n.clone())
+        .collect()
+}
+
+/// Prepare time the reuse saved: each reused component's prepare time less what reusing it
+/// cost now (reading a cache entry), for the 2D and 3D reports.
+pub(super) fn time_saved(prepare: &[PrepareInfo]) -> f64 {
+    prepare
+        .iter()
+        .filter(|p| p.reused)
+        .map(|p| (p.prepare_seconds - p.seconds).max(0.0))
+        // An empty f64 sum is -0.0; the report says 0.
+        .fold(0.0, |a, b| a + b)
 }

@@ -3,12 +3,10 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Instant;
 
 use super::cache::{feature_hash, prepare_cached};
-use super::{
-    find_component, merge_step, MergeOptions, Merged, MergedMany, MotionReport, PrepareInfo,
-};
+use super::entries::Entries;
+use super::{merge_step, MergeOptions, Merged, MergedMany, MotionReport, PrepareInfo};
 use crate::component::{transform_mesh, Component, Motion, PrepareOptions};
 use crate::gapfill::{CellSource, ORIGIN_FILL};
 use crate::interface::CutOptions;
@@ -35,17 +33,7 @@ struct PrepareKey {
     feature: u64,
 }
 
-#[derive(Debug)]
-struct Entry {
-    name: String,
-    /// The input mesh until it is prepared (then it lives in the component).
-    mesh: Option<Mesh>,
-    prepared: Option<(Arc<Component>, PrepareKey)>,
-    prepare_seconds: f64,
-    prepares: usize,
-    motion: Motion,
-    cut: Option<CutOptions>,
-}
+type Entries2 = Entries<Component, Motion, PrepareKey, ()>;
 
 /// Prepared components kept between merges: add the components, merge, move one
 /// ([`Session::set_motion`]) and merge again; only a component whose prepare inputs changed
@@ -54,7 +42,7 @@ struct Entry {
 /// Merge order is the order of [`Session::add`]: the first component is the background.
 pub struct Session {
     opts: MergeOptions,
-    entries: Vec<Entry>,
+    entries: Entries2,
     cache: Option<PathBuf>,
     progress: Option<ProgressFn>,
 }
@@ -73,7 +61,7 @@ impl Session {
     pub fn new(opts: MergeOptions) -> Session {
         Session {
             opts,
-            entries: Vec::new(),
+            entries: Entries::new(),
             cache: None,
             progress: None,
         }
@@ -106,79 +94,60 @@ impl Session {
 
     /// Adds a component (prepared at the next merge); returns its index.
     pub fn add(&mut self, name: impl Into<String>, mesh: Mesh) -> usize {
-        self.entries.push(Entry {
-            name: name.into(),
-            mesh: Some(mesh),
-            prepared: None,
-            prepare_seconds: 0.0,
-            prepares: 0,
-            motion: Motion::default(),
-            cut: None,
-        });
-        self.entries.len() - 1
+        self.entries.add(name.into(), mesh)
     }
 
     pub fn len(&self) -> usize {
-        self.entries.len()
+        self.entries.0.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.entries.is_empty()
+        self.entries.0.is_empty()
     }
 
     pub fn names(&self) -> Vec<String> {
-        self.entries.iter().map(|e| e.name.clone()).collect()
+        self.entries.names()
     }
 
     /// A component by name, or by its 0-based index written as a number (a name wins).
     pub fn find(&self, name_or_index: &str) -> Result<usize> {
-        find_component(name_or_index, &self.names())
+        self.entries.find(name_or_index)
     }
 
     /// The components' input meshes (in their own coordinates), in merge order.
     pub fn inputs(&self) -> Vec<(&str, &Mesh)> {
-        self.entries
-            .iter()
-            .map(|e| {
-                let mesh = match (&e.mesh, &e.prepared) {
-                    (Some(m), _) => m,
-                    (None, Some((c, _))) => &c.mesh,
-                    (None, None) => unreachable!("an entry has a mesh or a component"),
-                };
-                (e.name.as_str(), mesh)
-            })
-            .collect()
+        self.entries.inputs()
     }
 
     /// Sets the rigid motion of component `k` (replacing any earlier one: motions are
     /// relative to the component's own mesh, not cumulative).
     pub fn set_motion(&mut self, k: usize, motion: Motion) {
-        self.entries[k].motion = motion;
+        self.entries.0[k].motion = motion;
     }
 
     pub fn motion(&self, k: usize) -> Motion {
-        self.entries[k].motion
+        self.entries.0[k].motion
     }
 
     /// Hole-cutting options (criterion, fringe) for the step in which component `k` is the
     /// overset, instead of the session's.
     pub fn set_cut_options(&mut self, k: usize, cut: CutOptions) {
-        self.entries[k].cut = Some(cut);
+        self.entries.0[k].cut = Some(cut);
     }
 
     /// Component `k`'s own hole-cutting options, if it has any.
     pub fn cut_options(&self, k: usize) -> Option<&CutOptions> {
-        self.entries[k].cut.as_ref()
+        self.entries.0[k].cut.as_ref()
     }
 
     /// How many times component `k` was prepared (computed, not read from the cache).
     pub fn prepare_count(&self, k: usize) -> usize {
-        self.entries[k].prepares
+        self.entries.0[k].prepares
     }
 
     /// The prepared component `k`, once a merge prepared it.
     pub fn component(&self, k: usize) -> Option<&Arc<Component>> {
-        self.entries[k].prepared.as_ref().map(|(c, _)| c)
+        self.entries.0[k].prepared.as_ref().map(|(c, _)| c)
     }
 
     fn tick(&mut self, done: usize, total: usize, stage: &str) {
@@ -190,7 +159,7 @@ impl Session {
     /// Merges the components in order, preparing those not prepared yet (or whose prepare
     /// inputs changed) and reusing the others.
     pub fn merge(&mut self) -> Result<MergedMany> {
-        let n = self.entries.len();
+        let n = self.entries.0.len();
         if n < 2 {
             return Err(Error::BadOption(format!(
                 "a merge needs a background and at least one overset ({n} component(s) given)"
@@ -204,59 +173,28 @@ impl Session {
                 feature: feature_hash(self.opts.features.get(k)),
             })
             .collect();
-        let to_prepare = self
-            .entries
-            .iter()
-            .zip(&keys)
-            .filter(|(e, key)| !matches!(&e.prepared, Some((_, k)) if k == *key))
-            .count();
-        let total = to_prepare + 2 * (n - 1);
+        let total = self.entries.to_prepare(&keys) + 2 * (n - 1);
         let mut done = 0;
-        let mut prepare = Vec::with_capacity(n);
-        for k in 0..n {
-            let key = keys[k];
-            if matches!(&self.entries[k].prepared, Some((_, pk)) if *pk == key) {
-                prepare.push(PrepareInfo {
-                    source: "kept",
-                    reused: true,
-                    prepare_seconds: self.entries[k].prepare_seconds,
-                    seconds: 0.0,
-                    cache: None,
-                });
-                continue;
-            }
-            let stage = format!("prepare {}", self.entries[k].name);
-            self.tick(done, total, &stage);
-            let e = &mut self.entries[k];
-            // A copy: a failed prepare leaves the entry as it was, ready for another merge.
-            let mesh = match (&e.mesh, &e.prepared) {
-                (Some(m), _) => m.clone(),
-                (None, Some((c, _))) => c.mesh.clone(),
-                (None, None) => unreachable!("an entry has a mesh or a component"),
-            };
-            let clock = Instant::now();
-            let (comp, cache, stored_seconds) =
-                prepare_cached(mesh, &e.name, k, &self.opts, self.cache.as_deref())?;
-            let seconds = clock.elapsed().as_secs_f64();
-            let from_cache = cache == Some("hit");
-            if !from_cache {
-                e.prepares += 1;
-            }
-            e.prepare_seconds = stored_seconds.unwrap_or(seconds);
-            e.mesh = None;
-            e.prepared = Some((Arc::new(comp), key));
-            prepare.push(PrepareInfo {
-                source: if from_cache { "cache" } else { "prepared" },
-                reused: from_cache,
-                prepare_seconds: e.prepare_seconds,
-                seconds,
-                cache,
-            });
-            done += 1;
-        }
+        let Session {
+            opts,
+            entries,
+            cache,
+            progress,
+        } = self;
+        let prepared = entries.prepare_all(
+            &keys,
+            |stage| {
+                if let Some(f) = progress {
+                    f(Progress { done, total, stage });
+                }
+                done += 1;
+            },
+            |mesh, name, k| prepare_cached(mesh, name, k, opts, cache.as_deref()),
+        )?;
+        let prepare: Vec<PrepareInfo> = prepared.into_iter().map(|(p, _)| p).collect();
         let mut placed = Vec::with_capacity(n);
         let mut motions = Vec::with_capacity(n);
-        for e in &self.entries {
+        for e in &self.entries.0 {
             let comp = e.prepared.as_ref().expect("prepared above").0.clone();
             let rigid = e.motion.resolve(&comp)?;
             motions.push((!e.motion.is_none()).then(|| {
@@ -289,7 +227,7 @@ impl Session {
             }
             let stage = format!("merge {} ({k}/{})", names[k], n - 1);
             self.tick(done, total, &stage);
-            let cut = self.entries[k]
+            let cut = self.entries.0[k]
                 .cut
                 .clone()
                 .unwrap_or_else(|| self.opts.cut.clone());

@@ -9,8 +9,9 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use super::cache3::prepare_cached3;
+use super::entries::Entries;
 use super::solid::{merge_placed3, MergedMany3, MotionReport3, StageTime3};
-use super::{find_component, MergeOptions, PrepareInfo, Progress};
+use super::{MergeOptions, Progress};
 use crate::auxgrid::GridOptions;
 use crate::component3::{Component3, Motion3};
 use crate::distance::feature3::Feature3;
@@ -26,21 +27,10 @@ struct PrepareKey3 {
     backend: Backend,
 }
 
-#[derive(Debug)]
-struct Entry3 {
-    name: String,
-    /// The input mesh until it is prepared (then it lives in the component).
-    mesh: Option<Mesh>,
-    prepared: Option<(Arc<Component3>, PrepareKey3)>,
-    prepare_seconds: f64,
-    prepares: usize,
-    motion: Motion3,
-    cut: Option<CutOptions>,
-    /// The feature (`--feature` in 3D: polylines and surfaces): applied to a copy of the
-    /// prepared component for each merge, so the prepare (and its cache entry) stays the
-    /// plain one.
-    feature: Option<Feature3>,
-}
+/// Per component besides the common entry: the feature (`--feature` in 3D: polylines and
+/// surfaces), applied to a copy of the prepared component for each merge, so the prepare
+/// (and its cache entry) stays the plain one.
+type Entries3 = Entries<Component3, Motion3, PrepareKey3, Option<Feature3>>;
 
 /// Prepared 3D components kept between merges: add the components, merge, move one
 /// ([`Session3::set_motion`]) and merge again without a prepare.
@@ -49,7 +39,7 @@ struct Entry3 {
 #[derive(Debug)]
 pub struct Session3 {
     opts: MergeOptions,
-    entries: Vec<Entry3>,
+    entries: Entries3,
     cache: Option<PathBuf>,
 }
 
@@ -57,7 +47,7 @@ impl Session3 {
     pub fn new(opts: MergeOptions) -> Session3 {
         Session3 {
             opts,
-            entries: Vec::new(),
+            entries: Entries::new(),
             cache: None,
         }
     }
@@ -83,57 +73,47 @@ impl Session3 {
 
     /// Adds a component (prepared at the next merge); returns its index.
     pub fn add(&mut self, name: impl Into<String>, mesh: Mesh) -> usize {
-        self.entries.push(Entry3 {
-            name: name.into(),
-            mesh: Some(mesh),
-            prepared: None,
-            prepare_seconds: 0.0,
-            prepares: 0,
-            motion: Motion3::default(),
-            cut: None,
-            feature: None,
-        });
-        self.entries.len() - 1
+        self.entries.add(name.into(), mesh)
     }
 
     pub fn len(&self) -> usize {
-        self.entries.len()
+        self.entries.0.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.entries.is_empty()
+        self.entries.0.is_empty()
     }
 
     pub fn names(&self) -> Vec<String> {
-        self.entries.iter().map(|e| e.name.clone()).collect()
+        self.entries.names()
     }
 
     /// A component by name, or by its 0-based index written as a number (a name wins).
     pub fn find(&self, name_or_index: &str) -> Result<usize> {
-        find_component(name_or_index, &self.names())
+        self.entries.find(name_or_index)
     }
 
     /// Sets the rigid motion of component `k` (replacing any earlier one: motions are
     /// relative to the component's own mesh, not cumulative).
     pub fn set_motion(&mut self, k: usize, motion: Motion3) {
-        self.entries[k].motion = motion;
+        self.entries.0[k].motion = motion;
     }
 
     pub fn motion(&self, k: usize) -> Motion3 {
-        self.entries[k].motion
+        self.entries.0[k].motion
     }
 
     /// Hole-cutting options for the step in which component `k` is the overset.
     pub fn set_cut_options(&mut self, k: usize, cut: CutOptions) {
-        self.entries[k].cut = Some(cut);
+        self.entries.0[k].cut = Some(cut);
     }
 
     /// Makes component `k` feature-driven in the next merges (its wall-less patch takes its
     /// distance from these polylines and surfaces, [`Component3::use_feature`]); repeated
     /// calls add to it.
     pub fn add_feature(&mut self, k: usize, feature: Feature3) {
-        self.entries[k]
-            .feature
+        self.entries.0[k]
+            .extra
             .get_or_insert_with(Feature3::default)
             .extend(feature);
     }
@@ -141,12 +121,12 @@ impl Session3 {
     /// How many times component `k` was prepared (computed, not kept or read from the
     /// cache).
     pub fn prepare_count(&self, k: usize) -> usize {
-        self.entries[k].prepares
+        self.entries.0[k].prepares
     }
 
     /// The prepared component `k`, once a merge prepared it.
     pub fn component(&self, k: usize) -> Option<&Arc<Component3>> {
-        self.entries[k].prepared.as_ref().map(|(c, _)| c)
+        self.entries.0[k].prepared.as_ref().map(|(c, _)| c)
     }
 
     /// Merges the components in order, preparing those not prepared yet (or whose prepare
@@ -154,78 +134,46 @@ impl Session3 {
     /// A failed merge (a bad motion, an overset moved out of the background) leaves the
     /// session ready for another one.
     pub fn merge(&mut self, mut progress: Option<&mut dyn FnMut(Progress)>) -> Result<MergedMany3> {
-        let n = self.entries.len();
+        let n = self.entries.0.len();
         if n < 2 {
             return Err(Error::BadOption(
                 "merge needs a background and at least one overset mesh".into(),
             ));
         }
-        let key = PrepareKey3 {
-            grid: self.opts.prepare.grid,
-            backend: self.opts.backend,
-        };
-        let kept = |e: &Entry3| matches!(&e.prepared, Some((_, k)) if *k == key);
-        let to_prepare = self.entries.iter().filter(|e| !kept(e)).count();
-        let total = to_prepare + 3 * (n - 1);
+        let keys = vec![
+            PrepareKey3 {
+                grid: self.opts.prepare.grid,
+                backend: self.opts.backend,
+            };
+            n
+        ];
+        let total = self.entries.to_prepare(&keys) + 3 * (n - 1);
         let mut done = 0;
+        let (opts, cache) = (&self.opts, self.cache.as_deref());
+        let prepared = self.entries.prepare_all(
+            &keys,
+            |stage| {
+                if let Some(f) = progress.as_mut() {
+                    f(Progress { done, total, stage });
+                }
+                done += 1;
+            },
+            |mesh, name, _| prepare_cached3(mesh, name, opts, cache),
+        )?;
         let mut times = Vec::new();
         let mut prepare = Vec::with_capacity(n);
-        for k in 0..n {
-            if kept(&self.entries[k]) {
-                prepare.push(PrepareInfo {
-                    source: "kept",
-                    reused: true,
-                    prepare_seconds: self.entries[k].prepare_seconds,
-                    seconds: 0.0,
-                    cache: None,
-                });
-                continue;
+        for (info, ran) in prepared {
+            if let Some((stage, seconds)) = ran {
+                times.push(StageTime3 { stage, seconds });
             }
-            let e = &mut self.entries[k];
-            let stage = format!("prepare {}", e.name);
-            if let Some(f) = progress.as_mut() {
-                f(Progress {
-                    done,
-                    total,
-                    stage: &stage,
-                });
-            }
-            // A copy: a failed prepare leaves the entry as it was.
-            let mesh = match (&e.mesh, &e.prepared) {
-                (Some(m), _) => m.clone(),
-                (None, Some((c, _))) => c.mesh.clone(),
-                (None, None) => unreachable!("an entry has a mesh or a component"),
-            };
-            let clock = Instant::now();
-            let (comp, cache, stored) =
-                prepare_cached3(mesh, &e.name, &self.opts, self.cache.as_deref())?;
-            let seconds = clock.elapsed().as_secs_f64();
-            let hit = cache == Some("hit");
-            if !hit {
-                e.prepares += 1;
-            }
-            e.prepare_seconds = stored.unwrap_or(seconds);
-            e.mesh = None;
-            e.prepared = Some((Arc::new(comp), key));
-            times.push(StageTime3 {
-                stage: stage.clone(),
-                seconds,
-            });
-            prepare.push(PrepareInfo {
-                source: if hit { "cache" } else { "prepared" },
-                reused: hit,
-                prepare_seconds: e.prepare_seconds,
-                seconds,
-                cache,
-            });
-            done += 1;
+            prepare.push(info);
         }
         let mut components = Vec::with_capacity(n);
         let mut rigids = Vec::with_capacity(n);
         let mut motions = Vec::with_capacity(n);
-        for (k, e) in self.entries.iter().enumerate() {
+        for (k, e) in self.entries.0.iter().enumerate() {
             let mut comp = e.prepared.as_ref().expect("prepared above").0.clone();
-            if let Some(feature) = &e.feature {
+            if let Some(feature) = &e.extra {
                 if k == 0 {
                     return Err(Error::BadOption(format!(
                         "a feature on the background '{}': only an overset (a patch) can take \
@@ -251,7 +199,7 @@ impl Session3 {
             }));
             components.push(comp);
         }
-        let cuts = self.entries.iter().map(|e| e.cut.clone()).collect();
+        let cuts = self.entries.0.iter().map(|e| e.cut.clone()).collect();
         let mut m = merge_placed3(
             self.names(),
             components,

@@ -380,8 +380,8 @@ pub struct MergeReport3 {
     pub times: Vec<StageTime3>,
     /// Names of the components whose prepared work was reused (kept or from the cache).
     pub reused: Vec<String>,
-    /// Prepare time saved by the reuse: the sum of the reused components' prepare times
-    /// (as measured when they were prepared).
+    /// Prepare time saved by the reuse: the reused components' prepare times (as measured
+    /// when they were prepared) less what reusing them cost now (reading a cache entry).
     pub time_saved_seconds: f64,
 }
 
@@ -560,20 +560,8 @@ impl MergeReport3 {
             steps,
             output: output_report(m),
             times: m.times.clone(),
-            reused: m
-                .names
-                .iter()
-                .zip(&m.prepare)
-                .filter(|(_, p)| p.reused)
-                .map(|(n, _)| n.clone())
-                .collect(),
-            time_saved_seconds: m
-                .prepare
-                .iter()
-                .filter(|p| p.reused)
-                .map(|p| p.prepare_seconds)
-                // An empty f64 sum is -0.0; the report says 0.
-                .fold(0.0, |a, b| a + b),
+            reused: super::report::reused_names(&m.names, &m.prepare),
+            time_saved_seconds: super::report::time_saved(&m.prepare),
         }
     }
 
