@@ -150,13 +150,21 @@ impl<'a> Lexer<'a> {
 
     /// The next token, an error naming `what` at the end of the file.
     fn need(&mut self, what: &str) -> Result<Token> {
-        self.token()?
-            .ok_or_else(|| self.error(format!("file ends where {what} was expected")))
+        self.need_with(|| what.to_string())
+    }
+
+    /// [`Lexer::need`] with the name made only on error (the hot loops read millions of
+    /// tokens).
+    fn need_with(&mut self, what: impl FnOnce() -> String) -> Result<Token> {
+        match self.token()? {
+            Some(t) => Ok(t),
+            None => Err(self.error(format!("file ends where {} was expected", what()))),
+        }
     }
 
     /// Consumes the punctuation `c`.
     pub fn expect(&mut self, c: u8) -> Result<()> {
-        match self.need(&format!("'{}'", c as char))? {
+        match self.need_with(|| format!("'{}'", c as char))? {
             Token::Punct(d) if d == c => Ok(()),
             t => Err(self.error(format!("expected '{}', found {}", c as char, describe(&t)))),
         }
@@ -164,11 +172,43 @@ impl<'a> Lexer<'a> {
 
     /// A non-negative integer (a list size or a label).
     pub fn label(&mut self, what: &str) -> Result<usize> {
-        match self.need(what)? {
+        self.label_with(|| what.to_string())
+    }
+
+    /// [`Lexer::label`] with the name made only on error.
+    pub fn label_with(&mut self, what: impl Fn() -> String) -> Result<usize> {
+        // Fast path: a run of digits that ends the word (what the token path would return
+        // as a word and parse), read without making the word.
+        self.skip()?;
+        let (start, mut p, mut v) = (self.pos, self.pos, 0usize);
+        while let Some(&d) = self.bytes.get(p) {
+            if !d.is_ascii_digit() {
+                break;
+            }
+            match v
+                .checked_mul(10)
+                .and_then(|x| x.checked_add(usize::from(d - b'0')))
+            {
+                Some(x) => v = x,
+                None => {
+                    p = start;
+                    break;
+                }
+            }
+            p += 1;
+        }
+        let ends = self.bytes.get(p).map_or(true, |&d| {
+            d.is_ascii_whitespace() || matches!(d, b'(' | b')' | b'{' | b'}' | b';' | b'"')
+        });
+        if p > start && ends {
+            self.pos = p;
+            return Ok(v);
+        }
+        match self.need_with(&what)? {
             Token::Word(w) => w
                 .parse::<usize>()
-                .map_err(|_| self.error(format!("expected {what}, found '{w}'"))),
-            t => Err(self.error(format!("expected {what}, found {}", describe(&t)))),
+                .map_err(|_| self.error(format!("expected {}, found '{w}'", what()))),
+            t => Err(self.error(format!("expected {}, found {}", what(), describe(&t)))),
         }
     }
 
@@ -425,10 +465,10 @@ impl<'a> Lexer<'a> {
         offsets.push(0);
         let mut nodes = Vec::with_capacity(4 * n.min(self.bytes.len()));
         for i in 0..n {
-            let k = self.label(&format!("the vertex count of face {i}"))?;
+            let k = self.label_with(|| format!("the vertex count of face {i}"))?;
             self.expect(b'(')?;
             for _ in 0..k {
-                let v = self.label(&format!("a vertex of face {i}"))?;
+                let v = self.label_with(|| format!("a vertex of face {i}"))?;
                 nodes.push(u32::try_from(v).map_err(|_| self.error("vertex index too large"))?);
             }
             self.expect(b')')
