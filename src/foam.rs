@@ -15,7 +15,7 @@ use std::path::Path;
 use std::process::Command;
 
 use crate::error::{Error, Result};
-use crate::io::foam::write::{CONTROL_DICT, FV_SCHEMES, FV_SOLUTION};
+use crate::io::foam::write::CASE_DICTS;
 use crate::io::{read_mesh, write_mesh_as, Format};
 use crate::mesh::Mesh;
 
@@ -149,11 +149,7 @@ impl Drop for TempCase {
 fn prepare_case(workdir: &Path) -> Result<()> {
     let system = workdir.join("system");
     std::fs::create_dir_all(&system).map_err(|e| Error::io(&system, e))?;
-    for (name, text) in [
-        ("controlDict", CONTROL_DICT),
-        ("fvSchemes", FV_SCHEMES),
-        ("fvSolution", FV_SOLUTION),
-    ] {
+    for (name, text) in CASE_DICTS {
         let p = system.join(name);
         std::fs::write(&p, text).map_err(|e| Error::io(&p, e))?;
     }

@@ -38,11 +38,6 @@ pub fn read_feature_file(path: &Path) -> Result<Vec<Vec<DVec2>>> {
     parse_feature(path, &read_text(path)?)
 }
 
-/// Reads a 3D feature file (`x y z` points). Errors name the file and the line.
-pub fn read_feature_file3(path: &Path) -> Result<Vec<Vec<DVec3>>> {
-    parse_feature3(path, &read_text(path)?)
-}
-
 pub(super) fn read_text(path: &Path) -> Result<String> {
     let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
     if meta.len() > MAX_BYTES {

@@ -908,7 +908,7 @@ fn smooth_free_points(
         let mut any = false;
         for &v in &todo {
             let v = v as usize;
-            let mut best = star_q(pts, v);
+            let best = star_q(pts, v);
             if best >= target + 10.0 || best < 0.0 {
                 continue;
             }
@@ -921,32 +921,9 @@ fn smooth_free_points(
                     }
                 }
             }
-            let mut step = 0.5 * len / n.max(1) as f64;
-            let floor = step / 64.0;
+            let step = 0.5 * len / n.max(1) as f64;
             let start = pts[v];
-            while step >= floor {
-                let here = pts[v];
-                let mut found = None;
-                for d in [
-                    DVec3::X,
-                    -DVec3::X,
-                    DVec3::Y,
-                    -DVec3::Y,
-                    DVec3::Z,
-                    -DVec3::Z,
-                ] {
-                    pts[v] = here + d * step;
-                    let q = star_q(pts, v);
-                    if q > best + 1e-9 {
-                        best = q;
-                        found = Some(pts[v]);
-                    }
-                }
-                pts[v] = found.unwrap_or(here);
-                if found.is_none() {
-                    step *= 0.5;
-                }
-            }
+            compass_search(pts, v, step, step / 64.0, best, |p| star_q(p, v));
             if pts[v] != start {
                 moved[v] = true;
                 any = true;
@@ -957,6 +934,43 @@ fn smooth_free_points(
         }
     }
     moved.iter().filter(|&&m| m).count()
+}
+
+/// Compass search: moves `pts[v]` by ±`step` along x, y and z while a move raises
+/// `quality` (by more than 1e-9 over `best`, its value now), halving the step when none does,
+/// down to `floor`. Returns the quality reached.
+fn compass_search(
+    pts: &mut [DVec3],
+    v: usize,
+    mut step: f64,
+    floor: f64,
+    mut best: f64,
+    quality: impl Fn(&[DVec3]) -> f64,
+) -> f64 {
+    while step >= floor {
+        let here = pts[v];
+        let mut found = None;
+        for d in [
+            DVec3::X,
+            -DVec3::X,
+            DVec3::Y,
+            -DVec3::Y,
+            DVec3::Z,
+            -DVec3::Z,
+        ] {
+            pts[v] = here + d * step;
+            let q = quality(pts);
+            if q > best + 1e-9 {
+                best = q;
+                found = Some(pts[v]);
+            }
+        }
+        pts[v] = found.unwrap_or(here);
+        if found.is_none() {
+            step *= 0.5;
+        }
+    }
+    best
 }
 
 /// Sliver removal where the smoothing has nothing to move (a tetrahedron on four hull
@@ -1049,32 +1063,11 @@ fn split_sliver_edges(
             ring.push(x);
             ring.push(y);
         }
-        let mut best = ring_q(pts, &ring);
         let len = (pts[u as usize] - pts[v as usize]).length();
-        let mut step = 0.25 * len;
-        while step >= len / 256.0 {
-            let here = pts[m as usize];
-            let mut found = None;
-            for d in [
-                DVec3::X,
-                -DVec3::X,
-                DVec3::Y,
-                -DVec3::Y,
-                DVec3::Z,
-                -DVec3::Z,
-            ] {
-                pts[m as usize] = here + d * step;
-                let r = ring_q(pts, &ring);
-                if r > best + 1e-9 {
-                    best = r;
-                    found = Some(pts[m as usize]);
-                }
-            }
-            pts[m as usize] = found.unwrap_or(here);
-            if found.is_none() {
-                step *= 0.5;
-            }
-        }
+        let start_q = ring_q(pts, &ring);
+        let best = compass_search(pts, m as usize, 0.25 * len, len / 256.0, start_q, |p| {
+            ring_q(p, &ring)
+        });
         if best <= old_q + 1e-9 {
             pts.pop();
             continue;
@@ -1312,15 +1305,7 @@ fn gap_angle(pts: &[DVec3], t1: [u32; 3], t2: [u32; 3], a: u32, b: u32) -> f64 {
     let [x, y, z] = t1.map(|v| pts[v as usize]);
     let n1 = (y - x).cross(z - x);
     let (u1, u2) = (third(t1), third(t2));
-    let w1 = n1 - e * n1.dot(e);
-    let phi = u2
-        .dot(w1.normalize_or_zero())
-        .atan2(u2.dot(u1.normalize_or_zero()));
-    if phi < 0.0 {
-        phi + std::f64::consts::TAU
-    } else {
-        phi
-    }
+    crate::geometry::space::swept_angle(u1, u2, n1 - e * n1.dot(e))
 }
 
 /// Labels the triangles by connected component through shared edges.

@@ -4,6 +4,20 @@ use glam::DVec3;
 
 /// The point of segment ab closest to `p` (`b` itself at the far end, so the end points
 /// come out exactly).
+/// The angle (radians, in [0, 2π)) swept from `u1` to `u2` in the plane both lie in (normal
+/// to an edge), turning towards `w1` (in that plane, across `u1`): the gap between two faces
+/// around their common edge, measured from the first on the side its normal points to.
+pub fn swept_angle(u1: DVec3, u2: DVec3, w1: DVec3) -> f64 {
+    let phi = u2
+        .dot(w1.normalize_or_zero())
+        .atan2(u2.dot(u1.normalize_or_zero()));
+    if phi < 0.0 {
+        phi + std::f64::consts::TAU
+    } else {
+        phi
+    }
+}
+
 pub fn closest_on_segment(p: DVec3, a: DVec3, b: DVec3) -> DVec3 {
     let ab = b - a;
     let l2 = ab.length_squared();

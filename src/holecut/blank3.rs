@@ -1228,15 +1228,7 @@ fn face_gap_angle(m: &Mesh, f1: &[u32], f2: &[u32], a: u32, b: u32) -> f64 {
         let (u, w) = (p(f1[k]), p(f1[(k + 1) % f1.len()]));
         n1 += u.cross(w);
     }
-    let (u1, u2, w1) = (perp(centre(f1) - pa), perp(centre(f2) - pa), perp(n1));
-    let phi = u2
-        .dot(w1.normalize_or_zero())
-        .atan2(u2.dot(u1.normalize_or_zero()));
-    if phi < 0.0 {
-        phi + std::f64::consts::TAU
-    } else {
-        phi
-    }
+    crate::geometry::space::swept_angle(perp(centre(f1) - pa), perp(centre(f2) - pa), perp(n1))
 }
 
 /// One sweep of the notch rule over one mesh (a manifold hull): at every hull edge whose two

@@ -115,7 +115,8 @@ impl Ctx<'_> {
         };
         let m = mesh.marker_index(&zname, self.cell_dim);
         mesh.cell_marker.iter_mut().for_each(|c| *c = m);
-        self.fields(z, &zname, &mut mesh)?;
+        let structured = (zt == ffi::ZoneType_t_Structured).then_some(size);
+        self.fields(z, &zname, &mut mesh, structured)?;
         if mesh.cells.is_empty() {
             return Err(self.err(&zname, format!("no element of dimension {}", self.cell_dim)));
         }
@@ -332,7 +333,9 @@ impl Ctx<'_> {
     }
 
     /// The zone's BCs: (name, point set type, location, points).
-    fn bcs(&self, z: c_int, zname: &str) -> Result<Vec<Bc>> {
+    /// `index_dim`: 1 for an unstructured zone (element or vertex numbers), the cell dimension
+    /// for a structured one (ijk points).
+    fn bcs(&self, z: c_int, zname: &str, index_dim: usize) -> Result<Vec<Bc>> {
         let (path, f) = (self.path, self.f);
         let mut nb = 0;
         check(path, "count BCs", unsafe {
@@ -363,11 +366,6 @@ impl Ctx<'_> {
             check(path, "BC location", unsafe {
                 ffi::cg_boco_gridlocation_read(f, 1, z, b, &mut loc)
             })?;
-            let index_dim = if self.is_structured(z) {
-                self.cell_dim
-            } else {
-                1
-            };
             let mut pts = vec![0 as c_int; np.max(0) as usize * index_dim];
             // Normals, when stored, are read into a scratch buffer (doubles, 3 per point).
             let mut normals = vec![0.0f64; (nls.max(0) as usize) * 3 + 1];
@@ -380,12 +378,6 @@ impl Ctx<'_> {
         Ok(out)
     }
 
-    fn is_structured(&self, z: c_int) -> bool {
-        let mut zt = 0;
-        unsafe { ffi::cg_zone_type(self.f, 1, z, &mut zt) };
-        zt == ffi::ZoneType_t_Structured
-    }
-
     fn bcs_unstructured(
         &self,
         z: c_int,
@@ -395,7 +387,7 @@ impl Ctx<'_> {
         lo: c_int,
     ) -> Result<()> {
         let mut named = vec![false; mesh.boundary.len()];
-        for (name, pt, loc, pts) in self.bcs(z, zname)? {
+        for (name, pt, loc, pts) in self.bcs(z, zname, 1)? {
             let marker = mesh.marker_index(&name, self.cell_dim - 1);
             let elements: Vec<c_int> = match pt {
                 ffi::PointSetType_t_PointRange | ffi::PointSetType_t_ElementRange
@@ -606,7 +598,7 @@ impl Ctx<'_> {
             }
         }
         let mut marker_of: Vec<Option<u32>> = vec![None; faces.len()];
-        for (name, pt, _, pts) in self.bcs(z, zname)? {
+        for (name, pt, _, pts) in self.bcs(z, zname, d)? {
             if pt != ffi::PointSetType_t_PointRange || pts.len() != 2 * d {
                 return Err(self.err(zname, format!("BC '{name}': a structured BC is read from a point range (this one has point set type {pt})")));
             }
@@ -649,13 +641,20 @@ impl Ctx<'_> {
     }
 
     /// Cell-centred and vertex FlowSolution fields.
-    fn fields(&self, z: c_int, zname: &str, mesh: &mut Mesh) -> Result<()> {
+    /// `structured`: a structured zone's sizes (as `cg_zone_read` gave them), whose cell and
+    /// vertex data are indexed over boxes.
+    fn fields(
+        &self,
+        z: c_int,
+        zname: &str,
+        mesh: &mut Mesh,
+        structured: Option<[c_int; 9]>,
+    ) -> Result<()> {
         let (path, f) = (self.path, self.f);
         let mut ns = 0;
         check(path, "count solutions", unsafe {
             ffi::cg_nsols(f, 1, z, &mut ns)
         })?;
-        let structured = self.is_structured(z);
         for s in 1..=ns {
             let (mut sname, mut loc) = (name_buf(), 0);
             check(path, "read solution", unsafe {
@@ -667,12 +666,7 @@ impl Ctx<'_> {
                 _ => continue,
             };
             // Structured cell data is indexed over the cell box; unstructured over 1..n.
-            let (rmin, rmax): (Vec<c_int>, Vec<c_int>) = if structured {
-                let mut size = [0 as c_int; 9];
-                let mut nm = name_buf();
-                check(path, "read zone", unsafe {
-                    ffi::cg_zone_read(f, 1, z, nm.as_mut_ptr(), size.as_mut_ptr())
-                })?;
+            let (rmin, rmax): (Vec<c_int>, Vec<c_int>) = if let Some(size) = structured {
                 let d = self.cell_dim;
                 let off = if loc == ffi::GridLocation_t_CellCenter {
                     d

@@ -156,11 +156,7 @@ pub fn write_polymesh(mesh: &Mesh, path: &Path) -> Result<()> {
     let system = case.join("system");
     if !system.join("controlDict").exists() {
         std::fs::create_dir_all(&system).map_err(|e| Error::io(&system, e))?;
-        for (name, text) in [
-            ("controlDict", CONTROL_DICT),
-            ("fvSchemes", FV_SCHEMES),
-            ("fvSolution", FV_SOLUTION),
-        ] {
+        for (name, text) in CASE_DICTS {
             let p = system.join(name);
             if !p.exists() {
                 super::super::atomic_write(&p, |w| w.write_all(text.as_bytes()))?;
@@ -316,15 +312,21 @@ fn header(w: &mut dyn Write, class: &str, object: &str, note: Option<&str>) -> s
     )
 }
 
+/// The `system/` files of a case that `checkMesh` runs on, by name.
+pub(crate) const CASE_DICTS: [(&str, &str); 3] = [
+    ("controlDict", CONTROL_DICT),
+    ("fvSchemes", FV_SCHEMES),
+    ("fvSolution", FV_SOLUTION),
+];
+
 /// The `system/` dictionaries that let `checkMesh` (which builds fvMesh geometry, reading
 /// but not using the schemes) run on a case; shared with the checkMesh harness (crate::foam).
-pub(crate) const CONTROL_DICT: &str =
-    "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
+const CONTROL_DICT: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
 dictionary;\n    object controlDict;\n}\n// written by overmend so that checkMesh runs; set \
 up the solver here\napplication simpleFoam;\nstartFrom startTime;\nstartTime 0;\nstopAt \
 endTime;\nendTime 1;\ndeltaT 1;\nwriteControl timeStep;\nwriteInterval 1;\n";
-pub(crate) const FV_SCHEMES: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
+const FV_SCHEMES: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
 dictionary;\n    object fvSchemes;\n}\nddtSchemes {}\ngradSchemes {}\ndivSchemes \
 {}\nlaplacianSchemes {}\ninterpolationSchemes {}\nsnGradSchemes {}\n";
-pub(crate) const FV_SOLUTION: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
+const FV_SOLUTION: &str = "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class \
 dictionary;\n    object fvSolution;\n}\n";
