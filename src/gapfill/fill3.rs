@@ -279,7 +279,7 @@ pub fn merge_pair3(
 }
 
 /// [`merge_pair3`] on the topologies the blanking built
-/// ([`crate::holecut::blank3::blank3_with`]).
+/// ([`crate::holecut::blank3::blank3_with`]): [`fill_gap3`], then [`assemble3`].
 pub fn merge_pair3_with(
     tb: &Topo3,
     bg_keep: &[bool],
@@ -288,6 +288,40 @@ pub fn merge_pair3_with(
     opts: &Fill3Options,
     backend: Backend,
 ) -> Result<Merged3> {
+    let gap = fill_gap3(tb, bg_keep, to, ov_keep, opts, backend)?;
+    Ok(assemble3(tb, bg_keep, to, ov_keep, gap))
+}
+
+/// The fill of a gap before it is assembled with the kept cells ([`fill_gap3`]): enough to
+/// judge it (statistics, slivers) without building the merged mesh, so the clean-up can
+/// try several and assemble only the one it keeps.
+#[derive(Debug, Clone)]
+pub struct GapFill3 {
+    /// Fill points: the hull's points (`global`, combined numbering) first, then the
+    /// pyramid apexes and TetGen's Steiner points.
+    points: Vec<DVec3>,
+    global: Vec<u32>,
+    /// Points of the PLC (hull points and apexes).
+    plc_points: usize,
+    pyramids: Vec<[u32; 5]>,
+    tets: Vec<[u32; 4]>,
+    /// Statistics so far: everything but the neighbour volume ratios and the TAU failures,
+    /// which [`assemble3`] adds from the merged mesh.
+    pub stats: Fill3Stats,
+    /// As [`Merged3::slivers`].
+    pub slivers: Vec<Sliver3>,
+}
+
+/// The gap between the kept cells of two 3D meshes filled: hull, pyramids on the hull's
+/// quads, TetGen fill, smoothing; [`assemble3`] with the same keep flags builds the mesh.
+pub fn fill_gap3(
+    tb: &Topo3,
+    bg_keep: &[bool],
+    to: &Topo3,
+    ov_keep: &[bool],
+    opts: &Fill3Options,
+    backend: Backend,
+) -> Result<GapFill3> {
     let (background, overset) = (tb.mesh(), to.mesh());
     let meshes = [background, overset];
     let keeps = [bg_keep, ov_keep];
@@ -684,7 +718,50 @@ pub fn merge_pair3_with(
         });
     }
 
-    // 4. Assembly. Combined numbering: background, overset, apexes, Steiner points.
+    for t in &fill_tets {
+        let (lo, hi) = tet_dihedral_range(t.map(|v| fill_pts[v as usize]));
+        stats.min_dihedral_deg = stats.min_dihedral_deg.min(lo);
+        stats.max_dihedral_deg = stats.max_dihedral_deg.max(hi);
+    }
+    stats.tetrahedra = fill_tets.len();
+    stats.steiner_points = fill_pts.len() - all_pts.len();
+    Ok(GapFill3 {
+        points: fill_pts,
+        global,
+        plc_points: all_pts.len(),
+        pyramids,
+        tets: fill_tets,
+        stats,
+        slivers,
+    })
+}
+
+/// The merged mesh of the kept cells (the keep flags [`fill_gap3`] was given) and the fill.
+pub fn assemble3(
+    tb: &Topo3,
+    bg_keep: &[bool],
+    to: &Topo3,
+    ov_keep: &[bool],
+    gap: GapFill3,
+) -> Merged3 {
+    let (background, overset) = (tb.mesh(), to.mesh());
+    let meshes = [background, overset];
+    let keeps = [bg_keep, ov_keep];
+    let topo = [tb, to];
+    let nb = background.points.len() as u32;
+    let offs = [0u32, nb];
+    let GapFill3 {
+        points: fill_pts,
+        global,
+        plc_points,
+        pyramids,
+        tets: fill_tets,
+        mut stats,
+        slivers,
+    } = gap;
+    let nh = global.len();
+    debug_assert!(plc_points >= nh);
+    // Combined numbering: background, overset, apexes, Steiner points.
     let no = overset.points.len() as u32;
     let plc_global = |v: u32| -> u32 {
         if (v as usize) < nh {
@@ -743,8 +820,8 @@ pub fn merge_pair3_with(
         }
     }
     let mut fill_id = 0u32;
-    for k in 0..quads.len() {
-        let py = pyramid_nodes(k).map(|v| map(plc_global(v), plc_coord(v), &mut points));
+    for p in &pyramids {
+        let py = p.map(|v| map(plc_global(v), plc_coord(v), &mut points));
         mesh.push_cell(CellKind::Pyramid, &py, fluid);
         origin.push(ORIGIN_FILL);
         sources.push(CellSource::Fill(fill_id));
@@ -797,15 +874,13 @@ pub fn merge_pair3_with(
         data: origin,
     });
     mesh.drop_unused_markers();
-    stats.tetrahedra = fill_tets.len();
-    stats.steiner_points = fill_pts.len() - np;
     quality_stats(&mesh, &sources, &mut stats);
-    Ok(Merged3 {
+    Merged3 {
         mesh,
         sources,
         stats,
         slivers,
-    })
+    }
 }
 
 /// The smoothing aims this far above the sliver target, so that a point it leaves just at
@@ -1468,11 +1543,6 @@ fn quality_stats(mesh: &Mesh, sources: &[CellSource], stats: &mut Fill3Stats) {
         }
         if fill && tau_min_volume(kind, nodes, pts) <= 0.0 {
             stats.tau_failures += 1;
-        }
-        if kind == CellKind::Tetra && fill {
-            let (lo, hi) = tet_dihedral_range([0, 1, 2, 3].map(|k| pts[nodes[k] as usize]));
-            stats.min_dihedral_deg = stats.min_dihedral_deg.min(lo);
-            stats.max_dihedral_deg = stats.max_dihedral_deg.max(hi);
         }
         let mut touched = false;
         for face in kind.faces() {

@@ -500,17 +500,17 @@ pub fn blank3(
 ) -> Result<Blanked, String> {
     let tb = Topo3::new(background, true, "background")?;
     let to = Topo3::new(overset, false, "overset")?;
-    blank3_with(&tb, &to, in_d, opts)
+    blank3_with(&tb, &to, in_d, opts).map(|(b, _)| b)
 }
 
 /// [`blank3`] on topologies already built (the 3D driver builds them once for the blanking
-/// and the fill).
+/// and the fill), with what the narrow-gap sweep tested (for [`blank3_remove`]).
 pub fn blank3_with(
     tb: &Topo3,
     to: &Topo3,
     in_d: &(dyn Fn(DVec3) -> bool + Sync),
     opts: &Cleanup3Options,
-) -> Result<Blanked, String> {
+) -> Result<(Blanked, CleanupMemo), String> {
     let (background, overset) = (tb.mesh, to.mesh);
     let gap = if opts.gap_factor > 0.0 {
         opts.gap_factor
@@ -537,8 +537,9 @@ pub fn blank3_with(
         overset: cut(keep_o),
         passes: 0,
     };
-    sweep(tb, to, &mut blanked, gap, opts)?;
-    Ok(blanked)
+    let mut memo = CleanupMemo::default();
+    sweep(tb, to, &mut blanked, gap, opts, &mut memo)?;
+    Ok((blanked, memo))
 }
 
 /// Removes `cells` (0 background / 1 overset, cell) from a [`blank3_with`] result for the
@@ -549,6 +550,7 @@ pub fn blank3_remove(
     tb: &Topo3,
     to: &Topo3,
     blanked: &mut Blanked,
+    memo: &mut CleanupMemo,
     cells: &[(usize, u32)],
     opts: &Cleanup3Options,
 ) -> Result<usize, String> {
@@ -568,7 +570,7 @@ pub fn blank3_remove(
     }
     if n > 0 {
         let before = blanked.passes;
-        sweep(tb, to, blanked, gap, opts)?;
+        sweep(tb, to, blanked, gap, opts, memo)?;
         blanked.passes += before;
     }
     Ok(n)
@@ -581,12 +583,12 @@ fn sweep(
     blanked: &mut Blanked,
     gap: f64,
     opts: &Cleanup3Options,
+    memo: &mut CleanupMemo,
 ) -> Result<(), String> {
     let max_passes = opts.max_passes;
     let (cb, co) = (&mut blanked.background, &mut blanked.overset);
     let mut passes = 0;
     let mut gap_due = true;
-    let mut checked = CheckedHull::default();
     // Removal counts at which a sweep is known to find nothing: a manifold sweep that
     // changed nothing, or any isolated sweep (it is idempotent: what it keeps is connected
     // and anchored, or one piece). Keep flags change only by removals, so with the count
@@ -597,7 +599,7 @@ fn sweep(
         passes += 1;
         let mut changed = false;
         if gap_due {
-            let (b, o, fails) = gap_sweep(tb, to, cb, co, gap, &mut checked);
+            let (b, o, fails) = gap_sweep(tb, to, cb, co, gap, &mut memo.gap);
             if !fails.is_empty() {
                 return Err(format!(
                     "blank3: background wall cells conflict with overset wall cells (the \
@@ -609,39 +611,51 @@ fn sweep(
             gap_due = o;
         }
         let ob = co.removed.len();
-        for (t, c, done) in [
-            (tb, &mut *cb, &mut manifold_b),
-            (to, &mut *co, &mut manifold_o),
-        ] {
-            if *done != Some(c.removed.len()) {
-                let ch = manifold_sweep(t, c);
+        // The two meshes' manifold, isolated and notch sweeps each read and change only
+        // their own keep flags: run side by side.
+        let manifold =
+            |t: &Topo3, c: &mut ComponentCut, done: &mut Option<usize>, k: &mut KnownDisks| {
+                if *done == Some(c.removed.len()) {
+                    return false;
+                }
+                let ch = manifold_sweep(t, c, k);
                 *done = (!ch).then_some(c.removed.len());
-                changed |= ch;
+                ch
+            };
+        let [kb, ko] = &mut memo.disks;
+        let (b, o) = rayon::join(
+            || manifold(tb, cb, &mut manifold_b, kb),
+            || manifold(to, co, &mut manifold_o, ko),
+        );
+        changed |= b || o;
+        let isolated = |t: &Topo3, c: &mut ComponentCut, done: &mut Option<usize>| {
+            if *done == Some(c.removed.len()) {
+                return false;
             }
-        }
-        for (t, c, done) in [
-            (tb, &mut *cb, &mut isolated_b),
-            (to, &mut *co, &mut isolated_o),
-        ] {
-            if *done != Some(c.removed.len()) {
-                changed |= isolated_sweep(t, c);
-                *done = Some(c.removed.len());
-            }
-        }
+            let ch = isolated_sweep(t, c);
+            *done = Some(c.removed.len());
+            ch
+        };
+        let (b, o) = rayon::join(
+            || isolated(tb, cb, &mut isolated_b),
+            || isolated(to, co, &mut isolated_o),
+        );
+        changed |= b || o;
         if !changed && opts.notch_angle_deg > 0.0 {
             // Only on manifold, anchored hulls (nothing else changed this pass), so every
             // hull edge has its two faces.
-            for (t, c) in [(tb, &mut *cb), (to, &mut *co)] {
-                changed |= notch_sweep(t, c, opts.notch_angle_deg.to_radians());
-            }
+            let angle = opts.notch_angle_deg.to_radians();
+            let (b, o) = rayon::join(|| notch_sweep(tb, cb, angle), || notch_sweep(to, co, angle));
+            changed |= b || o;
         }
         gap_due |= co.removed.len() != ob;
         if !changed {
             break;
         }
         if passes >= max_passes {
-            let mut what = manifold_failures(tb, &cb.keep, "background");
-            what.extend(manifold_failures(to, &co.keep, "overset"));
+            let [kb, ko] = &mut memo.disks;
+            let mut what = manifold_failures(tb, cb, kb, "background");
+            what.extend(manifold_failures(to, co, ko, "overset"));
             return Err(format!(
                 "blank3: clean-up still changing after {passes} passes; {}",
                 if what.is_empty() {
@@ -653,8 +667,12 @@ fn sweep(
         }
     }
     // What the sweeps could not fix (protected cells in the way).
-    let mut what = manifold_failures(tb, &cb.keep, "background");
-    what.extend(manifold_failures(to, &co.keep, "overset"));
+    let [kb, ko] = &mut memo.disks;
+    let (mut what, o) = rayon::join(
+        || manifold_failures(tb, cb, kb, "background"),
+        || manifold_failures(to, co, ko, "overset"),
+    );
+    what.extend(o);
     if !what.is_empty() {
         return Err(format!(
             "blank3: hull not a closed 2-manifold after {passes} passes (wall cells block \
@@ -945,12 +963,46 @@ fn gap_sweep(
     (chb, cho, fails)
 }
 
+/// What the clean-up sweeps found settled, kept from [`blank3_with`] for [`blank3_remove`]
+/// so a clean-up that gives way for the fill looks again only where its removals changed
+/// something: the overset hull faces the narrow-gap sweep tested (removals never make a
+/// tested face conflict: see [`gap_sweep`]), and per mesh the hull vertices whose
+/// neighbourhood was a disk (it stays one until a cell around the vertex is removed).
+#[derive(Debug, Clone, Default)]
+pub struct CleanupMemo {
+    gap: CheckedHull,
+    disks: [KnownDisks; 2],
+}
+
 /// The overset hull faces a [`gap_sweep`] has tested, per slot: tested, and whether the
 /// slot's cell was kept then.
-#[derive(Default)]
+#[derive(Debug, Clone, Default)]
 struct CheckedHull {
     slot: Vec<bool>,
     owner_kept: Vec<bool>,
+}
+
+/// Per vertex of one mesh: its neighbourhood was found a disk (the manifold rule has
+/// nothing to do there), valid for the keep flags after the first `seen` removals.
+#[derive(Debug, Clone, Default)]
+struct KnownDisks {
+    disk: Vec<bool>,
+    seen: usize,
+}
+
+impl KnownDisks {
+    /// Forgets the vertices of the cells removed since the last call.
+    fn sync(&mut self, t: &Topo3, cut: &ComponentCut) {
+        if self.disk.len() != t.mesh.points.len() {
+            self.disk = vec![false; t.mesh.points.len()];
+        }
+        for r in &cut.removed[self.seen.min(cut.removed.len())..] {
+            for &w in t.mesh.cells.nodes(r.cell) {
+                self.disk[w as usize] = false;
+            }
+        }
+        self.seen = cut.removed.len();
+    }
 }
 
 fn tri_box(t: &[DVec3; 3]) -> (DVec3, DVec3) {
@@ -1284,7 +1336,7 @@ fn notch_sweep(t: &Topo3, cut: &mut ComponentCut, min_gap: f64) -> bool {
 }
 
 /// One sweep of the manifold rule over one mesh; true when it removed cells.
-fn manifold_sweep(t: &Topo3, cut: &mut ComponentCut) -> bool {
+fn manifold_sweep(t: &Topo3, cut: &mut ComponentCut, known: &mut KnownDisks) -> bool {
     let (edges, verts) = hull_edges_vertices(t, &cut.keep);
     let mut changed = false;
     for &((a, b), count) in &edges {
@@ -1295,15 +1347,55 @@ fn manifold_sweep(t: &Topo3, cut: &mut ComponentCut) -> bool {
         let gs = groups(t, &cut.keep, &cells, a, b);
         changed |= split_fix(t, cut, &gs, false);
     }
-    let mut cells: Vec<u32> = Vec::new();
-    for &v in &verts {
-        cells.clear();
-        cells.extend_from_slice(t.star(v));
-        cells.dedup();
-        let gs = groups(t, &cut.keep, &cells, v, NONE);
+    // The vertex rule, in vertex order as before, but a vertex is looked at only when it
+    // was not a disk before the loop ([`vertex_needs_fix`], tested in parallel where not
+    // known from an earlier sweep) or when a cell of its star was removed since: its
+    // groups depend only on its star's keep flags, so any other vertex would be left as
+    // it is.
+    known.sync(t, cut);
+    let snapshot: Vec<(bool, bool)> = verts
+        .par_iter()
+        .map(|&v| {
+            if known.disk[v as usize] {
+                return (false, true);
+            }
+            let (ins, outs) = in_out_groups(&groups(t, &cut.keep, &vertex_star(t, v), v, NONE));
+            (ins >= 2 || (ins == 1 && outs >= 2), ins == 1 && outs == 1)
+        })
+        .collect();
+    for (&v, &(_, disk)) in verts.iter().zip(&snapshot) {
+        known.disk[v as usize] = disk;
+    }
+    let snapshot = snapshot.iter().map(|&(needs, _)| needs);
+    let mut dirty = vec![false; t.mesh.points.len()];
+    for (&v, needs) in verts.iter().zip(snapshot) {
+        if !needs && !dirty[v as usize] {
+            continue;
+        }
+        let gs = groups(t, &cut.keep, &vertex_star(t, v), v, NONE);
+        let before = cut.removed.len();
         changed |= split_fix(t, cut, &gs, true);
+        for r in &cut.removed[before..] {
+            for &w in t.mesh.cells.nodes(r.cell) {
+                dirty[w as usize] = true;
+            }
+        }
     }
     changed
+}
+
+/// The cells around vertex `v`, ascending, without repeats.
+fn vertex_star(t: &Topo3, v: u32) -> Vec<u32> {
+    let mut cells = t.star(v).to_vec();
+    cells.dedup();
+    cells
+}
+
+/// Inside and outside groups around a vertex: one of each is a disk; [`split_fix`] acts on
+/// two or more inside groups, or one inside group between two or more outside ones.
+fn in_out_groups(gs: &[Group]) -> (usize, usize) {
+    let ins = gs.iter().filter(|g| g.inside).count();
+    (ins, gs.len() - ins)
 }
 
 /// Removes in-cells so that one in-group remains; at a vertex whose outside is split, the
@@ -1336,7 +1428,14 @@ fn split_fix(t: &Topo3, cut: &mut ComponentCut, gs: &[Group], vertex: bool) -> b
 
 /// Hull edges not in exactly two hull faces and hull vertices whose neighbourhood is not a
 /// disk, named (at most 6).
-fn manifold_failures(t: &Topo3, keep: &[bool], what: &str) -> Vec<String> {
+fn manifold_failures(
+    t: &Topo3,
+    cut: &ComponentCut,
+    known: &mut KnownDisks,
+    what: &str,
+) -> Vec<String> {
+    let keep = &cut.keep;
+    known.sync(t, cut);
     let (edges, verts) = hull_edges_vertices(t, keep);
     let mut out = Vec::new();
     for &((a, b), count) in &edges {
@@ -1347,20 +1446,19 @@ fn manifold_failures(t: &Topo3, keep: &[bool], what: &str) -> Vec<String> {
             ));
         }
     }
-    let mut cells = Vec::new();
-    for &v in &verts {
-        cells.clear();
-        cells.extend_from_slice(t.star(v));
-        cells.dedup();
-        let gs = groups(t, keep, &cells, v, NONE);
-        let ins = gs.iter().filter(|g| g.inside).count();
-        let outs = gs.len() - ins;
-        if (ins != 1 || outs != 1) && out.len() < 6 {
-            out.push(format!(
-                "{what} hull vertex {v} at {} pinched ({ins} inside and {outs} outside groups)",
-                t.mesh.points[v as usize]
-            ));
-        }
+    let pinched: Vec<(u32, usize, usize)> = verts
+        .par_iter()
+        .filter(|&&v| !known.disk[v as usize])
+        .filter_map(|&v| {
+            let (ins, outs) = in_out_groups(&groups(t, keep, &vertex_star(t, v), v, NONE));
+            (ins != 1 || outs != 1).then_some((v, ins, outs))
+        })
+        .collect();
+    for &(v, ins, outs) in pinched.iter().take(6usize.saturating_sub(out.len())) {
+        out.push(format!(
+            "{what} hull vertex {v} at {} pinched ({ins} inside and {outs} outside groups)",
+            t.mesh.points[v as usize]
+        ));
     }
     out
 }

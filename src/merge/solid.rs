@@ -13,10 +13,10 @@ pub use super::session3::Session3;
 use super::{MergeOptions, PrepareInfo, Progress};
 use crate::component3::{transform_mesh3, Component3, Motion3, Placed3, Rigid3};
 use crate::gapfill::fill3::{
-    merge_pair3_with, Fill3Options, Fill3Stats, Merged3, Sliver3, SliverCause,
+    assemble3, fill_gap3, Fill3Options, Fill3Stats, GapFill3, Sliver3, SliverCause,
 };
 use crate::gapfill::{CellSource, ORIGIN_FILL};
-use crate::holecut::blank3::{blank3_remove, blank3_with, Cleanup3Options, Topo3};
+use crate::holecut::blank3::{blank3_remove, blank3_with, Cleanup3Options, CleanupMemo, Topo3};
 use crate::holecut::{Blanked, Reason};
 use crate::interface::cut3::{hole_region3, HoleCut3};
 use crate::interface::CutOptions;
@@ -180,7 +180,8 @@ pub(super) fn merge_placed3(
         // One face topology per mesh for the blanking and the fill.
         let tb = Topo3::new(&result, true, "background").map_err(pair_err)?;
         let to = Topo3::new(&ov_mesh, false, "overset").map_err(pair_err)?;
-        let mut blanked = blank3_with(&tb, &to, &in_d, &volume.cleanup).map_err(pair_err)?;
+        let (mut blanked, memo) =
+            blank3_with(&tb, &to, &in_d, &volume.cleanup).map_err(pair_err)?;
         timed(format!("step {k}: blanking"), t);
         if blanked.overset.kept() == 0 {
             return Err(Error::Components {
@@ -192,7 +193,7 @@ pub(super) fn merge_placed3(
         tell(&format!("step {k}: gap fill"));
         let t = Instant::now();
         let fill = |b: &Blanked| {
-            merge_pair3_with(
+            fill_gap3(
                 &tb,
                 &b.background.keep,
                 &to,
@@ -201,11 +202,18 @@ pub(super) fn merge_placed3(
                 backend,
             )
         };
-        let mut merged = fill(&blanked).map_err(|e| e.in_stage(&names[k], "gap fill (TetGen)"))?;
+        let mut gap = fill(&blanked).map_err(|e| e.in_stage(&names[k], "gap fill (TetGen)"))?;
         let (quality_removed, rounds) =
-            give_way_for_fill(&tb, &to, &mut blanked, &mut merged, volume, &fill);
-        merged.stats.removed_for_quality = quality_removed;
-        merged.stats.fill_rounds = rounds;
+            give_way_for_fill(&tb, &to, &mut blanked, memo, &mut gap, volume, &fill);
+        gap.stats.removed_for_quality = quality_removed;
+        gap.stats.fill_rounds = rounds;
+        let merged = assemble3(
+            &tb,
+            &blanked.background.keep,
+            &to,
+            &blanked.overset.keep,
+            gap,
+        );
         timed(format!("step {k}: gap fill"), t);
         let new_origin: Vec<f64> = merged
             .sources
@@ -316,11 +324,12 @@ fn give_way_for_fill(
     tb: &Topo3,
     to: &Topo3,
     blanked: &mut Blanked,
-    merged: &mut Merged3,
+    mut memo: CleanupMemo,
+    merged: &mut GapFill3,
     volume: &VolumeOptions,
-    fill: &dyn Fn(&Blanked) -> Result<Merged3>,
+    fill: &dyn Fn(&Blanked) -> Result<GapFill3>,
 ) -> (usize, usize) {
-    let score = |m: &Merged3| (m.stats.pyramids_concave, -m.stats.min_dihedral_deg);
+    let score = |m: &GapFill3| (m.stats.pyramids_concave, -m.stats.min_dihedral_deg);
     let layer = overset_layer_kept(to, blanked);
     let mut trial = blanked.clone();
     let mut slivers = merged.slivers.clone();
@@ -331,7 +340,7 @@ fn give_way_for_fill(
         if pick.is_empty() {
             break;
         }
-        let r = blank3_remove(tb, to, &mut trial, &pick, &volume.cleanup);
+        let r = blank3_remove(tb, to, &mut trial, &mut memo, &pick, &volume.cleanup);
         match r {
             Ok(n) if n > 0 && overset_layer_kept(to, &trial) == layer => {}
             _ => break,
