@@ -57,7 +57,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::geometry::space::closest_on_triangle;
-use crate::geometry::FastMap;
+use crate::geometry::{FastMap, FastSet};
 use crate::holecut::{Blanked, ComponentCut, Reason, Removal};
 use crate::mesh::shells::{add_face_volume, outer_shell};
 use crate::mesh::Mesh;
@@ -628,17 +628,24 @@ fn sweep(
             || manifold(to, co, &mut manifold_o, ko),
         );
         changed |= b || o;
-        let isolated = |t: &Topo3, c: &mut ComponentCut, done: &mut Option<usize>| {
-            if *done == Some(c.removed.len()) {
-                return false;
-            }
-            let ch = isolated_sweep(t, c);
-            *done = Some(c.removed.len());
-            ch
-        };
+        let isolated =
+            |t: &Topo3, c: &mut ComponentCut, done: &mut Option<usize>, one: &mut Option<usize>| {
+                if *done == Some(c.removed.len()) {
+                    return false;
+                }
+                let (ch, single) = if still_one_piece(t, c, *one) {
+                    (false, true)
+                } else {
+                    isolated_sweep(t, c)
+                };
+                *done = Some(c.removed.len());
+                *one = single.then_some(c.removed.len());
+                ch
+            };
+        let [ob_, oo_] = &mut memo.one_piece;
         let (b, o) = rayon::join(
-            || isolated(tb, cb, &mut isolated_b),
-            || isolated(to, co, &mut isolated_o),
+            || isolated(tb, cb, &mut isolated_b, ob_),
+            || isolated(to, co, &mut isolated_o, oo_),
         );
         changed |= b || o;
         if !changed && opts.notch_angle_deg > 0.0 {
@@ -972,6 +979,8 @@ fn gap_sweep(
 pub struct CleanupMemo {
     gap: CheckedHull,
     disks: [KnownDisks; 2],
+    /// Per mesh, the removal count at which its kept cells were one face-connected piece.
+    one_piece: [Option<usize>; 2],
 }
 
 /// The overset hull faces a [`gap_sweep`] has tested, per slot: tested, and whether the
@@ -1466,8 +1475,60 @@ fn manifold_failures(
 // ---------------------------------------------------------------------------------------------
 // Isolated bits
 
-/// Removes kept cells outside the main part (see the module doc); true when it removed some.
-fn isolated_sweep(t: &Topo3, cut: &mut ComponentCut) -> bool {
+/// Cells a local connectivity search visits before the global sweep takes over.
+const LOCAL_PIECE_BUDGET: usize = 200_000;
+
+/// Whether the kept cells are still one face-connected piece, known without a global
+/// search: they were one piece after the first `one` removals, and a search from one kept
+/// neighbour of the cells removed since reaches every other such neighbour (every piece
+/// left by a removal from a connected set touches a removed cell, so with all those
+/// neighbours connected there is one piece). False when unknown (no earlier piece, or the
+/// search ran over [`LOCAL_PIECE_BUDGET`]): the caller then sweeps globally.
+fn still_one_piece(t: &Topo3, cut: &ComponentCut, one: Option<usize>) -> bool {
+    let Some(since) = one else {
+        return false;
+    };
+    let Some(fresh) = cut.removed.get(since..) else {
+        return false;
+    };
+    let mut targets: FastSet<u32> = FastSet::default();
+    for r in fresh {
+        for s in t.slots(r.cell) {
+            let o = t.across[s];
+            if o & VIRT == 0 && cut.keep[o as usize] {
+                targets.insert(o);
+            }
+        }
+    }
+    let Some(&start) = targets.iter().min() else {
+        // Nothing kept touches the removed cells: none were removed, or nothing is kept.
+        return fresh.is_empty();
+    };
+    let mut seen: FastSet<u32> = FastSet::default();
+    seen.insert(start);
+    let mut stack = vec![start];
+    let mut found = 1;
+    while let Some(c) = stack.pop() {
+        if found == targets.len() {
+            return true;
+        }
+        if seen.len() > LOCAL_PIECE_BUDGET {
+            return false;
+        }
+        for s in t.slots(c as usize) {
+            let o = t.across[s];
+            if o & VIRT == 0 && cut.keep[o as usize] && seen.insert(o) {
+                found += usize::from(targets.contains(&o));
+                stack.push(o);
+            }
+        }
+    }
+    found == targets.len()
+}
+
+/// Removes kept cells outside the main part (see the module doc); true when it removed some,
+/// and whether what it keeps is one face-connected piece.
+fn isolated_sweep(t: &Topo3, cut: &mut ComponentCut) -> (bool, bool) {
     let n = t.mesh.cells.len();
     let mut comp = vec![NONE; n];
     let mut comps: Vec<(usize, bool)> = Vec::new(); // (size, anchored)
@@ -1494,7 +1555,7 @@ fn isolated_sweep(t: &Topo3, cut: &mut ComponentCut) -> bool {
         comps.push((size, anchored));
     }
     if comps.len() <= 1 {
-        return false;
+        return (false, comps.len() == 1);
     }
     let main: Vec<bool> = if comps.iter().any(|c| c.1) {
         comps.iter().map(|c| c.1).collect()
@@ -1513,7 +1574,7 @@ fn isolated_sweep(t: &Topo3, cut: &mut ComponentCut) -> bool {
             changed |= remove(cut, c, Reason::Isolated);
         }
     }
-    changed
+    (changed, main.iter().filter(|&&m| m).count() == 1)
 }
 
 #[cfg(test)]
