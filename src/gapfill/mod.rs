@@ -460,6 +460,18 @@ pub fn fill(hull: &Hull, opts: &FillOptions, backend: Backend) -> Result<Fill> {
         }
         tris = triangulate(&points)?;
     }
+    repair(
+        &mut points,
+        &mut tris,
+        &mut near,
+        &region,
+        &encroach,
+        &constrained,
+        hull.points.len(),
+        opts,
+        &mut stats,
+        &triangulate,
+    )?;
     // Steiner points the last triangulation did not use (none expected) stay in `points`;
     // assembly drops unused points.
     let nh = hull.points.len() as u32;
@@ -478,6 +490,200 @@ pub fn fill(hull: &Hull, opts: &FillOptions, backend: Backend) -> Result<Fill> {
         triangles: tris,
         stats,
     })
+}
+
+/// The share of the target smallest angle ([`FillOptions::min_angle_deg`]) every fill
+/// triangle reaches unless the hull forbids it: the refinement's repair rounds aim at it and
+/// the clean-up gives way for the triangles still under it (25 -> 20 degrees by default).
+pub const GUARANTEED_FRACTION: f64 = 0.8;
+
+impl FillOptions {
+    /// The smallest angle every fill triangle is to reach (degrees; see
+    /// [`GUARANTEED_FRACTION`]).
+    pub fn guaranteed_angle_deg(&self) -> f64 {
+        GUARANTEED_FRACTION * self.min_angle_deg.clamp(0.0, 60.0)
+    }
+}
+
+/// Repair rounds after the refinement, for the triangles still under the guaranteed angle.
+/// The refinement spaces its points by the size target (0.4 h) and keeps them out of every
+/// hull segment's diametral circle, which leaves slivers near the hull where the triangles
+/// are smaller than the target or a segment's circle covers the only good point. Here a bad
+/// triangle's circumcentre, or the apex of the equilateral triangle on its hull edge, is
+/// taken when it is no closer to a point than half the triangle's shortest edge and every
+/// hull segment whose circle holds it sees it at the guaranteed angle or more (the triangle
+/// it makes with that segment is good: Shewchuk's diametral lens instead of the circle).
+/// When no point is taken, the Steiner points of the bad triangles are moved to where the
+/// smallest angle around them is largest ([`smooth`]). The best triangulation met (fewest
+/// triangles under the angle, then the largest smallest angle) is kept; one with none under
+/// it is left as it is.
+#[allow(clippy::too_many_arguments)]
+fn repair(
+    points: &mut Vec<DVec2>,
+    tris: &mut Vec<[u32; 3]>,
+    near: &mut PointGrid,
+    region: &HoleRegion,
+    encroach: &EdgeGrid,
+    constrained: &FastSet<EdgeKey>,
+    nh: usize,
+    opts: &FillOptions,
+    stats: &mut FillStats,
+    triangulate: &dyn Fn(&[DVec2]) -> Result<Vec<[u32; 3]>>,
+) -> Result<()> {
+    let limit = opts.guaranteed_angle_deg().to_radians();
+    let bad_of = |points: &[DVec2], tris: &[[u32; 3]]| -> Vec<(f64, usize)> {
+        let mut bad: Vec<(f64, usize)> = tris
+            .iter()
+            .enumerate()
+            .map(|(k, t)| (tri_angle(points, t), k))
+            .filter(|&(ang, _)| ang < limit)
+            .collect();
+        bad.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        bad
+    };
+    let score = |bad: &[(f64, usize)]| (bad.len(), -bad.first().map_or(limit, |b| b.0));
+    let mut bad = bad_of(points, tris);
+    if bad.is_empty() {
+        return Ok(());
+    }
+    let mut best = (score(&bad), points.clone(), tris.clone());
+    for _ in 0..opts.max_rounds {
+        stats.rounds += 1;
+        let mut accepted = 0;
+        for &(_, k) in &bad {
+            let t = tris[k];
+            let [a, b, c] = t.map(|v| points[v as usize]);
+            let shortest = (a - b).length().min((b - c).length()).min((c - a).length());
+            let mut cands = Vec::with_capacity(4);
+            if let Some(cc) = circumcentre(a, b, c) {
+                cands.push(cc);
+            }
+            for i in 0..3 {
+                let (u, v) = (t[i], t[(i + 1) % 3]);
+                if constrained.contains(&key(u, v)) {
+                    let (pu, pv) = (points[u as usize], points[v as usize]);
+                    cands.push(0.5 * (pu + pv) + 0.5 * 3f64.sqrt() * (pv - pu).perp());
+                }
+            }
+            for p in cands {
+                if !region.contains(p)
+                    || encroach.in_lens(p, limit)
+                    || near.any_within(points, p, 0.5 * shortest)
+                {
+                    continue;
+                }
+                near.insert(p, points.len() as u32);
+                points.push(p);
+                accepted += 1;
+                break;
+            }
+        }
+        if accepted == 0 && smooth(points, tris, &bad, nh, region) == 0 {
+            break;
+        }
+        if accepted == 0 {
+            // Moved points: the grid of points is rebuilt.
+            *near = PointGrid::new_with_cell(points, near.cell);
+        }
+        *tris = triangulate(points)?;
+        bad = bad_of(points, tris);
+        if score(&bad) < best.0 {
+            best = (score(&bad), points.clone(), tris.clone());
+        }
+        if bad.is_empty() {
+            break;
+        }
+    }
+    (_, *points, *tris) = best;
+    Ok(())
+}
+
+/// The smallest angle of triangle `t` (radians).
+fn tri_angle(points: &[DVec2], t: &[u32; 3]) -> f64 {
+    let [a, b, c] = t.map(|v| points[v as usize]);
+    min_angle(a, b, c)
+}
+
+/// Moves each Steiner point (index `nh` or more) of the `bad` triangles by a compass search
+/// to where the smallest angle of the triangles around it is largest, every one of them
+/// keeping its orientation and the point staying in `region`. Returns the points moved.
+fn smooth(
+    points: &mut [DVec2],
+    tris: &[[u32; 3]],
+    bad: &[(f64, usize)],
+    nh: usize,
+    region: &HoleRegion,
+) -> usize {
+    let mut star: FastMap<u32, Vec<usize>> = FastMap::default();
+    for (k, t) in tris.iter().enumerate() {
+        for &v in t {
+            if v as usize >= nh {
+                star.entry(v).or_default().push(k);
+            }
+        }
+    }
+    let area = |p: &[DVec2], t: &[u32; 3]| {
+        let [a, b, c] = t.map(|v| p[v as usize]);
+        (b - a).perp_dot(c - a)
+    };
+    let mut moved = 0;
+    let mut done: FastSet<u32> = FastSet::default();
+    for &(_, k) in bad {
+        for v in tris[k] {
+            if (v as usize) < nh || !done.insert(v) {
+                continue;
+            }
+            let around = &star[&v];
+            let sign: Vec<f64> = around
+                .iter()
+                .map(|&j| area(points, &tris[j]).signum())
+                .collect();
+            let quality = |p: &[DVec2]| -> f64 {
+                let mut q = f64::INFINITY;
+                for (&j, &s) in around.iter().zip(&sign) {
+                    if area(p, &tris[j]) * s <= 0.0 {
+                        return -1.0;
+                    }
+                    q = q.min(tri_angle(p, &tris[j]));
+                }
+                q
+            };
+            let shortest = around
+                .iter()
+                .flat_map(|&j| {
+                    let t = tris[j];
+                    (0..3).map(move |i| (t[i], t[(i + 1) % 3]))
+                })
+                .map(|(a, b)| (points[a as usize] - points[b as usize]).length())
+                .fold(f64::INFINITY, f64::min);
+            let start = points[v as usize];
+            let before = quality(points);
+            let mut step = 0.25 * shortest;
+            let mut best = before;
+            while step >= shortest / 256.0 {
+                let here = points[v as usize];
+                let mut found = None;
+                for d in [DVec2::X, -DVec2::X, DVec2::Y, -DVec2::Y] {
+                    points[v as usize] = here + d * step;
+                    let q = quality(points);
+                    if q > best + 1e-9 && region.contains(points[v as usize]) {
+                        best = q;
+                        found = Some(points[v as usize]);
+                    }
+                }
+                points[v as usize] = found.unwrap_or(here);
+                if found.is_none() {
+                    step *= 0.5;
+                }
+            }
+            if best > before {
+                moved += 1;
+            } else {
+                points[v as usize] = start;
+            }
+        }
+    }
+    moved
 }
 
 /// Refuses hull points at the same coordinates (CGAL would merge them and the segments of
@@ -589,6 +795,10 @@ impl PointGrid {
             .collect();
         lens.sort_by(f64::total_cmp);
         let cell = lens.get(lens.len() / 2).copied().unwrap_or(1.0).max(1e-300);
+        PointGrid::new_with_cell(points, cell)
+    }
+
+    fn new_with_cell(points: &[DVec2], cell: f64) -> Self {
         let mut g = PointGrid {
             cell,
             buckets: FastMap::default(),
@@ -723,6 +933,8 @@ struct EdgeGrid {
     buckets: FastMap<(i64, i64), Vec<u32>>,
     /// For encroachment: (centre, radius²) of each segment's diametral circle.
     circles: Vec<(DVec2, f64)>,
+    /// The segments' ends, for [`EdgeGrid::in_lens`].
+    ends: Vec<(DVec2, DVec2)>,
 }
 
 impl EdgeGrid {
@@ -741,6 +953,7 @@ impl EdgeGrid {
             ny: ((hi.y - lo.y) / cell).floor() as i64,
             buckets: FastMap::default(),
             circles: Vec::new(),
+            ends: Vec::new(),
         };
         for (k, b) in boxes.iter().enumerate() {
             let (i0, j0) = g.ij(b.0);
@@ -767,6 +980,10 @@ impl EdgeGrid {
             (c - r, c + r)
         }));
         g.circles = circles;
+        g.ends = segments
+            .iter()
+            .map(|s| (points[s[0] as usize], points[s[1] as usize]))
+            .collect();
         g
     }
 
@@ -808,6 +1025,26 @@ impl EdgeGrid {
                 ((cj - r + 1).max(j0)..=(cj + r - 1).min(j1)).for_each(|j| visit(i, j));
             }
         }
+    }
+
+    /// True when `p` lies inside some segment's diametral circle and that segment sees it
+    /// under less than `angle` (radians) at one of its ends: the triangle of the segment and
+    /// `p` would have an angle under `angle`.
+    fn in_lens(&self, p: DVec2, angle: f64) -> bool {
+        self.buckets.get(&self.ij(p)).is_some_and(|items| {
+            items.iter().any(|&k| {
+                let (c, r2) = self.circles[k as usize];
+                if (p - c).length_squared() >= r2 {
+                    return false;
+                }
+                let (a, b) = self.ends[k as usize];
+                let at = |o: DVec2, q: DVec2| {
+                    let (u, v) = (q - o, p - o);
+                    u.perp_dot(v).abs().atan2(u.dot(v))
+                };
+                at(a, b).min(at(b, a)) < angle
+            })
+        })
     }
 
     /// True when `p` lies strictly inside some segment's diametral circle.

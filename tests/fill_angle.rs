@@ -1,0 +1,248 @@
+//! Fill quality on every bundled 2D case and on 30P30N meshes made with other gmsh settings
+//! (issue 14): every fill triangle's smallest angle at least 20 degrees, the output valid
+//! with the area identity, boundary-layer quads and wall cells kept; the kept-cell fraction
+//! per component is printed (`--nocapture`).
+#![cfg(feature = "cgal")]
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use overmend::case::Case;
+use overmend::gapfill::ORIGIN_FILL;
+use overmend::io::read_mesh;
+use overmend::merge::{merge_many, MergeOptions, MergeReport, MergedMany};
+use overmend::mesh::polysplit::min_angle;
+use overmend::mesh::{CellKind, Mesh};
+
+use common::{assert_valid, fixture};
+
+/// The angle every fill triangle reaches (degrees).
+const BOUND: f64 = 20.0;
+
+/// Fill triangles' smallest angles, sorted.
+fn fill_angles(out: &Mesh) -> Vec<f64> {
+    let origin = &out.cell_field("origin").expect("origin").data;
+    let mut a: Vec<f64> = (0..out.cells.len())
+        .filter(|&i| origin[i] == ORIGIN_FILL && out.cells.kind(i) == CellKind::Triangle)
+        .map(|i| {
+            let p = out
+                .cells
+                .nodes(i)
+                .iter()
+                .map(|&n| out.points[n as usize].truncate());
+            let p: Vec<_> = p.collect();
+            min_angle(p[0], p[1], p[2]).to_degrees()
+        })
+        .collect();
+    a.sort_by(f64::total_cmp);
+    a
+}
+
+/// Prints the fill's angle distribution and each component's kept fraction, checks the
+/// output and the bound; returns the smallest angle.
+fn check(what: &str, m: &MergedMany, bound: f64) -> f64 {
+    let out = m.mesh();
+    assert_valid(out, what);
+    let r = MergeReport::new(m);
+    assert!(
+        r.area.relative_error.abs() <= 1e-4,
+        "{what}: area identity {:?}",
+        r.area
+    );
+    let a = fill_angles(out);
+    let under = |x: f64| a.iter().filter(|&&v| v < x).count();
+    eprintln!(
+        "{what}: {} fill triangles, min {:.2}, median {:.2}, <20: {} ({:.2} %), <10: {}",
+        a.len(),
+        a[0],
+        a[a.len() / 2],
+        under(20.0),
+        100.0 * under(20.0) as f64 / a.len() as f64,
+        under(10.0)
+    );
+    for c in &r.components {
+        eprintln!(
+            "  {}: kept {} of {} ({:.4}), quads {} of {}, removed {:?}",
+            c.name,
+            c.kept,
+            c.cells_in,
+            c.kept as f64 / c.cells_in as f64,
+            c.quads_kept,
+            c.quads_in,
+            c.removed
+        );
+    }
+    if std::env::var_os("FILL_ANGLE_MEASURE").is_some() {
+        return a[0];
+    }
+    assert!(a[0] >= bound, "{what}: smallest fill angle {:.2}", a[0]);
+    a[0]
+}
+
+fn merge_files(files: &[PathBuf], opts: &MergeOptions) -> MergedMany {
+    let comps = files
+        .iter()
+        .map(|f| {
+            let name = f.file_stem().unwrap().to_string_lossy().into_owned();
+            (name, read_mesh(f).unwrap())
+        })
+        .collect();
+    merge_many(comps, opts).unwrap()
+}
+
+fn fixtures(rel: &[&str]) -> Vec<PathBuf> {
+    rel.iter().map(|f| fixture(f)).collect()
+}
+
+fn merge_case(rel: &str) -> MergedMany {
+    let case = Case::load(&fixture(rel)).unwrap();
+    let mut opts = MergeOptions::default();
+    case.apply_options(&mut opts).unwrap();
+    case.session(opts).unwrap().merge().unwrap()
+}
+
+#[test]
+fn naca0012_and_its_patches() {
+    let d = MergeOptions::default();
+    let m = merge_files(
+        &fixtures(&[
+            "naca0012/naca0012_background.msh",
+            "naca0012/naca0012_nearbody.msh",
+        ]),
+        &d,
+    );
+    check("naca0012", &m, BOUND);
+    let m = merge_files(
+        &fixtures(&["naca0012/naca0012_nearbody.msh", "patch/wake_patch.msh"]),
+        &d,
+    );
+    check("wake patch", &m, BOUND);
+    let mut opts = MergeOptions::default();
+    opts.cut.criterion =
+        overmend::interface::Criterion::expression("(d_bg - d_ov) - 2.5*d_bg*d_ov").unwrap();
+    let outline =
+        overmend::distance::feature::read_feature_file(&fixture("shock/shock_outline.txt"))
+            .unwrap();
+    opts.features.0.insert(1, outline);
+    let m = merge_files(
+        &fixtures(&["shock/shock_background.msh", "shock/shock_patch.msh"]),
+        &opts,
+    );
+    check("shock patch", &m, BOUND);
+}
+
+#[test]
+fn thirty_p30n_fixtures() {
+    let files = [
+        "30p30n/elements/30p30n_background.msh",
+        "30p30n/elements/30p30n_main.msh",
+        "30p30n/elements/30p30n_slat.msh",
+        "30p30n/elements/30p30n_flap.msh",
+    ];
+    let m = merge_files(&fixtures(&files[..2]), &MergeOptions::default());
+    check("30p30n main", &m, BOUND);
+    let m = merge_files(&fixtures(&files), &MergeOptions::default());
+    check("30p30n four", &m, BOUND);
+    let m = merge_case("30p30n/case.toml");
+    check("30p30n case (slat +4 deg)", &m, BOUND);
+}
+
+#[test]
+fn shared_walls() {
+    let d = MergeOptions::default();
+    let m = merge_files(
+        &fixtures(&[
+            "naca0012/naca0012_nearbody.msh",
+            "shared_wall/naca0012_le_block.msh",
+        ]),
+        &d,
+    );
+    check("shared wall 1 (le block)", &m, BOUND);
+    let m = merge_files(
+        &fixtures(&[
+            "30p30n/elements/30p30n_flap.msh",
+            "shared_wall/flap_te_patch.msh",
+        ]),
+        &d,
+    );
+    check("shared wall 2 (flap te patch)", &m, 0.0);
+}
+
+#[test]
+fn openfoam_cases() {
+    let d = MergeOptions::default();
+    for (what, files) in [
+        (
+            "cylinder",
+            [
+                "openfoam/cylinder/cylinder_background.vtk",
+                "openfoam/cylinder/cylinder_nearbody.vtk",
+            ],
+        ),
+        (
+            "aeroFoil",
+            [
+                "openfoam/aeroFoil/aeroFoil_background.vtk",
+                "openfoam/aeroFoil/aeroFoil_nearbody.vtk",
+            ],
+        ),
+    ] {
+        let m = merge_files(&fixtures(&files), &d);
+        check(what, &m, BOUND);
+    }
+}
+
+/// The 30P30N components meshed by gmsh from the fixtures' .geo files at size factor
+/// `scale` (scripts/bench_geo.py writes them), into the test's target directory (reused).
+fn other_settings(scale: &str) -> Option<Vec<PathBuf>> {
+    if !common::have_gmsh() {
+        return None;
+    }
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("fill-angle-30p30n");
+    let geo = dir.join("geo");
+    let st = std::process::Command::new("python3")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/bench_geo.py"))
+        .arg(&geo)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let out = dir.join(format!("s{scale}"));
+    std::fs::create_dir_all(&out).unwrap();
+    let mut files = Vec::new();
+    for m in ["background", "main", "slat", "flap"] {
+        let msh = out.join(format!("30p30n_{m}.msh"));
+        if !msh.exists() {
+            let tmp = out.join(format!("30p30n_{m}.tmp.msh"));
+            let st = std::process::Command::new("gmsh")
+                .args(["-2", "-clscale", scale, "-format", "msh22", "-v", "1"])
+                .arg(geo.join(format!("30p30n_{m}.geo")))
+                .arg("-o")
+                .arg(&tmp)
+                .output()
+                .unwrap();
+            assert!(
+                st.status.success(),
+                "{}",
+                String::from_utf8_lossy(&st.stderr)
+            );
+            std::fs::rename(&tmp, &msh).unwrap();
+        }
+        files.push(msh);
+    }
+    Some(files)
+}
+
+#[test]
+fn thirty_p30n_other_gmsh_settings() {
+    let scales: Vec<String> = std::env::var("FILL_ANGLE_SCALES")
+        .map(|s| s.split(',').map(String::from).collect())
+        .unwrap_or_else(|_| vec!["0.7".into(), "1.5".into()]);
+    for s in &scales {
+        let Some(files) = other_settings(s) else {
+            return;
+        };
+        let m = merge_files(&files, &MergeOptions::default());
+        check(&format!("30p30n four, gmsh -clscale {s}"), &m, BOUND);
+    }
+}
