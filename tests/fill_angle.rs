@@ -1,19 +1,27 @@
 //! Fill quality on every bundled 2D case and on 30P30N meshes made with other gmsh settings
-//! (issue 14): every fill triangle's smallest angle at least 20 degrees, the output valid
-//! with the area identity, boundary-layer quads and wall cells kept; the kept-cell fraction
-//! per component is printed (`--nocapture`).
+//! (issue 14): every fill triangle's smallest angle at least 20 degrees (the guaranteed
+//! angle, 0.8 of the default `--min-angle` 25), the output valid, one region, with the area
+//! identity; the clean-up gives way only with triangles that have no wall edge (never a
+//! boundary-layer quad), and the report lists every fill triangle still under the guaranteed
+//! angle with its cause. The distribution and the kept-cell fraction per component are
+//! printed (`--nocapture`); `FILL_ANGLE_MEASURE=1` prints without asserting the bound,
+//! `FILL_ANGLE_TARGET` sets `--min-angle`, `FILL_ANGLE_SCALES` the gmsh size factors.
 #![cfg(feature = "cgal")]
 
 mod common;
 
+use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
+
+use glam::DVec2;
 
 use overmend::case::Case;
 use overmend::gapfill::ORIGIN_FILL;
+use overmend::holecut::Reason;
 use overmend::io::read_mesh;
 use overmend::merge::{merge_many, MergeOptions, MergeReport, MergedMany};
-use overmend::mesh::polysplit::min_angle;
-use overmend::mesh::{CellKind, Mesh};
+use overmend::mesh::polysplit::{min_angle, split_polygons};
+use overmend::mesh::{validate, CellKind, Mesh};
 
 use common::{assert_valid, fixture};
 
@@ -39,11 +47,13 @@ fn fill_angles(out: &Mesh) -> Vec<f64> {
     a
 }
 
-/// Prints the fill's angle distribution and each component's kept fraction, checks the
-/// output and the bound; returns the smallest angle.
-fn check(what: &str, m: &MergedMany, bound: f64) -> f64 {
+/// Prints the fill's angle distribution and each component's kept fraction; checks the
+/// output, the give-way and the report's list of the triangles under the `guaranteed` angle;
+/// asserts the smallest fill angle at least `bound`. Returns the report.
+fn check(what: &str, m: &MergedMany, guaranteed: f64, bound: f64) -> MergeReport {
     let out = m.mesh();
     assert_valid(out, what);
+    assert_eq!(validate(out).regions, 1, "{what}: regions");
     let r = MergeReport::new(m);
     assert!(
         r.area.relative_error.abs() <= 1e-4,
@@ -73,11 +83,77 @@ fn check(what: &str, m: &MergedMany, bound: f64) -> f64 {
             c.removed
         );
     }
-    if std::env::var_os("FILL_ANGLE_MEASURE").is_some() {
-        return a[0];
+    for (st, s) in m.steps.iter().zip(&r.steps) {
+        for u in &s.fill_under_target {
+            eprintln!("  {} step: {u:?}", s.overset);
+        }
+        // Only triangles without a wall or far-field edge gave way.
+        let b = &st.outcome.blanked;
+        for (mesh, cut) in [(&st.background, &b.background), (&st.overset, &b.overset)] {
+            let mesh = split_polygons(mesh).unwrap().0;
+            let walls = boundary_edges(&mesh);
+            for x in cut
+                .removed
+                .iter()
+                .filter(|x| x.reason == Reason::FillQuality)
+            {
+                let n = mesh.cells.nodes(x.cell);
+                assert_eq!(mesh.cells.kind(x.cell), CellKind::Triangle, "{what}");
+                assert!(
+                    (0..3).all(|k| !walls.contains(&key(n[k], n[(k + 1) % 3]))),
+                    "{what}: cell {} on a wall gave way",
+                    x.cell
+                );
+            }
+        }
     }
-    assert!(a[0] >= bound, "{what}: smallest fill angle {:.2}", a[0]);
-    a[0]
+    // Every fill triangle of the output under the guaranteed angle is listed by its step.
+    let listed: Vec<[f64; 2]> = r
+        .steps
+        .iter()
+        .flat_map(|s| s.fill_under_target.iter().map(|u| u.at))
+        .collect();
+    let origin = &out.cell_field("origin").unwrap().data;
+    let target = guaranteed;
+    for i in (0..out.cells.len()).filter(|&i| origin[i] == ORIGIN_FILL) {
+        let p: Vec<DVec2> = out
+            .cells
+            .nodes(i)
+            .iter()
+            .map(|&n| out.points[n as usize].truncate())
+            .collect();
+        if min_angle(p[0], p[1], p[2]).to_degrees() < target {
+            let c = (p[0] + p[1] + p[2]) / 3.0;
+            assert!(
+                listed
+                    .iter()
+                    .any(|l| DVec2::from(*l).distance(c) <= 1e-12 * (1.0 + c.length())),
+                "{what}: fill triangle at {c} under {target} not listed"
+            );
+        }
+    }
+    if std::env::var_os("FILL_ANGLE_MEASURE").is_none() {
+        assert!(a[0] >= bound, "{what}: smallest fill angle {:.2}", a[0]);
+    }
+    r
+}
+
+fn key(a: u32, b: u32) -> (u32, u32) {
+    (a.min(b), a.max(b))
+}
+
+/// Edges used by one cell of `m`.
+fn boundary_edges(m: &Mesh) -> HashSet<(u32, u32)> {
+    let mut uses: HashMap<(u32, u32), usize> = HashMap::new();
+    for (_, n) in m.cells.iter() {
+        for k in 0..n.len() {
+            *uses.entry(key(n[k], n[(k + 1) % n.len()])).or_default() += 1;
+        }
+    }
+    uses.into_iter()
+        .filter(|&(_, u)| u == 1)
+        .map(|(e, _)| e)
+        .collect()
 }
 
 fn merge_files(files: &[PathBuf], opts: &MergeOptions) -> MergedMany {
@@ -88,7 +164,11 @@ fn merge_files(files: &[PathBuf], opts: &MergeOptions) -> MergedMany {
             (name, read_mesh(f).unwrap())
         })
         .collect();
-    merge_many(comps, opts).unwrap()
+    let mut opts = opts.clone();
+    if let Ok(t) = std::env::var("FILL_ANGLE_TARGET") {
+        opts.fill.min_angle_deg = t.parse().unwrap();
+    }
+    merge_many(comps, &opts).unwrap()
 }
 
 fn fixtures(rel: &[&str]) -> Vec<PathBuf> {
@@ -112,12 +192,12 @@ fn naca0012_and_its_patches() {
         ]),
         &d,
     );
-    check("naca0012", &m, BOUND);
+    check("naca0012", &m, BOUND, BOUND);
     let m = merge_files(
         &fixtures(&["naca0012/naca0012_nearbody.msh", "patch/wake_patch.msh"]),
         &d,
     );
-    check("wake patch", &m, BOUND);
+    check("wake patch", &m, BOUND, BOUND);
     let mut opts = MergeOptions::default();
     opts.cut.criterion =
         overmend::interface::Criterion::expression("(d_bg - d_ov) - 2.5*d_bg*d_ov").unwrap();
@@ -129,7 +209,7 @@ fn naca0012_and_its_patches() {
         &fixtures(&["shock/shock_background.msh", "shock/shock_patch.msh"]),
         &opts,
     );
-    check("shock patch", &m, BOUND);
+    check("shock patch", &m, BOUND, BOUND);
 }
 
 #[test]
@@ -141,11 +221,11 @@ fn thirty_p30n_fixtures() {
         "30p30n/elements/30p30n_flap.msh",
     ];
     let m = merge_files(&fixtures(&files[..2]), &MergeOptions::default());
-    check("30p30n main", &m, BOUND);
+    check("30p30n main", &m, BOUND, BOUND);
     let m = merge_files(&fixtures(&files), &MergeOptions::default());
-    check("30p30n four", &m, BOUND);
+    check("30p30n four", &m, BOUND, BOUND);
     let m = merge_case("30p30n/case.toml");
-    check("30p30n case (slat +4 deg)", &m, BOUND);
+    check("30p30n case (slat +4 deg)", &m, BOUND, BOUND);
 }
 
 #[test]
@@ -158,7 +238,7 @@ fn shared_walls() {
         ]),
         &d,
     );
-    check("shared wall 1 (le block)", &m, BOUND);
+    check("shared wall 1 (le block)", &m, BOUND, BOUND);
     let m = merge_files(
         &fixtures(&[
             "30p30n/elements/30p30n_flap.msh",
@@ -166,7 +246,7 @@ fn shared_walls() {
         ]),
         &d,
     );
-    check("shared wall 2 (flap te patch)", &m, 0.0);
+    check("shared wall 2 (flap te patch)", &m, BOUND, BOUND);
 }
 
 #[test]
@@ -189,7 +269,7 @@ fn openfoam_cases() {
         ),
     ] {
         let m = merge_files(&fixtures(&files), &d);
-        check(what, &m, BOUND);
+        check(what, &m, BOUND, BOUND);
     }
 }
 
@@ -243,6 +323,58 @@ fn thirty_p30n_other_gmsh_settings() {
             return;
         };
         let m = merge_files(&files, &MergeOptions::default());
-        check(&format!("30p30n four, gmsh -clscale {s}"), &m, BOUND);
+        check(&format!("30p30n four, gmsh -clscale {s}"), &m, BOUND, BOUND);
     }
+}
+
+/// With a higher target (`--min-angle 30`, 24 degrees guaranteed) the repair alone does not
+/// reach it behind the wake patch: the clean-up gives way there (two triangles of the
+/// near-body mesh, no quad) and the refill reaches it. Beside the flap's shared wall it
+/// cannot (the winner's cells and the loser's cut boundary layer stay): what is left is
+/// listed with its cause and place, in the report and its summary.
+#[test]
+fn a_higher_target_makes_the_clean_up_give_way_and_lists_what_is_left() {
+    let mut opts = MergeOptions::default();
+    opts.fill.min_angle_deg = 30.0;
+    let files = fixtures(&["naca0012/naca0012_nearbody.msh", "patch/wake_patch.msh"]);
+    let r = check(
+        "wake patch, --min-angle 30",
+        &merge_files(&files, &opts),
+        24.0,
+        24.0,
+    );
+    let near = &r.components[0];
+    assert!(
+        near.removed.get("FillQuality").is_some_and(|&n| n > 0),
+        "{near:?}"
+    );
+    let at_default = MergeReport::new(&merge_files(&files, &MergeOptions::default()));
+    assert_eq!(near.quads_kept, at_default.components[0].quads_kept);
+    assert!(r.steps[0].fill_under_target.is_empty());
+
+    let files = fixtures(&[
+        "30p30n/elements/30p30n_flap.msh",
+        "shared_wall/flap_te_patch.msh",
+    ]);
+    let r = check(
+        "flap te patch, --min-angle 30",
+        &merge_files(&files, &opts),
+        24.0,
+        15.0,
+    );
+    let left = &r.steps[0].fill_under_target;
+    assert!(!left.is_empty());
+    for u in left {
+        assert!(u.angle_deg < 24.0);
+        // At the flap's trailing edge, where the patch's hem meets the cut boundary layer.
+        assert!(
+            DVec2::from(u.at).distance(DVec2::new(0.475, -0.023)) < 0.01,
+            "{u:?}"
+        );
+    }
+    let summary = r.summary();
+    assert!(
+        summary.contains("fill triangle under the guaranteed angle"),
+        "{summary}"
+    );
 }

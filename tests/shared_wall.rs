@@ -124,9 +124,10 @@ fn a_leading_edge_block_sharing_the_airfoil_wall_wins_it_and_is_zipped_in() {
         BLOCK,
         "naca0012_le_block",
         2e-4,
-        // Measured 19.4 degrees (4.7 before the bare wall was split, 7.7 with the split
-        // alone; the background gave way at four cells).
-        19.0,
+        // Measured 20.1 degrees (4.7 before the bare wall was split, 7.7 with the split
+        // alone, 19.4 with the background giving way at four cells; the fill's repair
+        // rounds alone now, no cell gives way).
+        20.0,
     );
 }
 
@@ -138,11 +139,12 @@ fn a_fine_patch_on_the_30p30n_flap_trailing_edge_wins_the_wall_and_is_zipped_in(
         "shared_wall/flap_te_patch.msh",
         "flap_te_patch",
         2e-4,
-        // Measured 3.6 degrees (0.4 before, the bare wall split): the background's boundary
-        // layer, trimmed to a thin stack of long cells, meets the fill at a corner its long
-        // top edge blocks Steiner points at; giving way there only lays thinner rows bare
-        // (1.4, 1.2, ... degrees), so the first fill is kept.
-        3.5,
+        // Measured 20.3 degrees (0.4 before the bare wall was split, 3.6 after): the
+        // background's boundary layer, trimmed to a thin stack of long cells, meets the fill
+        // at a corner its long top edge kept the refinement's points from (their diametral
+        // circles); the fill's repair rounds place points by the diametral lens and move
+        // the Steiner points there (no cell gives way).
+        20.0,
     );
 }
 

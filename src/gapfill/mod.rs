@@ -470,7 +470,7 @@ pub fn fill(hull: &Hull, opts: &FillOptions, backend: Backend) -> Result<Fill> {
         hull.points.len(),
         opts,
         &mut stats,
-        &triangulate,
+        triangulate,
     )?;
     // Steiner points the last triangulation did not use (none expected) stay in `points`;
     // assembly drops unused points.
@@ -528,7 +528,7 @@ fn repair(
     nh: usize,
     opts: &FillOptions,
     stats: &mut FillStats,
-    triangulate: &dyn Fn(&[DVec2]) -> Result<Vec<[u32; 3]>>,
+    triangulate: impl Fn(&[DVec2]) -> Result<Vec<[u32; 3]>>,
 ) -> Result<()> {
     let limit = opts.guaranteed_angle_deg().to_radians();
     let bad_of = |points: &[DVec2], tris: &[[u32; 3]]| -> Vec<(f64, usize)> {

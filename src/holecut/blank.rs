@@ -101,25 +101,27 @@ fn sweep(bg: &Mesh, ov: &Mesh, tb: &Topo, to: &Topo, b: &mut Blanked, opts: &Cle
     }
 }
 
-/// The clean-up gives way for the fill's quality: the kept background cells `cells` go
-/// ([`Reason::FillQuality`]) and the clean-up is swept again. Returns the cells removed.
+/// The clean-up gives way for the fill's quality: the kept cells `cells` (background, overset)
+/// go ([`Reason::FillQuality`]) and the clean-up is swept again. Returns the cells removed.
 pub(crate) fn give_way_2d(
     bg: &Mesh,
     ov: &Mesh,
     tb: &Topo,
     to: &Topo,
     b: &mut Blanked,
-    cells: &[usize],
+    cells: &[Vec<usize>; 2],
     opts: &CleanupOptions,
 ) -> usize {
     let before = b.background.removed.len() + b.overset.removed.len();
-    for &c in cells {
-        if b.background.keep[c] {
-            b.background.keep[c] = false;
-            b.background.removed.push(Removal {
-                cell: c,
-                reason: Reason::FillQuality,
-            });
+    for (cut, cells) in [(&mut b.background, &cells[0]), (&mut b.overset, &cells[1])] {
+        for &c in cells {
+            if cut.keep[c] {
+                cut.keep[c] = false;
+                cut.removed.push(Removal {
+                    cell: c,
+                    reason: Reason::FillQuality,
+                });
+            }
         }
     }
     sweep(bg, ov, tb, to, b, opts);

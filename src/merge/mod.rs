@@ -47,7 +47,7 @@ pub use report::{
     AreaIdentity, ComponentReport, FillReport, MergeReport, MotionReport, PrepareInfo, StepReport,
 };
 pub use session::{Progress, Session};
-pub use step::{merge_pair, merge_pair_shared, MergeOutcome};
+pub use step::{merge_pair, merge_pair_shared, FillSliver, MergeOutcome, SliverCause};
 
 /// Every option of a merge (the 3D merge takes `prepare.grid`, `cut`, `backend` and
 /// `volume`).

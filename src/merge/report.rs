@@ -69,6 +69,9 @@ pub struct StepReport {
     /// The shared wall of the step (found, over which lengths, who won, the zipper).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shared_wall: Option<crate::sharedwall::SharedWallReport>,
+    /// The step's fill triangles still under the guaranteed angle (0.8 of `--min-angle`),
+    /// worst first, with their causes and places (the clean-up gave way where it could).
+    pub fill_under_target: Vec<super::FillSliver>,
 }
 
 /// Angles of the fill triangles of the final mesh (each triangle's smallest angle).
@@ -181,6 +184,7 @@ impl MergeReport {
                 cleanup_passes: b.passes,
                 times: step.times.clone(),
                 shared_wall: step.outcome.shared_wall.clone(),
+                fill_under_target: step.outcome.fill_slivers.clone(),
             });
         }
         let mut fill_angles = Vec::new();
@@ -368,6 +372,22 @@ impl MergeReport {
                 st.earlier_fill_removed,
                 t.join(", ")
             );
+            const SHOWN: usize = 5;
+            for u in st.fill_under_target.iter().take(SHOWN) {
+                let _ = writeln!(
+                    s,
+                    "  fill triangle under the guaranteed angle: {:.1}° at ({:.6}, {:.6}), {:?} \
+                     (sharpest hull corner there {:.1}°)",
+                    u.angle_deg, u.at[0], u.at[1], u.cause, u.hull_corner_deg
+                );
+            }
+            if st.fill_under_target.len() > SHOWN {
+                let _ = writeln!(
+                    s,
+                    "  and {} more under the guaranteed angle (see --report)",
+                    st.fill_under_target.len() - SHOWN
+                );
+            }
         }
         let _ = writeln!(
             s,

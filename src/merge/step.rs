@@ -7,69 +7,206 @@ use glam::DVec2;
 
 use crate::error::{Error, Result};
 use crate::gapfill::{
-    assemble_topo_with, fill, hull_topo_with, CellSource, FillOptions, FillStats,
+    assemble_topo_with, fill, hull_topo_with, CellSource, Fill, FillOptions, FillStats, Hull,
+    NO_GLOBAL,
 };
-use crate::holecut::{blank_topo, give_way_2d, Blanked, Topo};
+use crate::geometry::{FastMap, FastSet};
+use crate::holecut::{blank_topo, give_way_2d, Blanked, ComponentCut, Topo};
 use crate::interface::HoleRegion;
 use crate::kernels::Backend;
-use crate::mesh::polysplit::split_polygons_with_stats;
+use crate::mesh::polysplit::{min_angle, split_polygons_with_stats};
 use crate::mesh::validate::BoundaryLoop;
 use crate::mesh::{validate, CellKind, Mesh};
 use crate::sharedwall::plane::{zipper, zipper_min_angle, SharedWall};
 use crate::sharedwall::{SharedWallReport, Winner};
 
-/// Fill triangles below this fraction of the target smallest angle make the background give
-/// way beside a shared wall.
-const SLIVER_FRACTION: f64 = 0.75;
-
-/// Most fills of a step with a shared wall: the first and the refills after giving way.
+/// Most fills of a step: the first and the refills after the clean-up gave way.
 const MAX_FILL_ROUNDS: usize = 6;
 
-/// The kept background cells, not on a wall or the far field, around the background hull
-/// vertices of the worst fill triangle under `limit` (degrees) that has some. Sorted. One
-/// sliver at a time: the cut boundary layer steps back one cell, not a whole front.
+/// A kept cell may give way for the fill's quality: a triangle (boundary-layer quads stay)
+/// with no edge on a wall or the far field of its mesh (nor on a shared wall it wins).
+fn may_give_way(m: &Mesh, t: &Topo, cut: &ComponentCut, c: usize) -> bool {
+    cut.keep[c] && !t.protected[c] && m.cells.kind(c) == CellKind::Triangle
+}
+
+/// Kept cells that may never give way: quads and cells on a wall or the far field, per side.
+fn fixed_kept(bg: &Mesh, ov: &Mesh, tb: &Topo, to: &Topo, b: &Blanked) -> [usize; 2] {
+    [(bg, tb, &b.background), (ov, to, &b.overset)].map(|(m, t, cut)| {
+        (0..m.cells.len())
+            .filter(|&c| cut.keep[c] && (t.protected[c] || m.cells.kind(c) != CellKind::Triangle))
+            .count()
+    })
+}
+
+/// The kept cells that give way for the fill triangles under `limit` (degrees), worst first:
+/// per triangle, the cells of one side around its hull vertices that [`may_give_way`] (the
+/// background's when it has some there, else the overset's unless `background_only`). A
+/// triangle whose cells meet those already picked is left for the next fill, so the cut
+/// steps back one cell at a time at each place, not a whole front. Sorted per side.
+#[allow(clippy::too_many_arguments)]
 fn sliver_cells(
+    bg: &Mesh,
+    ov: &Mesh,
     tb: &Topo,
+    to: &Topo,
     b: &Blanked,
-    h: &crate::gapfill::Hull,
-    f: &crate::gapfill::Fill,
+    h: &Hull,
+    f: &Fill,
     limit: f64,
-    nb: u32,
-) -> Vec<usize> {
+    background_only: bool,
+) -> [Vec<usize>; 2] {
+    let nb = bg.points.len() as u32;
+    let mut out: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+    let mut taken: [FastSet<usize>; 2] = Default::default();
+    for (_, k) in under_target(f, limit) {
+        let mut mine: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+        for &v in &f.triangles[k] {
+            let Some(&g) = h.global.get(v as usize).filter(|&&g| g != NO_GLOBAL) else {
+                continue;
+            };
+            let (side, m, t, cut, g) = if g < nb {
+                (0, bg, tb, &b.background, g)
+            } else {
+                (1, ov, to, &b.overset, g - nb)
+            };
+            mine[side].extend(
+                t.star(g)
+                    .iter()
+                    .map(|&c| c as usize)
+                    .filter(|&c| may_give_way(m, t, cut, c)),
+            );
+        }
+        let side = if !mine[0].is_empty() || background_only {
+            0
+        } else {
+            1
+        };
+        let pick = &mine[side];
+        if pick.is_empty() || pick.iter().any(|c| taken[side].contains(c)) {
+            continue;
+        }
+        taken[side].extend(pick.iter().copied());
+        out[side].extend(pick.iter().copied());
+    }
+    for o in &mut out {
+        o.sort_unstable();
+        o.dedup();
+    }
+    out
+}
+
+/// The fill triangles under `limit` (degrees): (angle, index), worst first.
+fn under_target(f: &Fill, limit: f64) -> Vec<(f64, usize)> {
     let mut bad: Vec<(f64, usize)> = f
         .triangles
         .iter()
         .enumerate()
         .map(|(k, t)| {
             let [p, q, r] = t.map(|v| f.points[v as usize]);
-            (crate::mesh::polysplit::min_angle(p, q, r).to_degrees(), k)
+            (min_angle(p, q, r).to_degrees(), k)
         })
         .filter(|&(a, _)| a < limit)
         .collect();
     bad.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-    // The worst sliver whose background vertices have cells that may go.
-    for (_, k) in bad {
-        let mut out = Vec::new();
-        for &v in &f.triangles[k] {
-            let Some(&g) = h.global.get(v as usize) else {
-                continue;
-            };
-            if g < nb {
-                out.extend(
-                    tb.star(g)
-                        .iter()
-                        .map(|&c| c as usize)
-                        .filter(|&c| b.background.keep[c] && !tb.protected[c]),
-                );
-            }
-        }
-        if !out.is_empty() {
-            out.sort_unstable();
-            out.dedup();
-            return out;
+    bad
+}
+
+/// A fill's rank for the give-way (smaller is better): the larger smallest angle, then fewer
+/// triangles under `limit` (one bad sliver is worse than a few near misses).
+fn fill_score(f: &Fill, limit: f64) -> (f64, usize) {
+    (-f.stats.min_angle_deg, under_target(f, limit).len())
+}
+
+/// Why a fill triangle is still under the guaranteed angle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum SliverCause {
+    /// Its smallest angle is at a hull corner sharper than the guaranteed angle (the angle
+    /// between two hull segments inside the gap): no point in the gap makes it better.
+    HullCorner,
+    /// The cells at its hull vertices may not give way (boundary-layer quads, cells on a
+    /// wall or the far field, the winner's cells on a shared wall).
+    FixedCells,
+    /// Cells at its hull vertices may give way, but the refills after giving way were no
+    /// better (or would have cost a quad or a wall cell), or the fills ran out.
+    NoBetterFill,
+}
+
+/// A fill triangle under the guaranteed angle in the kept fill, with its cause.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct FillSliver {
+    pub angle_deg: f64,
+    /// Its centroid.
+    pub at: [f64; 2],
+    pub cause: SliverCause,
+    /// The smallest hull corner at its vertices (degrees, inside the gap; 360 if none).
+    pub hull_corner_deg: f64,
+}
+
+/// The fill triangles of `f` under `limit` (degrees) with their causes.
+#[allow(clippy::too_many_arguments)]
+fn slivers_left(
+    bg: &Mesh,
+    ov: &Mesh,
+    tb: &Topo,
+    to: &Topo,
+    b: &Blanked,
+    h: &Hull,
+    f: &Fill,
+    limit: f64,
+) -> Vec<FillSliver> {
+    let nb = bg.points.len() as u32;
+    let movable = |v: u32| -> bool {
+        let Some(&g) = h.global.get(v as usize).filter(|&&g| g != NO_GLOBAL) else {
+            return false;
+        };
+        let (m, t, cut, g) = if g < nb {
+            (bg, tb, &b.background, g)
+        } else {
+            (ov, to, &b.overset, g - nb)
+        };
+        t.star(g)
+            .iter()
+            .any(|&c| may_give_way(m, t, cut, c as usize))
+    };
+    // The angle inside the gap at each hull point between its segments (F on their right).
+    let mut incoming: FastMap<u32, u32> = FastMap::default();
+    for s in &h.segments {
+        incoming.insert(s[1], s[0]);
+    }
+    let mut corner = vec![360.0f64; h.points.len()];
+    for s in &h.segments {
+        let (v, w) = (s[0], s[1]);
+        if let Some(&u) = incoming.get(&v) {
+            let p = h.points[v as usize];
+            let (x, y) = (h.points[u as usize] - p, h.points[w as usize] - p);
+            let a = x.perp_dot(y).atan2(x.dot(y)).to_degrees();
+            let a = if a < 0.0 { a + 360.0 } else { a };
+            corner[v as usize] = corner[v as usize].min(a);
         }
     }
-    Vec::new()
+    under_target(f, limit)
+        .into_iter()
+        .map(|(angle_deg, k)| {
+            let t = f.triangles[k];
+            let c = t
+                .iter()
+                .map(|&v| corner.get(v as usize).copied().unwrap_or(360.0))
+                .fold(360.0, f64::min);
+            let at = t.iter().map(|&v| f.points[v as usize]).sum::<DVec2>() / 3.0;
+            FillSliver {
+                angle_deg,
+                at: at.to_array(),
+                cause: if c < limit {
+                    SliverCause::HullCorner
+                } else if t.iter().any(|&v| movable(v)) {
+                    SliverCause::NoBetterFill
+                } else {
+                    SliverCause::FixedCells
+                },
+                hull_corner_deg: c,
+            }
+        })
+        .collect()
 }
 
 /// Everything a merge produced.
@@ -89,6 +226,9 @@ pub struct MergeOutcome {
     /// Its pieces for the debug dump, as placed: the winner's kept shared edges
     /// (`kept`), the loser's degenerated wall edges (`degenerated`) and the zipper edges.
     pub shared_wall_lines: Vec<(&'static str, [DVec2; 2])>,
+    /// Fill triangles still under the guaranteed angle
+    /// ([`FillOptions::guaranteed_angle_deg`]), worst first, with their causes.
+    pub fill_slivers: Vec<FillSliver>,
 }
 
 /// Blanking, clean-up, hull, fill and assembly for one background and one overset mesh.
@@ -187,37 +327,45 @@ pub fn merge_pair_shared(
         .transpose()?;
     let mut h = hull_topo_with(bg, ov, &tb, &to, &blanked, zip.as_ref());
     let mut f = fill(&h, opts, backend)?;
-    if let Some(s) = shared {
-        // Beside a shared wall the background's cut boundary layer meets the fill in steps
-        // its kept cells force slivers at; it gives way (never the winner's cells), and the
-        // best fill is kept.
-        let mut trial = blanked.clone();
-        let limit = SLIVER_FRACTION * opts.min_angle_deg;
-        let (mut ht, mut ft) = (h.clone(), f.clone());
-        for _ in 1..MAX_FILL_ROUNDS {
-            if f.stats.min_angle_deg >= limit {
-                break;
-            }
-            let pick = sliver_cells(&tb, &trial, &ht, &ft, limit, bg.points.len() as u32);
-            if pick.is_empty()
-                || give_way_2d(bg, ov, &tb, &to, &mut trial, &pick, &opts.cleanup) == 0
-                || trial.overset != blanked.overset
-            {
-                break;
-            }
-            let Ok(z) = zipper(bg, ov, &tb, &to, &trial, s) else {
-                break;
-            };
-            ht = hull_topo_with(bg, ov, &tb, &to, &trial, Some(&z));
-            let Ok(f2) = fill(&ht, opts, backend) else {
-                break;
-            };
-            ft = f2;
-            if ft.stats.min_angle_deg > f.stats.min_angle_deg {
-                (blanked, zip, h, f) = (trial.clone(), Some(z), ht.clone(), ft.clone());
-            }
+    // Where the hull forces fill triangles under the guaranteed angle (a corner of kept
+    // cells, a cut boundary layer's steps beside a shared wall), the clean-up gives way there
+    // and the gap is refilled; the best fill is kept. Never a boundary-layer quad or a cell
+    // on a wall: a trial whose sweep would cost one ends the search, and beside a shared
+    // wall the winner keeps every cell.
+    let limit = opts.guaranteed_angle_deg();
+    let fixed = fixed_kept(bg, ov, &tb, &to, &blanked);
+    let mut trial = blanked.clone();
+    let mut ft = f.clone();
+    let mut ht = h.clone();
+    for _ in 1..MAX_FILL_ROUNDS {
+        if ft.stats.min_angle_deg >= limit {
+            break;
+        }
+        let pick = sliver_cells(bg, ov, &tb, &to, &trial, &ht, &ft, limit, shared.is_some());
+        if (pick[0].is_empty() && pick[1].is_empty())
+            || give_way_2d(bg, ov, &tb, &to, &mut trial, &pick, &opts.cleanup) == 0
+            || fixed_kept(bg, ov, &tb, &to, &trial) != fixed
+            || (shared.is_some() && trial.overset != blanked.overset)
+        {
+            break;
+        }
+        let z = match shared
+            .map(|s| zipper(bg, ov, &tb, &to, &trial, s))
+            .transpose()
+        {
+            Ok(z) => z,
+            Err(_) => break,
+        };
+        ht = hull_topo_with(bg, ov, &tb, &to, &trial, z.as_ref());
+        let Ok(f2) = fill(&ht, opts, backend) else {
+            break;
+        };
+        ft = f2;
+        if fill_score(&ft, limit) < fill_score(&f, limit) {
+            (blanked, zip, h, f) = (trial.clone(), z, ht.clone(), ft.clone());
         }
     }
+    let fill_slivers = slivers_left(bg, ov, &tb, &to, &blanked, &h, &f, limit);
     let (mesh, sources) = assemble_topo_with(bg, ov, &tb, &to, &blanked, &h, &f, zip.as_ref());
     let shared_wall = report.map(|mut r| {
         // The background wins: the overset's shared edges stayed fringe, its cells on them
@@ -267,5 +415,6 @@ pub fn merge_pair_shared(
         polygon_points_added: added,
         shared_wall,
         shared_wall_lines,
+        fill_slivers,
     })
 }
