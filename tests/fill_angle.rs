@@ -5,7 +5,8 @@
 //! boundary-layer quad), and the report lists every fill triangle still under the guaranteed
 //! angle with its cause. The distribution and the kept-cell fraction per component are
 //! printed (`--nocapture`); `FILL_ANGLE_MEASURE=1` prints without asserting the bound,
-//! `FILL_ANGLE_TARGET` sets `--min-angle`, `FILL_ANGLE_SCALES` the gmsh size factors.
+//! `FILL_ANGLE_TARGET` sets `--min-angle`, `FILL_ANGLE_SCALES` the gmsh size factors,
+//! `FILL_ANGLE_NATIVE=1` the native kernels.
 #![cfg(feature = "cgal")]
 
 mod common;
@@ -165,6 +166,9 @@ fn merge_files(files: &[PathBuf], opts: &MergeOptions) -> MergedMany {
         })
         .collect();
     let mut opts = opts.clone();
+    if std::env::var_os("FILL_ANGLE_NATIVE").is_some() {
+        opts.backend = overmend::kernels::Backend::Native;
+    }
     if let Ok(t) = std::env::var("FILL_ANGLE_TARGET") {
         opts.fill.min_angle_deg = t.parse().unwrap();
     }

@@ -514,9 +514,9 @@ impl FillOptions {
 /// hull segment whose circle holds it sees it at the guaranteed angle or more (the triangle
 /// it makes with that segment is good: Shewchuk's diametral lens instead of the circle).
 /// When no point is taken, the Steiner points of the bad triangles are moved to where the
-/// smallest angle around them is largest ([`smooth`]). The best triangulation met (fewest
-/// triangles under the angle, then the largest smallest angle) is kept; one with none under
-/// it is left as it is.
+/// smallest angle around them is largest ([`smooth`]). The best triangulation met (the
+/// largest smallest angle, then the fewest triangles under the guaranteed angle) is kept; one
+/// with none under it is left as it is.
 #[allow(clippy::too_many_arguments)]
 fn repair(
     points: &mut Vec<DVec2>,
@@ -541,7 +541,9 @@ fn repair(
         bad.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
         bad
     };
-    let score = |bad: &[(f64, usize)]| (bad.len(), -bad.first().map_or(limit, |b| b.0));
+    // Smaller is better: the larger smallest angle, then fewer triangles under the limit
+    // (as the clean-up's give-way ranks its fills).
+    let score = |bad: &[(f64, usize)]| (-bad.first().map_or(limit, |b| b.0), bad.len());
     let mut bad = bad_of(points, tris);
     if bad.is_empty() {
         return Ok(());
