@@ -251,6 +251,23 @@ fn shared_walls() {
         &d,
     );
     check("shared wall 2 (flap te patch)", &m, BOUND, BOUND);
+    let m = merge_files(
+        &fixtures(&[
+            "naca0012/naca0012_nearbody.msh",
+            "shared_wall/naca0012_nearbody_fine.msh",
+        ]),
+        &d,
+    );
+    check("shared wall, the airfoil meshed twice", &m, BOUND, BOUND);
+    let m = merge_files(
+        &fixtures(&[
+            "naca0012/naca0012_background.msh",
+            "naca0012/naca0012_nearbody.msh",
+            "shared_wall/naca0012_le_block.msh",
+        ]),
+        &d,
+    );
+    check("shared wall, disc + near-body + block", &m, BOUND, BOUND);
 }
 
 #[test]
@@ -272,6 +289,20 @@ fn openfoam_cases() {
             ],
         ),
     ] {
+        let m = merge_files(&fixtures(&files), &d);
+        check(what, &m, BOUND, BOUND);
+    }
+    let rotors = "openfoam/twoSimpleRotors/twoSimpleRotors";
+    for (what, suffix) in [
+        ("twoSimpleRotors", ""),
+        ("twoSimpleRotors without walls", "_nowalls"),
+    ] {
+        let files = [
+            format!("{rotors}_background.msh"),
+            format!("{rotors}_rotor1{suffix}.msh"),
+            format!("{rotors}_rotor2{suffix}.msh"),
+        ];
+        let files: Vec<&str> = files.iter().map(|f| f.as_str()).collect();
         let m = merge_files(&fixtures(&files), &d);
         check(what, &m, BOUND, BOUND);
     }
