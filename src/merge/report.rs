@@ -376,7 +376,7 @@ impl MergeReport {
             for u in st.fill_under_target.iter().take(SHOWN) {
                 let _ = writeln!(
                     s,
-                    "  fill triangle under the guaranteed angle: {:.1}° at ({:.6}, {:.6}), {:?} \
+                    "  fill triangle under the guaranteed angle: {:.2}° at ({:.6}, {:.6}), {:?} \
                      (sharpest hull corner there {:.1}°)",
                     u.angle_deg, u.at[0], u.at[1], u.cause, u.hull_corner_deg
                 );
