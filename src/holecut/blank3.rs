@@ -1475,15 +1475,18 @@ fn manifold_failures(
 // ---------------------------------------------------------------------------------------------
 // Isolated bits
 
-/// Cells a local connectivity search visits before the global sweep takes over.
-const LOCAL_PIECE_BUDGET: usize = 200_000;
+/// Cells a local connectivity search visits around one cluster of removed cells before
+/// the global sweep takes over.
+const LOCAL_PIECE_BUDGET: usize = 50_000;
 
 /// Whether the kept cells are still one face-connected piece, known without a global
-/// search: they were one piece after the first `one` removals, and a search from one kept
-/// neighbour of the cells removed since reaches every other such neighbour (every piece
-/// left by a removal from a connected set touches a removed cell, so with all those
-/// neighbours connected there is one piece). False when unknown (no earlier piece, or the
-/// search ran over [`LOCAL_PIECE_BUDGET`]): the caller then sweeps globally.
+/// search: they were one piece after the first `one` removals, and around each cluster of
+/// the cells removed since (face-connected), a search through the kept cells from one of
+/// the cluster's kept face neighbours reaches all the others. Removing the clusters one
+/// by one then never splits the set: every piece a removal leaves touches the removed
+/// cluster, its neighbours are not in another cluster, and they stay connected. False
+/// when unknown (no earlier piece, or a search ran over [`LOCAL_PIECE_BUDGET`]): the
+/// caller then sweeps globally.
 fn still_one_piece(t: &Topo3, cut: &ComponentCut, one: Option<usize>) -> bool {
     let Some(since) = one else {
         return false;
@@ -1491,39 +1494,70 @@ fn still_one_piece(t: &Topo3, cut: &ComponentCut, one: Option<usize>) -> bool {
     let Some(fresh) = cut.removed.get(since..) else {
         return false;
     };
-    let mut targets: FastSet<u32> = FastSet::default();
-    for r in fresh {
+    if fresh.is_empty() {
+        return true;
+    }
+    if !cut.keep.iter().any(|&k| k) {
+        return false;
+    }
+    let index: FastMap<u32, u32> = fresh
+        .iter()
+        .enumerate()
+        .map(|(i, r)| (r.cell as u32, i as u32))
+        .collect();
+    let mut parent: Vec<u32> = (0..fresh.len() as u32).collect();
+    for (i, r) in fresh.iter().enumerate() {
+        for s in t.slots(r.cell) {
+            let o = t.across[s];
+            if let Some(&j) = (o & VIRT == 0).then(|| index.get(&o)).flatten() {
+                union(&mut parent, i as u32, j);
+            }
+        }
+    }
+    let mut clusters: FastMap<u32, Vec<u32>> = FastMap::default();
+    for (i, r) in fresh.iter().enumerate() {
+        let root = find(&mut parent, i as u32);
+        let targets = clusters.entry(root).or_default();
         for s in t.slots(r.cell) {
             let o = t.across[s];
             if o & VIRT == 0 && cut.keep[o as usize] {
-                targets.insert(o);
+                targets.push(o);
             }
         }
     }
-    let Some(&start) = targets.iter().min() else {
-        // Nothing kept touches the removed cells: none were removed, or nothing is kept.
-        return fresh.is_empty();
-    };
-    let mut seen: FastSet<u32> = FastSet::default();
-    seen.insert(start);
-    let mut stack = vec![start];
-    let mut found = 1;
-    while let Some(c) = stack.pop() {
-        if found == targets.len() {
-            return true;
-        }
-        if seen.len() > LOCAL_PIECE_BUDGET {
+    let mut roots: Vec<u32> = clusters.keys().copied().collect();
+    roots.sort_unstable();
+    roots.iter().all(|r| {
+        let mut targets = clusters[r].clone();
+        targets.sort_unstable();
+        targets.dedup();
+        let Some(&start) = targets.first() else {
+            // A cluster with no kept neighbour took a whole piece away (or had none).
             return false;
-        }
-        for s in t.slots(c as usize) {
-            let o = t.across[s];
-            if o & VIRT == 0 && cut.keep[o as usize] && seen.insert(o) {
-                found += usize::from(targets.contains(&o));
-                stack.push(o);
+        };
+        let wanted: FastSet<u32> = targets.iter().copied().collect();
+        let mut seen: FastSet<u32> = FastSet::default();
+        seen.insert(start);
+        // Breadth first, so the search stays near the cluster.
+        let mut queue = std::collections::VecDeque::from([start]);
+        let mut found = 1;
+        while let Some(c) = queue.pop_front() {
+            if found == wanted.len() {
+                return true;
+            }
+            if seen.len() > LOCAL_PIECE_BUDGET {
+                return false;
+            }
+            for s in t.slots(c as usize) {
+                let o = t.across[s];
+                if o & VIRT == 0 && cut.keep[o as usize] && seen.insert(o) {
+                    found += usize::from(wanted.contains(&o));
+                    queue.push_back(o);
+                }
             }
         }
-    }
-    found == targets.len()
+        found == wanted.len()
+    })
 }
 
 /// Removes kept cells outside the main part (see the module doc); true when it removed some,
@@ -1580,6 +1614,67 @@ fn isolated_sweep(t: &Topo3, cut: &mut ComponentCut) -> (bool, bool) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A block of n³ unit hexahedra, all kept.
+    fn block(n: usize) -> (Mesh, ComponentCut) {
+        let mut m = Mesh::new(3);
+        for k in 0..=n {
+            for j in 0..=n {
+                for i in 0..=n {
+                    m.points.push(DVec3::new(i as f64, j as f64, k as f64));
+                }
+            }
+        }
+        for k in 0..n {
+            for j in 0..n {
+                for i in 0..n {
+                    let h = crate::mesh::structured_hex(n, n, i, j, k);
+                    m.push_cell(crate::mesh::CellKind::Hexahedron, &h, 0);
+                }
+            }
+        }
+        let cells = m.cells.len();
+        let cut = ComponentCut {
+            cells_in: cells,
+            blanked: 0,
+            removed: Vec::new(),
+            keep: vec![true; cells],
+        };
+        (m, cut)
+    }
+
+    /// The local connectivity check agrees with the global sweep: scattered and clustered
+    /// removals leave one piece; a slab removed across the block splits it (the check must
+    /// not say one piece); removals in two clusters that together cut out a corner too.
+    #[test]
+    fn local_piece_check_agrees_with_the_global_sweep() {
+        let n = 8;
+        let (m, cut0) = block(n);
+        let t = Topo3::new(&m, true, "block").unwrap();
+        let at = |i: usize, j: usize, k: usize| i + n * (j + n * k);
+        let cases: Vec<(Vec<usize>, bool)> = vec![
+            (
+                vec![at(3, 3, 3), at(3, 3, 4), at(6, 1, 2), at(0, 0, 0)],
+                true,
+            ),
+            ((0..n * n).map(|q| at(q % n, q / n, 4)).collect(), false),
+            // Corner cell (0,0,0) cut off by two clusters: its three face neighbours.
+            (vec![at(1, 0, 0), at(0, 1, 0), at(0, 0, 1)], false),
+            (vec![], true),
+        ];
+        for (removed, one) in cases {
+            let mut cut = cut0.clone();
+            for &c in &removed {
+                remove(&mut cut, c, Reason::Pinch);
+            }
+            let local = still_one_piece(&t, &cut, Some(0));
+            let (_, single) = isolated_sweep(&t, &mut cut.clone());
+            assert_eq!(single, one, "{removed:?}");
+            // The local check may only say one piece when there is one.
+            assert!(!local || single, "{removed:?}");
+            assert_eq!(local, one, "{removed:?}");
+        }
+    }
 
     /// The notch rule's gap angle: the second face turned from the first towards its normal
     /// (the gap side) by θ leaves θ of gap, for a quad first face too.
