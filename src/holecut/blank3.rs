@@ -887,7 +887,15 @@ fn gap_sweep(
                     if f.lo.cmpgt(hi).any() || f.hi.cmplt(lo).any() {
                         continue;
                     }
-                    let limit = gap * tb.h[c].max(f.h);
+                    // A cell that is not a wall cell goes once one face is too close; then
+                    // only an overlap (distance 0) still changes what is said (the reason),
+                    // so the other faces are measured only where they may touch the cell.
+                    let settled = !owners.is_empty() && !tb.wall_cell[c];
+                    let limit = if settled {
+                        f64::MIN_POSITIVE
+                    } else {
+                        gap * tb.h[c].max(f.h)
+                    };
                     // Bounding spheres farther apart than the limit: no conflict.
                     if (centre - f.centre).length() - rc - f.radius >= limit {
                         continue;
@@ -920,7 +928,12 @@ fn gap_sweep(
                         }
                         d
                     };
-                    if d < limit {
+                    if settled {
+                        if d == 0.0 {
+                            dmin = 0.0;
+                            break;
+                        }
+                    } else if d < limit {
                         dmin = dmin.min(d);
                         owners.push(f.owner);
                         // An overlap settles an unprotected cell; a wall cell needs every
