@@ -191,7 +191,12 @@ fn merge_step(
         &overset,
         ov.name(),
     )?;
-    let shared = find_shared(&background_mesh, parts, ov, &overset, opts)?;
+    // Each mesh validated once, for the shared-wall search and the merge.
+    let reports = [
+        crate::mesh::validate(&background_mesh),
+        crate::mesh::validate(&overset),
+    ];
+    let shared = find_shared(&background_mesh, &reports, parts, ov, &overset, opts)?;
     lap("shared walls");
     // The hole cutting reports components that do not overlap and walls that cross.
     let lying = shared.as_ref().map_or_else(Vec::new, |s| {
@@ -212,9 +217,10 @@ fn merge_step(
     )?;
     check_inside(&parts[0], ov)?;
     lap("hole cutting");
-    let outcome = merge_pair_shared(
+    let outcome = step::merge_pair_validated(
         &background_mesh,
         &overset,
+        reports,
         &cut.region,
         &opts.fill,
         opts.backend,
@@ -241,13 +247,13 @@ fn merge_step(
 #[allow(clippy::type_complexity)]
 fn find_shared(
     background_mesh: &Mesh,
+    reports: &[crate::mesh::validate::ValidationReport; 2],
     parts: &[Placed],
     ov: &Placed,
     overset: &Mesh,
     opts: &MergeOptions,
 ) -> Result<Option<(SharedWall, Option<SharedCut>)>> {
-    let bg_loops = crate::mesh::validate(background_mesh).loops;
-    let ov_loops = crate::mesh::validate(overset).loops;
+    let (bg_loops, ov_loops) = (&reports[0].loops, &reports[1].loops);
     let origin = background_mesh
         .cell_field("origin")
         .filter(|f| f.components == 1 && f.data.len() == background_mesh.cells.len());
@@ -267,9 +273,9 @@ fn find_shared(
     };
     let Some(shared) = crate::sharedwall::plane::find(
         background_mesh,
-        &bg_loops,
+        bg_loops,
         overset,
-        &ov_loops,
+        ov_loops,
         &opts.shared,
         &sides,
         opts.backend,
@@ -283,9 +289,9 @@ fn find_shared(
         Some(SharedCut::new(
             &shared,
             background_mesh,
-            &bg_loops,
+            bg_loops,
             overset,
-            &ov_loops,
+            ov_loops,
             &world,
             &c.distance,
             &c.outer_distance,

@@ -15,7 +15,7 @@ use crate::holecut::{blank_topo, give_way_2d, Blanked, ComponentCut, Topo};
 use crate::interface::HoleRegion;
 use crate::kernels::Backend;
 use crate::mesh::polysplit::{min_angle, split_polygons_with_stats};
-use crate::mesh::validate::BoundaryLoop;
+use crate::mesh::validate::{BoundaryLoop, ValidationReport};
 use crate::mesh::{validate, CellKind, Mesh};
 use crate::sharedwall::plane::{zipper, zipper_min_angle, SharedWall};
 use crate::sharedwall::{SharedWallReport, Winner};
@@ -256,11 +256,35 @@ pub fn merge_pair_shared(
     backend: Backend,
     shared: Option<&SharedWall>,
 ) -> Result<MergeOutcome> {
+    for (m, name) in [(background, "background"), (overset, "overset")] {
+        if m.dim != 2 {
+            return Err(Error::InvalidMesh(format!(
+                "{name}: a {}D mesh; the 2D merge needs 2D meshes",
+                m.dim
+            )));
+        }
+    }
+    let reports = [validate(background), validate(overset)];
+    merge_pair_validated(background, overset, reports, d, opts, backend, shared)
+}
+
+/// [`merge_pair_shared`] with the two meshes' validation reports already made (the step
+/// driver validates each mesh once for the shared-wall search and the merge).
+pub(crate) fn merge_pair_validated(
+    background: &Mesh,
+    overset: &Mesh,
+    reports: [ValidationReport; 2],
+    d: &HoleRegion,
+    opts: &FillOptions,
+    backend: Backend,
+    shared: Option<&SharedWall>,
+) -> Result<MergeOutcome> {
     let mut split = [0usize; 2];
     let mut added = [0usize; 2];
     let mut meshes = Vec::with_capacity(2);
-    for (k, (m, name)) in [(background, "background"), (overset, "overset")]
+    for (k, ((m, name), report)) in [(background, "background"), (overset, "overset")]
         .into_iter()
+        .zip(reports)
         .enumerate()
     {
         if m.dim != 2 {
@@ -269,7 +293,6 @@ pub fn merge_pair_shared(
                 m.dim
             )));
         }
-        let report = validate(m);
         if let Some(f) = report.findings.first() {
             return Err(Error::InvalidMesh(format!(
                 "{name}: {} problem(s), first: {:?}: {}",

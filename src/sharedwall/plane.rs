@@ -90,8 +90,7 @@ fn local_tolerance(len: f64, sagitta: f64) -> f64 {
 /// curvature.
 fn sagittas(pts: &[DVec2], mesh: &Mesh, loops: &[&BoundaryLoop]) -> Vec<f64> {
     let mut out = Vec::new();
-    for l in loops {
-        let e = loop_edges(mesh, std::slice::from_ref(l));
+    for e in loop_edges_each(mesh, loops) {
         let n = e.len();
         let dir = |k: usize| {
             let [a, b] = e[k % n];
@@ -108,26 +107,44 @@ fn sagittas(pts: &[DVec2], mesh: &Mesh, loops: &[&BoundaryLoop]) -> Vec<f64> {
 
 /// Edges of `loops` (as the mesh's cells run them, found from `mesh`'s cells).
 fn loop_edges(mesh: &Mesh, loops: &[&BoundaryLoop]) -> Vec<[u32; 2]> {
+    loop_edges_each(mesh, loops).concat()
+}
+
+/// [`loop_edges`] per loop. Only the cell edges between loop points are looked up, so
+/// the cost is one pass over the cells, not a hash of every edge of the mesh.
+fn loop_edges_each(mesh: &Mesh, loops: &[&BoundaryLoop]) -> Vec<Vec<[u32; 2]>> {
+    let mut on_loop = vec![false; mesh.points.len()];
+    for l in loops {
+        for &p in &l.points {
+            on_loop[p] = true;
+        }
+    }
     let mut directed: FastSet<(u32, u32)> = FastSet::default();
     for (_, nodes) in mesh.cells.iter() {
         let n = nodes.len();
         for k in 0..n {
-            directed.insert((nodes[k], nodes[(k + 1) % n]));
+            let (a, b) = (nodes[k], nodes[(k + 1) % n]);
+            if on_loop[a as usize] && on_loop[b as usize] {
+                directed.insert((a, b));
+            }
         }
     }
-    let mut out = Vec::new();
-    for l in loops {
-        let n = l.points.len();
-        for k in 0..n {
-            let (a, b) = (l.points[k] as u32, l.points[(k + 1) % n] as u32);
-            out.push(if directed.contains(&(a, b)) {
-                [a, b]
-            } else {
-                [b, a]
-            });
-        }
-    }
-    out
+    loops
+        .iter()
+        .map(|l| {
+            let n = l.points.len();
+            (0..n)
+                .map(|k| {
+                    let (a, b) = (l.points[k] as u32, l.points[(k + 1) % n] as u32);
+                    if directed.contains(&(a, b)) {
+                        [a, b]
+                    } else {
+                        [b, a]
+                    }
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// Names and priorities of the two sides of a step.
