@@ -37,6 +37,23 @@ fn median_edge(m: &Mesh) -> f64 {
     *len.select_nth_unstable_by(mid, f64::total_cmp).1
 }
 
+/// The longest finite cell edge (0 for no edges); an upper bound of [`median_edge`].
+fn longest_edge(m: &Mesh) -> f64 {
+    let mut longest = 0.0f64;
+    for (_, n) in m.cells.iter() {
+        for k in 0..n.len() {
+            let (a, b) = (n[k] as usize, n[(k + 1) % n.len()] as usize);
+            if let (Some(p), Some(q)) = (m.points.get(a), m.points.get(b)) {
+                let d = p.distance(*q);
+                if d.is_finite() {
+                    longest = longest.max(d);
+                }
+            }
+        }
+    }
+    longest
+}
+
 /// The power of 1000 nearest to `ratio` (1 when the ratio is closer to 1 than to 1000).
 fn unit_factor(ratio: f64) -> f64 {
     1000f64.powi((ratio.log10() / 3.0).round() as i32)
@@ -55,6 +72,11 @@ pub fn check_units(background: &Mesh, bg: &str, overset: &Mesh, ov: &str) -> Res
         return Ok(());
     }
     let (bsize, osize) = ((bhi - blo).length(), (ohi - olo).length());
+    // The medians (a sort's worth of work on every step's background) only when the
+    // overset could be under two background cells: the longest edge bounds the median.
+    if osize <= 20.0 * bsize && osize >= 2.0 * longest_edge(background) {
+        return Ok(());
+    }
     let (hb, ho) = (median_edge(background), median_edge(overset));
     if !(hb > 0.0 && ho > 0.0 && bsize > 0.0 && osize > 0.0) {
         return Ok(());
