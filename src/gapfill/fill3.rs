@@ -288,6 +288,36 @@ pub fn merge_pair3_with(
     opts: &Fill3Options,
     backend: Backend,
 ) -> Result<Merged3> {
+    merge_pair3_shared(tb, bg_keep, to, ov_keep, opts, backend, None)
+}
+
+/// What a shared wall changes in the 3D fill ([`crate::sharedwall::space`]).
+#[derive(Debug, Clone, Default)]
+pub struct SharedFill3 {
+    /// Per mesh (background, overset): boundary face slots that vanish where their cell is
+    /// removed (neither hull face nor output boundary): the loser's degenerated wall, the
+    /// winner's shared faces outside its kept wall.
+    pub drop: [crate::geometry::FastSet<usize>; 2],
+    /// Zipper triangles in the combined numbering (background points, then overset points
+    /// offset by the background's count), normal into the fluid: hull faces of no kept
+    /// cell, and output wall.
+    pub zipper: Vec<[u32; 3]>,
+    /// The background wall's marker, given to the zipper triangles.
+    pub marker: u32,
+}
+
+/// [`merge_pair3_with`] with a shared wall's degenerated faces and zipper.
+#[allow(clippy::too_many_arguments)]
+pub fn merge_pair3_shared(
+    tb: &Topo3,
+    bg_keep: &[bool],
+    to: &Topo3,
+    ov_keep: &[bool],
+    opts: &Fill3Options,
+    backend: Backend,
+    shared: Option<&SharedFill3>,
+) -> Result<Merged3> {
+    let dropped = |k: usize, j: usize| shared.is_some_and(|s| s.drop[k].contains(&j));
     let (background, overset) = (tb.mesh(), to.mesh());
     let meshes = [background, overset];
     let keeps = [bg_keep, ov_keep];
@@ -346,7 +376,7 @@ pub fn merge_pair3_with(
                             kept: Some((k, i as u32)),
                         });
                     }
-                } else if other.is_none() && t.boundary_stays(j) {
+                } else if other.is_none() && t.boundary_stays(j) && !dropped(k, j) {
                     let mut v: Vec<u32> = f().collect();
                     v.reverse();
                     hull.push(HullFace {
@@ -356,6 +386,15 @@ pub fn merge_pair3_with(
                     boundary_faces += 1;
                 }
             }
+        }
+    }
+    if let Some(s) = shared {
+        for z in &s.zipper {
+            hull.push(HullFace {
+                nodes: z.to_vec(),
+                kept: None,
+            });
+            boundary_faces += 1;
         }
     }
     if hull.is_empty() {
@@ -770,7 +809,7 @@ pub fn merge_pair3_with(
         for (i, (kind, nodes)) in m.cells.iter().enumerate() {
             for (lf, face) in kind.faces().iter().enumerate() {
                 let j = t.face_slot(i, lf);
-                if !t.boundary_stays(j) {
+                if !t.boundary_stays(j) || (!keeps[k][i] && dropped(k, j)) {
                     continue;
                 }
                 let f: Vec<u32> = face.iter().map(|&v| nodes[v]).collect();
@@ -788,6 +827,16 @@ pub fn merge_pair3_with(
                 };
                 mesh.push_boundary(kind, &out_nodes, marker);
             }
+        }
+    }
+    if let Some(s) = shared {
+        for z in &s.zipper {
+            // Boundary faces run out of the domain, hull faces into the gap.
+            let out_nodes: Vec<u32> = [z[0], z[2], z[1]]
+                .iter()
+                .map(|&g| map(g, coord(g), &mut points))
+                .collect();
+            mesh.push_boundary(CellKind::Triangle, &out_nodes, s.marker);
         }
     }
     mesh.points = points;

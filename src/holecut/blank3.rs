@@ -104,6 +104,11 @@ pub struct Topo3<'a> {
     /// Per shell: is its far side inside the mesh's region (bodies: yes; exterior: only for
     /// the background)?
     shell_in: Vec<bool>,
+    /// Per shell: the outermost one (far field or fringe).
+    shell_outer: Vec<bool>,
+    /// Per shell: a shared wall this mesh wins ([`Topo3::share_walls`]): outside the
+    /// region for the blanking, like a fringe, but a boundary that stays in the merge.
+    shell_shared: Vec<bool>,
     /// Mean edge length per cell.
     h: Vec<f64>,
     /// Cell with a wall face.
@@ -325,7 +330,9 @@ impl<'a> Topo3<'a> {
             mesh,
             face_off,
             across,
+            shell_shared: vec![false; shell_in.len()],
             shell_in,
+            shell_outer,
             h,
             wall_cell,
             outer_cell,
@@ -355,12 +362,65 @@ impl<'a> Topo3<'a> {
     /// background's far field), as opposed to an overset's fringe.
     pub fn boundary_stays(&self, slot: usize) -> bool {
         let o = self.across[slot];
-        o & VIRT != 0 && self.shell_in[(o & !VIRT) as usize]
+        o & VIRT != 0 && {
+            let sh = (o & !VIRT) as usize;
+            self.shell_in[sh] || self.shell_shared[sh]
+        }
     }
 
     /// Cell `c` has a wall face (the clean-up never removes it).
     pub fn is_wall_cell(&self, c: usize) -> bool {
         self.wall_cell[c]
+    }
+
+    /// Every boundary face: its slot, cell, vertices (as the cell runs them, normal out of
+    /// the cell) and whether it lies on a wall (an inner shell) rather than the outer shell.
+    pub fn boundary_faces(&self) -> Vec<BoundaryFace3> {
+        let mut out = Vec::new();
+        for c in 0..self.mesh.cells.len() {
+            for s in self.slots(c) {
+                let o = self.across[s];
+                if o & VIRT != 0 {
+                    let f = face_of(self.mesh, c, s - self.face_off[c] as usize);
+                    out.push(BoundaryFace3 {
+                        slot: s,
+                        cell: c,
+                        nodes: f.as_slice().to_vec(),
+                        wall: !self.shell_outer[(o & !VIRT) as usize],
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// The cell of face slot `slot`.
+    pub fn cell_of_slot(&self, slot: usize) -> usize {
+        self.slot_cell(slot)
+    }
+
+    /// Shared walls (thesis §2.2.1): the winner's faces `slots` lying on the other mesh's
+    /// wall become wall for the merge ([`Topo3::boundary_stays`], their cells protected like
+    /// wall cells) while the blanking sees them as the region's boundary, as a fringe: a kept
+    /// cell's shared face is a hull face there, a removed one's is not (the zipper replaces
+    /// it), so the hull stays closed where the shared wall meets the fringe. The loser's
+    /// cells in `unprotect` lose their wall-cell protection, so the clean-up may remove them
+    /// where the winner's region reaches its wall.
+    pub fn share_walls(&mut self, slots: &[usize], unprotect: &[usize]) {
+        if !slots.is_empty() {
+            let sh = self.shell_in.len() as u32;
+            self.shell_in.push(false);
+            self.shell_outer.push(false);
+            self.shell_shared.push(true);
+            for &s in slots {
+                self.across[s] = VIRT | sh;
+                let c = self.slot_cell(s);
+                self.wall_cell[c] = true;
+            }
+        }
+        for &c in unprotect {
+            self.wall_cell[c] = false;
+        }
     }
 
     fn star(&self, v: u32) -> &[u32] {
@@ -402,6 +462,15 @@ impl<'a> Topo3<'a> {
         }
         f
     }
+}
+
+/// A boundary face of a mesh ([`Topo3::boundary_faces`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoundaryFace3 {
+    pub slot: usize,
+    pub cell: usize,
+    pub nodes: Vec<u32>,
+    pub wall: bool,
 }
 
 /// A face's vertices (3 or 4).

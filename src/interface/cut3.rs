@@ -21,6 +21,7 @@ use super::{level_function, CutOptions};
 use crate::component3::{Placed3, Rigid3};
 use crate::distance::signed3::InsideTest;
 use crate::distance::Transferred;
+use crate::sharedwall::space::SharedCut3;
 use crate::{Error, Result};
 
 /// Region D between a (union of) background component(s) and an overset.
@@ -113,6 +114,18 @@ pub fn hole_region3(
     overset: Placed3,
     opts: &CutOptions,
 ) -> Result<HoleCut3> {
+    hole_region3_shared(background, overset, opts, None)
+}
+
+/// [`hole_region3`] where the overset wins a shared wall: its wall and outer-shell distances
+/// and the background's transferred distance come from `shared`
+/// ([`crate::sharedwall::space`]), so the overset's region reaches the shared wall.
+pub fn hole_region3_shared(
+    background: &[Placed3],
+    overset: Placed3,
+    opts: &CutOptions,
+    shared: Option<&SharedCut3>,
+) -> Result<HoleCut3> {
     let first = background
         .first()
         .ok_or_else(|| Error::BadOption("hole cutting needs a background".into()))?;
@@ -131,14 +144,21 @@ pub fn hole_region3(
         walls_apart(part, &overset).map_err(&pair_err)?;
     }
     let ov = overset.component;
-    let other = if overset.rigid.is_identity() {
+    let mut other = if overset.rigid.is_identity() {
         transfer_union3(ov.tree.nodes(), background)
     } else {
         transfer_union3(&overset.world_nodes(), background)
     };
+    if let Some(sc) = shared {
+        other = sc.other(other);
+    }
+    let (distance, outer_distance, walls) = match shared {
+        Some(sc) => (&sc.distance, &sc.outer_distance, true),
+        None => (&ov.distance, &ov.outer_distance, ov.has_walls()),
+    };
     let overlap = other
         .iter()
-        .zip(&ov.outer_distance)
+        .zip(outer_distance)
         .any(|(t, &d)| d > 0.0 && *t != Transferred::Outside);
     if !overlap {
         return Err(pair_err("do not overlap".into()));
@@ -156,10 +176,10 @@ pub fn hole_region3(
     let (criterion, phi) = level_function(
         &opts.criterion,
         &other,
-        &ov.distance,
-        &ov.outer_distance,
+        distance,
+        outer_distance,
         fringe,
-        ov.has_walls(),
+        walls,
         big,
     );
     let region = Region3::new(&ov.tree, &phi);

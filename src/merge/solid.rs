@@ -13,15 +13,17 @@ pub use super::session3::Session3;
 use super::{MergeOptions, PrepareInfo, Progress};
 use crate::component3::{transform_mesh3, Component3, Motion3, Placed3, Rigid3};
 use crate::gapfill::fill3::{
-    merge_pair3_with, Fill3Options, Fill3Stats, Merged3, Sliver3, SliverCause,
+    merge_pair3_shared, Fill3Options, Fill3Stats, Merged3, Sliver3, SliverCause,
 };
 use crate::gapfill::{CellSource, ORIGIN_FILL};
 use crate::holecut::blank3::{blank3_remove, blank3_with, Cleanup3Options, Topo3};
 use crate::holecut::{Blanked, Reason};
-use crate::interface::cut3::{hole_region3, HoleCut3};
+use crate::interface::cut3::{hole_region3_shared, HoleCut3};
 use crate::interface::CutOptions;
 use crate::io::write_mesh;
 use crate::mesh::{CellKind, Field, Mesh};
+use crate::sharedwall::space::{self, SharedCut3, SharedWall3, SharedWallReport3};
+use crate::sharedwall::{Sides, Winner};
 use crate::{Error, Result};
 
 /// Options of the 3D merge that have no 2D counterpart.
@@ -51,6 +53,11 @@ pub struct Step3 {
     pub fill: Fill3Stats,
     /// Fill cells still under the quality target, worst first ([`Fill3Options`]).
     pub slivers: Vec<Sliver3>,
+    /// The step's shared wall, when the two share one.
+    pub shared_wall: Option<SharedWallReport3>,
+    /// Its pieces for the debug dump, as placed: the winner's kept shared faces, the loser's
+    /// degenerated faces and the zipper triangles.
+    pub shared_wall_faces: Vec<(&'static str, [glam::DVec3; 3])>,
     /// The mesh after this step.
     pub mesh: Mesh,
     pub sources: Vec<CellSource>,
@@ -164,23 +171,64 @@ pub(super) fn merge_placed3(
         let cut = cuts[k].as_ref().unwrap_or(&opts.cut);
         tell(&format!("step {k}: hole cutting"));
         let t = Instant::now();
-        let hole = hole_region3(&placed[..k], ov, cut)?;
-        timed(format!("step {k}: hole cutting"), t);
-        tell(&format!("step {k}: blanking"));
-        let t = Instant::now();
         // The blanking and the fill see the overset's mesh where it is; D stays in the
         // overset's frame and is queried there.
         let ov_mesh = ov.mesh();
-        let in_d = |p: glam::DVec3| hole.contains_world(p);
         let pair_err = |msg: String| Error::Components {
             first: parts_name(&names[..k]),
             second: names[k].clone(),
             msg: format!("blanking: {msg}"),
         };
-        // One face topology per mesh for the blanking and the fill.
-        let tb = Topo3::new(&result, true, "background").map_err(pair_err)?;
-        let to = Topo3::new(&ov_mesh, false, "overset").map_err(pair_err)?;
+        // One face topology per mesh for the shared walls, the blanking and the fill.
+        let mut tb = Topo3::new(&result, true, "background").map_err(pair_err)?;
+        let mut to = Topo3::new(&ov_mesh, false, "overset").map_err(pair_err)?;
+        let shared = find_shared3(&tb, &to, &names, &origin, k, opts)?;
+        let shared_cut = match &shared {
+            Some(s) if s.winner == Winner::Overset => {
+                let world = if ov.rigid.is_identity() {
+                    ov.component.tree.nodes().to_vec()
+                } else {
+                    ov.world_nodes()
+                };
+                let c = ov.component;
+                Some(SharedCut3::new(
+                    s,
+                    &tb,
+                    &to,
+                    &world,
+                    &c.distance,
+                    &c.outer_distance,
+                    backend,
+                )?)
+            }
+            Some(s) => {
+                return Err(Error::Components {
+                    first: parts_name(&names[..k]),
+                    second: names[k].clone(),
+                    msg: format!(
+                        "shared wall: '{}' has priority {} over the overset's {} on the wall                          they share; in 3D only an overset winning its shared wall is                          supported so far (give the overset the higher --priority)",
+                        s.report.background,
+                        s.report.background_priority,
+                        s.report.overset_priority
+                    ),
+                });
+            }
+            None => None,
+        };
+        let hole = hole_region3_shared(&placed[..k], ov, cut, shared_cut.as_ref())?;
+        timed(format!("step {k}: hole cutting"), t);
+        tell(&format!("step {k}: blanking"));
+        let t = Instant::now();
+        let in_d = |p: glam::DVec3| hole.contains_world(p);
+        if let Some(s) = &shared {
+            to.share_walls(&s.overset_slots(), &[]);
+            tb.share_walls(&[], &s.unprotect());
+        }
+        let (tb, to) = (tb, to);
         let mut blanked = blank3_with(&tb, &to, &in_d, &volume.cleanup).map_err(pair_err)?;
+        if let Some(s) = &shared {
+            degenerate(&tb, &to, &mut blanked, s, volume, backend).map_err(pair_err)?;
+        }
         timed(format!("step {k}: blanking"), t);
         if blanked.overset.kept() == 0 {
             return Err(Error::Components {
@@ -191,14 +239,26 @@ pub(super) fn merge_placed3(
         }
         tell(&format!("step {k}: gap fill"));
         let t = Instant::now();
+        let zip_of = |b: &Blanked| -> Result<Option<space::Zipper3>> {
+            let Some(s) = &shared else { return Ok(None) };
+            let z = space::zipper(&tb, &to, b, s, backend)?;
+            if let Some(&c) = z.must_remove.first() {
+                return Err(Error::Unsupported(format!(
+                    "shared wall: background cell {c} still stands on the degenerated wall"
+                )));
+            }
+            Ok(Some(z))
+        };
         let fill = |b: &Blanked| {
-            merge_pair3_with(
+            let z = zip_of(b)?;
+            merge_pair3_shared(
                 &tb,
                 &b.background.keep,
                 &to,
                 &b.overset.keep,
                 &volume.fill,
                 backend,
+                z.as_ref().map(|z| &z.fill),
             )
         };
         let mut merged = fill(&blanked).map_err(|e| e.in_stage(&names[k], "gap fill (TetGen)"))?;
@@ -207,6 +267,27 @@ pub(super) fn merge_placed3(
         merged.stats.removed_for_quality = quality_removed;
         merged.stats.fill_rounds = rounds;
         timed(format!("step {k}: gap fill"), t);
+        let (shared_wall, shared_wall_faces) = match &shared {
+            Some(s) => {
+                let z = zip_of(&blanked)?.expect("a shared wall has a zipper");
+                let mut r = s.report.clone();
+                r.kept_area = z.kept_area;
+                r.degenerated_area = z.degenerated_area;
+                r.zipper_area = z.zipper_area;
+                r.zipper_triangles = z.fill.zipper.len();
+                r.zipper_min_angle_deg = z.zipper_min_angle_deg;
+                r.zipper_seconds = z.seconds;
+                let faces = z
+                    .kept
+                    .iter()
+                    .map(|t| ("kept", *t))
+                    .chain(z.degenerated.iter().map(|t| ("degenerated", *t)))
+                    .chain(z.triangles.iter().map(|t| ("zipper", *t)))
+                    .collect();
+                (Some(r), faces)
+            }
+            None => (None, Vec::new()),
+        };
         let new_origin: Vec<f64> = merged
             .sources
             .iter()
@@ -226,6 +307,8 @@ pub(super) fn merge_placed3(
             blanked,
             fill: merged.stats,
             slivers: merged.slivers,
+            shared_wall,
+            shared_wall_faces,
             mesh,
             sources: merged.sources,
         });
@@ -240,6 +323,55 @@ pub(super) fn merge_placed3(
         prepare: Vec::new(),
         motions: vec![None; n],
     })
+}
+
+/// The step's shared wall (thesis §2.2.1), between the result so far (`tb`, its cells'
+/// `origin` naming the component each came from) and overset `k` (`to`).
+fn find_shared3(
+    tb: &Topo3,
+    to: &Topo3,
+    names: &[String],
+    origin: &[f64],
+    k: usize,
+    opts: &MergeOptions,
+) -> Result<Option<SharedWall3>> {
+    let owner = |cell: usize| -> (String, i64) {
+        let c = origin
+            .get(cell)
+            .filter(|&&o| o >= 0.0 && (o as usize) < k)
+            .map_or(0, |&o| o as usize);
+        (names[c].clone(), opts.shared.priority_of(c))
+    };
+    let bg_name = parts_name(&names[..k]);
+    let sides = Sides {
+        background: &bg_name,
+        overset: &names[k],
+        overset_priority: opts.shared.priority_of(k),
+        owner: &owner,
+    };
+    space::find(tb, to, &opts.shared, &sides, opts.backend)
+}
+
+/// Wall degeneration: the background cells standing on wall faces the zipper degenerates
+/// (under the overset's kept shared wall) go, and the clean-up runs again; a few rounds, as
+/// the clean-up may take overset cells and so change the kept wall.
+fn degenerate(
+    tb: &Topo3,
+    to: &Topo3,
+    blanked: &mut Blanked,
+    shared: &SharedWall3,
+    volume: &VolumeOptions,
+    backend: crate::kernels::Backend,
+) -> std::result::Result<(), String> {
+    for _ in 0..4 {
+        let z = space::zipper(tb, to, blanked, shared, backend).map_err(|e| e.to_string())?;
+        if z.must_remove.is_empty() {
+            return Ok(());
+        }
+        let cells: Vec<(usize, u32)> = z.must_remove.iter().map(|&c| (0, c)).collect();
+        blank3_remove(tb, to, blanked, &cells, &volume.cleanup)?;
+    }
+    Ok(())
 }
 
 /// Most fills of one step: the first and the refills after the clean-up gave way.
@@ -440,6 +572,9 @@ pub struct StepReport3 {
     /// The worst fill cells still under the quality target (at most
     /// [`REPORTED_SLIVERS`]), each with its cause, location and the kept cells forcing it.
     pub slivers: Vec<Sliver3>,
+    /// The shared wall of the step, when the overset lies on the background's wall.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shared_wall: Option<SharedWallReport3>,
 }
 
 /// Slivers named per step in the summary on stderr.
@@ -551,6 +686,7 @@ impl MergeReport3 {
                     prisms_in_d: prisms_in,
                     fill: s.fill,
                     slivers: s.slivers.iter().take(REPORTED_SLIVERS).cloned().collect(),
+                    shared_wall: s.shared_wall.clone(),
                 }
             })
             .collect();
@@ -856,6 +992,28 @@ pub fn write_debug3(dir: &Path, m: &MergedMany3) -> Result<()> {
         fill.boundary = crate::mesh::Cells::new();
         fill.boundary_marker.clear();
         write_mesh(&fill, &dir.join(format!("step{step}_fill.vtu")))?;
+        if !s.shared_wall_faces.is_empty() {
+            // A surface in space, as D's: field `piece` 0 kept (winner), 1 degenerated
+            // (loser), 2 zipper.
+            let mut w = Mesh::new(2);
+            let mut piece = Vec::new();
+            for (what, t) in &s.shared_wall_faces {
+                let base = w.points.len() as u32;
+                w.points.extend_from_slice(t);
+                w.push_cell(
+                    CellKind::Triangle,
+                    &[base, base + 1, base + 2],
+                    crate::mesh::NO_MARKER,
+                );
+                piece.push(match *what {
+                    "kept" => 0.0,
+                    "degenerated" => 1.0,
+                    _ => 2.0,
+                });
+            }
+            w.cell_fields.push(field("piece", piece));
+            write_mesh(&w, &dir.join(format!("step{step}_shared_wall.vtu")))?;
+        }
     }
     Ok(())
 }

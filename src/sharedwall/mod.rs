@@ -8,9 +8,11 @@
 //! The stage runs between the components' prepare and the hole cutting of a step:
 //! [`plane::find`] finds the shared wall, [`plane::SharedCut`] gives the hole cutting the
 //! fields that keep the winner's region along it, [`plane::zipper`] joins the hems after the
-//! blanking. 2D (wall curves) lives in [`plane`]; 3D (wall surfaces) is to come beside it.
+//! blanking. 2D (wall curves) lives in [`plane`]; 3D (wall surfaces) in [`space`], with
+//! the same steps: [`space::find`], [`space::SharedCut3`], [`space::zipper`].
 
 pub mod plane;
+pub mod space;
 
 use serde::Serialize;
 
@@ -85,4 +87,30 @@ pub struct SharedWallReport {
     /// Smallest angle of the fill triangles standing on the zipper edges (degrees; 90 when
     /// there are none).
     pub zipper_min_angle_deg: f64,
+}
+
+/// The local default tolerance at a wall edge or face of size `len` whose wall turns by up to
+/// `sagitta` (see [`TOLERANCE_FACTOR`]).
+pub(crate) fn local_tolerance(len: f64, sagitta: f64) -> f64 {
+    (TOLERANCE_FACTOR * len).max(SAGITTA_FACTOR * sagitta)
+}
+
+/// Names and priorities of the two sides of a step.
+pub struct Sides<'a> {
+    /// The step's background (its components joined by `+`), for errors.
+    pub background: &'a str,
+    pub overset: &'a str,
+    pub overset_priority: i64,
+    /// The component owning a background cell, and its priority.
+    pub owner: &'a dyn Fn(usize) -> (String, i64),
+}
+
+impl std::fmt::Debug for Sides<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Sides")
+            .field("background", &self.background)
+            .field("overset", &self.overset)
+            .field("overset_priority", &self.overset_priority)
+            .finish_non_exhaustive()
+    }
 }

@@ -22,7 +22,8 @@
 
 use glam::{DVec2, DVec3};
 
-use super::{SharedWallOptions, SharedWallReport, Winner, SAGITTA_FACTOR, TOLERANCE_FACTOR};
+pub use super::Sides;
+use super::{local_tolerance, SharedWallOptions, SharedWallReport, Winner};
 use crate::distance::Transferred;
 use crate::gapfill::{Hull, NO_GLOBAL};
 use crate::geometry::index2::SlabIndex;
@@ -78,12 +79,6 @@ impl Segments {
     }
 }
 
-/// The local default tolerance at an edge of length `len` turning by up to `sagitta`
-/// (see [`TOLERANCE_FACTOR`]).
-fn local_tolerance(len: f64, sagitta: f64) -> f64 {
-    (TOLERANCE_FACTOR * len).max(SAGITTA_FACTOR * sagitta)
-}
-
 /// Per edge of `loops` (in [`loop_edges`] order): the sagitta of the arc through it and its
 /// neighbours, len · θ / 8 with θ the smaller turning angle at its two ends (h²/(8R) on a
 /// circle of radius R, where θ = h/R). The smaller angle: a corner of the wall is no
@@ -128,26 +123,6 @@ fn loop_edges(mesh: &Mesh, loops: &[&BoundaryLoop]) -> Vec<[u32; 2]> {
         }
     }
     out
-}
-
-/// Names and priorities of the two sides of a step.
-pub struct Sides<'a> {
-    /// The step's background (its components joined by `+`), for errors.
-    pub background: &'a str,
-    pub overset: &'a str,
-    pub overset_priority: i64,
-    /// The component owning a background cell, and its priority.
-    pub owner: &'a dyn Fn(usize) -> (String, i64),
-}
-
-impl std::fmt::Debug for Sides<'_> {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Sides")
-            .field("background", &self.background)
-            .field("overset", &self.overset)
-            .field("overset_priority", &self.overset_priority)
-            .finish_non_exhaustive()
-    }
 }
 
 /// Finds the shared wall between `bg` (walls: its inner loops) and `ov` (any boundary edge),
