@@ -585,6 +585,7 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
             .chain(features3.into_iter().map(|(c, f, _)| (c, f)))
             .collect();
         motions3(&a, &session, &mut components)?;
+        priorities(&a, &mut session)?;
         let opts = session.options().clone();
         return merge3d(
             &a, &opts, components, features3, &output, format, report, read_time, cache,
@@ -617,13 +618,7 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
         motion.angle_deg = number(&what, &m[3])?;
         session.set_motion(k, motion);
     }
-    for p in a.priority.chunks(2) {
-        let k = session.find(&p[0])?;
-        let n = p[1].parse::<i64>().map_err(|_| {
-            Error::BadOption(format!("--priority {}: '{}' is not an integer", p[0], p[1]))
-        })?;
-        session.options_mut().shared.priority.push((k, n));
-    }
+    priorities(&a, &mut session)?;
     for p in a.pivot.chunks(3) {
         let k = session.find(&p[0])?;
         let what = format!("--pivot {}", p[0]);
@@ -702,6 +697,18 @@ fn merge(a: MergeArgs) -> Result<i32, Error> {
     Ok(0)
 }
 
+/// `--priority COMPONENT N` (shared walls), after the case file's `wall_priority`.
+fn priorities(a: &MergeArgs, session: &mut Session) -> Result<(), Error> {
+    for p in a.priority.chunks(2) {
+        let k = session.find(&p[0])?;
+        let n = p[1].parse::<i64>().map_err(|_| {
+            Error::BadOption(format!("--priority {}: '{}' is not an integer", p[0], p[1]))
+        })?;
+        session.options_mut().shared.priority.push((k, n));
+    }
+    Ok(())
+}
+
 /// The 3D merge (thesis §2.2) of `components`, all 3D, in merge order, each placed by its
 /// motion; prepared work through the `cache` folder when given.
 #[allow(clippy::too_many_arguments)]
@@ -721,14 +728,6 @@ fn merge3d(
     let unsupported = [
         (a.smooth_transition, "--smooth-transition"),
         (a.min_angle.is_some(), "--min-angle (a 2D fill option)"),
-        (
-            a.wall_tolerance.is_some(),
-            "--wall-tolerance (shared walls are 2D so far)",
-        ),
-        (
-            !a.priority.is_empty(),
-            "--priority (shared walls are 2D so far)",
-        ),
     ];
     if let Some((_, flag)) = unsupported.iter().find(|(on, _)| *on) {
         return Err(Error::BadOption(format!(

@@ -206,7 +206,9 @@ pub(super) fn merge_placed3(
                     first: parts_name(&names[..k]),
                     second: names[k].clone(),
                     msg: format!(
-                        "shared wall: '{}' has priority {} over the overset's {} on the wall                          they share; in 3D only an overset winning its shared wall is                          supported so far (give the overset the higher --priority)",
+                        "shared wall: '{}' has priority {} over the overset's {} on the wall \
+                         they share; in 3D only an overset winning its shared wall is \
+                         supported so far (give the overset the higher --priority)",
                         s.report.background,
                         s.report.background_priority,
                         s.report.overset_priority
@@ -807,6 +809,32 @@ impl MergeReport3 {
                 f.slivers,
                 f.sliver_target_deg
             );
+            if let Some(w) = &st.shared_wall {
+                let _ = writeln!(
+                    s,
+                    "  step {}: shared wall with '{}' ({:.4e} of its wall, {:.4e} of the \
+                     overset's), won by '{}'; tolerance {:.2e}..{:.2e}{}, largest distance \
+                     {:.2e} at ({:.4}, {:.4}, {:.4}); kept {:.4e}, degenerated {:.4e}, zipper \
+                     {:.4e} ({} triangles, smallest angle {:.1}°)",
+                    st.overset,
+                    w.background,
+                    w.background_area,
+                    w.overset_area,
+                    w.winner,
+                    w.tolerance_min,
+                    w.tolerance_max,
+                    if w.tolerance_given { " (given)" } else { "" },
+                    w.max_distance,
+                    w.max_distance_at[0],
+                    w.max_distance_at[1],
+                    w.max_distance_at[2],
+                    w.kept_area,
+                    w.degenerated_area,
+                    w.zipper_area,
+                    w.zipper_triangles,
+                    w.zipper_min_angle_deg
+                );
+            }
             for sl in st.slivers.iter().take(SUMMARY_SLIVERS) {
                 let _ = writeln!(
                     s,

@@ -46,6 +46,10 @@ const ALONG_DEG: f64 = 30.0;
 /// curvature.
 const FEATURE_DEG: f64 = 30.0;
 
+/// A background wall vertex closer to the kept wall's hem than this fraction of its face's
+/// mean edge degenerates its faces.
+const CLOSE_FRACTION: f64 = 0.3;
+
 /// The zipper's projection plane must see every face of the strip and of the kept wall
 /// within this angle of its normal (degrees), or the projection could fold.
 const MAX_TILT_DEG: f64 = 75.0;
@@ -653,10 +657,29 @@ pub fn zipper(
                 ov_hem2.iter().any(|e| segments_cross(a, b, e[0], e[1]))
             })
     };
+    // A background vertex much closer to the kept wall's hem than its face's size would make
+    // a sliver of the zipper: its faces are degenerated too (the 2D zipper skips such a
+    // point likewise).
+    let hem_distance = |p: DVec2| {
+        ov_hem2
+            .iter()
+            .map(|e| {
+                let d = e[1] - e[0];
+                let t =
+                    ((p - e[0]).dot(d) / d.length_squared().max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+                (e[0] + t * d - p).length()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let too_close = |f: &[u32]| {
+        let h = face_geom(bp, f).2;
+        f.iter()
+            .any(|&i| hem_distance(proj(bp[i as usize])) < CLOSE_FRACTION * h)
+    };
     let degen: Vec<&BoundaryFace3> = shared
         .background_near
         .iter()
-        .filter(|f| overlaps(&f.nodes))
+        .filter(|f| overlaps(&f.nodes) || too_close(&f.nodes))
         .collect();
     let degen_nodes: Vec<&[u32]> = degen.iter().map(|f| f.nodes.as_slice()).collect();
     let mut must_remove: Vec<u32> = degen
