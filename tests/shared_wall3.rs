@@ -1,0 +1,301 @@
+//! Shared walls in 3D through the CLI (issue 11, case 3): a structured hexahedral block
+//! (gmsh transfinite + recombine, extruded) sitting on part of a cylinder's wall, over a
+//! tetrahedral background of the cylinder in a box; both discretize the same cylinder
+//! (radius 0.5) with other points (tests/fixtures/shared_wall, regenerate.sh). The block
+//! wins the wall (merge order): the output is checked by the invariant checker (conformity,
+//! the DLR-TAU sub-tetrahedron check), for one region, the volume identity, a boundary that
+//! is exactly the background's far field plus one watertight wall made of the block's kept
+//! wall, the background's remaining wall and the zipper, the wall-area and volume bounds, and
+//! OpenFOAM's checkMesh; discretizations further apart than the tolerance are refused.
+#![cfg(all(feature = "cgal", feature = "tetgen"))]
+
+mod common;
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use glam::DVec3;
+use overmend::io::read_mesh;
+use overmend::mesh::shells::shells;
+use overmend::mesh::{validate, Mesh};
+
+use common::solid_checks::{boundary_of, regions, rel};
+use common::{assert_valid, fixture, run_overmend};
+
+const BACKGROUND: &str = "shared_wall/cylinder_background.msh";
+const BLOCK: &str = "shared_wall/cylinder_hex_block.msh";
+/// The cylinder both walls discretize.
+const RADIUS: f64 = 0.5;
+
+/// A boundary face keyed by its vertices' exact coordinates (sorted).
+type Key = Vec<[u64; 3]>;
+
+/// Per boundary face of `m` carrying one of the markers `names`: its vertices.
+fn marked_faces(m: &Mesh, names: &[&str]) -> BTreeMap<Key, Vec<DVec3>> {
+    m.boundary
+        .iter()
+        .zip(&m.boundary_marker)
+        .filter(|(_, &mk)| {
+            m.markers
+                .get(mk as usize)
+                .is_some_and(|x| names.contains(&x.name.as_str()))
+        })
+        .map(|((_, n), _)| {
+            let p: Vec<DVec3> = n.iter().map(|&i| m.points[i as usize]).collect();
+            let mut k: Key = p.iter().map(|q| q.to_array().map(f64::to_bits)).collect();
+            k.sort_unstable();
+            (k, p)
+        })
+        .collect()
+}
+
+/// Area of a triangle or a quad (split on the 0–2 diagonal, as the merge splits them).
+fn face_area(p: &[DVec3]) -> f64 {
+    let tri = |a: DVec3, b: DVec3, c: DVec3| 0.5 * (b - a).cross(c - a).length();
+    match p.len() {
+        3 => tri(p[0], p[1], p[2]),
+        _ => tri(p[0], p[1], p[2]) + tri(p[0], p[2], p[3]),
+    }
+}
+
+fn area(faces: &BTreeMap<Key, Vec<DVec3>>) -> f64 {
+    faces.values().map(|p| face_area(p)).sum()
+}
+
+fn longest_edge(faces: &BTreeMap<Key, Vec<DVec3>>) -> f64 {
+    faces
+        .values()
+        .flat_map(|p| (0..p.len()).map(move |k| (p[(k + 1) % p.len()] - p[k]).length()))
+        .fold(0.0, f64::max)
+}
+
+fn min_angle_deg(p: &[DVec3]) -> f64 {
+    (0..3)
+        .map(|k| {
+            let (a, b, c) = (p[k], p[(k + 1) % 3], p[(k + 2) % 3]);
+            (b - a).angle_between(c - a).to_degrees()
+        })
+        .fold(180.0, f64::min)
+}
+
+fn merge(extra: &[&str], dir: &std::path::Path) -> (Option<i32>, String) {
+    let mut args: Vec<String> = vec![
+        "merge".into(),
+        fixture(BACKGROUND).display().to_string(),
+        fixture(BLOCK).display().to_string(),
+        "-o".into(),
+        dir.join("out.msh").display().to_string(),
+        "--report".into(),
+        dir.join("report.json").display().to_string(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let (code, _, err) = run_overmend(&args);
+    (code, err)
+}
+
+#[test]
+fn a_hexahedral_block_on_a_cylinder_wall_wins_it_and_is_zipped_in() {
+    let dir = tempfile::tempdir().unwrap();
+    let debug = dir.path().join("debug");
+    let (code, err) = merge(&["--debug-dir", debug.to_str().unwrap()], dir.path());
+    assert_eq!(code, Some(0), "{err}");
+    eprintln!("{err}");
+    let out = read_mesh(&dir.path().join("out.msh")).unwrap();
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap())
+            .unwrap();
+    let bg = read_mesh(&fixture(BACKGROUND)).unwrap();
+    let block = read_mesh(&fixture(BLOCK)).unwrap();
+    let what = "block on the cylinder";
+
+    // Everything every 3D merge guarantees.
+    assert_valid(&out, what);
+    assert_eq!(regions(&out), 1, "{what}: one region");
+    assert_eq!(
+        validate(&out).unmarked_boundary_facets,
+        0,
+        "{what}: unmarked"
+    );
+    let (outer, walls, enclosed) = boundary_of(&out);
+    let (bg_outer, bg_walls, bg_enclosed) = boundary_of(&bg);
+    assert!(rel(outer, bg_outer) < 1e-12, "{what}: outer {outer}");
+    let volume = out.total_measure();
+    assert!(
+        rel(volume, enclosed) < 1e-9,
+        "{what}: volume {volume} vs {enclosed}"
+    );
+
+    // The boundary: the background's far field exactly, and one watertight wall (a closed
+    // shell) made of the block's kept wall, the background's remaining wall and the zipper.
+    assert_eq!(walls.len(), 1, "{what}: one wall shell: {walls:?}");
+    let far = marked_faces(&out, &["farfield"]);
+    assert!(
+        far.keys().eq(marked_faces(&bg, &["farfield"]).keys()),
+        "{what}: the far field is the background's"
+    );
+    let wall = marked_faces(&out, &["cylinder", "wall"]);
+    assert_eq!(
+        far.len() + wall.len(),
+        out.boundary.len(),
+        "{what}: no boundary face but far field and wall"
+    );
+    let shell_faces: usize = shells(&out)
+        .unwrap()
+        .iter()
+        .filter(|s| !s.outer)
+        .map(|s| s.faces.len())
+        .sum();
+    assert_eq!(
+        shell_faces,
+        wall.len(),
+        "{what}: the wall shell is the wall"
+    );
+    let bg_wall = marked_faces(&bg, &["cylinder"]);
+    let block_wall = marked_faces(&block, &["wall"]);
+    let kept: BTreeMap<Key, Vec<DVec3>> = wall
+        .iter()
+        .filter(|(k, _)| block_wall.contains_key(*k))
+        .map(|(k, p)| (k.clone(), p.clone()))
+        .collect();
+    let remaining: BTreeMap<Key, Vec<DVec3>> = wall
+        .iter()
+        .filter(|(k, _)| bg_wall.contains_key(*k))
+        .map(|(k, p)| (k.clone(), p.clone()))
+        .collect();
+    let zipper: BTreeMap<Key, Vec<DVec3>> = wall
+        .iter()
+        .filter(|(k, _)| !block_wall.contains_key(*k) && !bg_wall.contains_key(*k))
+        .map(|(k, p)| (k.clone(), p.clone()))
+        .collect();
+    assert!(!kept.is_empty() && !zipper.is_empty(), "{what}: pieces");
+    // Zipper triangles have no new point: every vertex is a wall vertex of one input, so on
+    // the cylinder (to rounding) and conformal with both hems.
+    let wall_points: BTreeSet<[u64; 3]> = bg_wall
+        .keys()
+        .chain(block_wall.keys())
+        .flatten()
+        .copied()
+        .collect();
+    for (k, p) in &zipper {
+        assert_eq!(p.len(), 3, "{what}: zipper faces are triangles");
+        assert!(
+            k.iter().all(|v| wall_points.contains(v)),
+            "{what}: zipper vertex"
+        );
+        for q in p {
+            let r = q.truncate().length();
+            assert!(
+                (r - RADIUS).abs() < 1e-12,
+                "{what}: zipper vertex off the wall {q}"
+            );
+        }
+    }
+    // Wall area: the output's wall is the three pieces, nothing else.
+    let (a_kept, a_rem, a_zip, a_wall) =
+        (area(&kept), area(&remaining), area(&zipper), area(&wall));
+    assert!((a_wall - (a_kept + a_rem + a_zip)).abs() <= 1e-12 * a_wall);
+    assert!(rel(a_wall, walls[0]) < 1e-12);
+    // The report's pieces are these.
+    let sw = &rep["steps"][0]["shared_wall"];
+    let num = |k: &str| sw[k].as_f64().unwrap_or_else(|| panic!("{k}: {sw}"));
+    assert_eq!(sw["winner"], "cylinder_hex_block");
+    assert!(
+        rel(num("kept_area"), a_kept) < 1e-9,
+        "{what}: kept {a_kept} {sw}"
+    );
+    assert!(
+        rel(num("zipper_area"), a_zip) < 1e-9,
+        "{what}: zipper {a_zip} {sw}"
+    );
+    let a_bg = area(&bg_wall);
+    let a_deg = a_bg - a_rem;
+    assert!(
+        rel(num("degenerated_area"), a_deg) < 1e-9,
+        "{what}: degenerated {a_deg}"
+    );
+    assert_eq!(
+        sw["zipper_triangles"].as_u64().unwrap() as usize,
+        zipper.len()
+    );
+    assert!(num("max_distance") <= num("tolerance_max"));
+    // Bound: the kept wall + zipper and the degenerated wall are two inscribed polyhedral
+    // discretizations of the same piece of the cylinder; a chord of length h spanning the
+    // angle θ = 2 asin(h / 2R) makes a face short of the cylinder's area by at most the factor
+    // 1 − sin(θ/2)/(θ/2) ≤ θ²/24, so the wall areas agree to that on the degenerated area.
+    let h = longest_edge(&bg_wall).max(longest_edge(&zipper));
+    let theta = 2.0 * (h / (2.0 * RADIUS)).asin();
+    let bound = a_deg * theta * theta / 24.0;
+    let diff = a_wall - bg_walls[0];
+    assert!(
+        diff.abs() <= bound,
+        "{what}: wall {a_wall} vs background wall {} ({diff:.3e} > {bound:.3e})",
+        bg_walls[0]
+    );
+    // Volume: the two discretizations of the degenerated piece lie within the tolerance.
+    let dv = volume - bg_enclosed;
+    let vbound = a_deg * num("tolerance_max");
+    assert!(dv.abs() <= vbound, "{what}: volume {dv:.3e} > {vbound:.3e}");
+    eprintln!(
+        "{what}: wall {a_wall:.6} (kept {a_kept:.6} + remaining {a_rem:.6} + zipper \
+         {a_zip:.6}), background wall {:.6}: {diff:.2e} (bound {bound:.2e}); volume {dv:.2e} \
+         (bound {vbound:.2e})",
+        bg_walls[0]
+    );
+    // The zipper's smallest angle, reported and measured: 16.0 degrees (6.9 before
+    // background points next to the hem were degenerated).
+    let zmin = zipper
+        .values()
+        .map(|p| min_angle_deg(p))
+        .fold(90.0, f64::min);
+    assert!(
+        (zmin - num("zipper_min_angle_deg")).abs() < 1e-9,
+        "{zmin} {sw}"
+    );
+    assert!(zmin >= 15.0, "{what}: zipper smallest angle {zmin}");
+    let dih = rep["steps"][0]["fill"]["min_dihedral_deg"]
+        .as_f64()
+        .unwrap();
+    assert!(dih >= 12.0, "{what}: fill {dih}");
+    // The debug dump holds the pieces.
+    let dump = std::fs::metadata(debug.join("step1_shared_wall.vtu")).unwrap();
+    assert!(dump.len() > 1000);
+
+    if overmend::foam::openfoam_available() {
+        let fc = overmend::foam::check_mesh_3d(&dir.path().join("out.msh"))
+            .unwrap_or_else(|e| panic!("{what}: {e}"));
+        assert!(fc.is_ok_single_region(), "{what}: checkMesh: {fc:#?}");
+    } else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "OpenFOAM is missing under CI"
+        );
+    }
+}
+
+/// Discretizations 2.7e-3 apart (the background's chords under the block's points) with a
+/// tolerance of 2e-3: refused, naming the distance and where, with no output.
+#[test]
+fn a_shared_wall_further_apart_than_the_tolerance_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, err) = merge(&["--wall-tolerance", "0.002"], dir.path());
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("shared wall too far apart"), "{err}");
+    assert!(err.contains("apart at ("), "{err}");
+    assert!(
+        err.contains("more than the wall tolerance 2.000e-3"),
+        "{err}"
+    );
+    assert!(!dir.path().join("out.msh").exists());
+}
+
+/// The background given the wall: not done in 3D yet, refused by name (not mis-merged).
+#[test]
+fn a_background_winning_a_3d_shared_wall_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, err) = merge(&["--priority", "cylinder_background", "5"], dir.path());
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("only an overset winning its shared wall"),
+        "{err}"
+    );
+    assert!(!dir.path().join("out.msh").exists());
+}
