@@ -355,8 +355,9 @@ fn find_shared3(
 }
 
 /// Wall degeneration: the background cells standing on wall faces the zipper degenerates
-/// (under the overset's kept shared wall) go, and the clean-up runs again; a few rounds, as
-/// the clean-up may take overset cells and so change the kept wall.
+/// (under the overset's kept shared wall) go, and so do the kept parts of boundary-layer
+/// columns the blanking cut beside it ([`space::cut_layer_columns`]); the clean-up runs
+/// again; a few rounds, as the clean-up may take overset cells and so change the kept wall.
 fn degenerate(
     tb: &Topo3,
     to: &Topo3,
@@ -367,10 +368,15 @@ fn degenerate(
 ) -> std::result::Result<(), String> {
     for _ in 0..4 {
         let z = space::zipper(tb, to, blanked, shared, backend).map_err(|e| e.to_string())?;
-        if z.must_remove.is_empty() {
+        let mut cells: Vec<(usize, u32)> = z.must_remove.iter().map(|&c| (0, c)).collect();
+        cells.extend(
+            space::cut_layer_columns(tb, blanked, shared)
+                .into_iter()
+                .map(|c| (0, c)),
+        );
+        if cells.is_empty() {
             return Ok(());
         }
-        let cells: Vec<(usize, u32)> = z.must_remove.iter().map(|&c| (0, c)).collect();
         blank3_remove(tb, to, blanked, &cells, &volume.cleanup)?;
     }
     Ok(())

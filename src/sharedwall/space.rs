@@ -36,7 +36,7 @@ use crate::geometry::{FastMap, FastSet};
 use crate::holecut::blank3::{BoundaryFace3, Topo3};
 use crate::holecut::Blanked;
 use crate::kernels::{Backend, Cdt2Input, Closest, ClosestPrimitiveIndex, CrossingPolicy};
-use crate::mesh::NO_MARKER;
+use crate::mesh::{CellKind, NO_MARKER};
 use crate::{Error, Result};
 
 /// Two faces run along each other when their normals are within this angle (degrees).
@@ -183,9 +183,29 @@ impl Triangles {
     }
 }
 
-/// Per face of `faces`: the sagitta of the wall through it and its edge neighbours, h · θ / 8
-/// with θ the largest turn of the normal to a neighbour below [`FEATURE_DEG`] (h²/(8R) on a
-/// sphere or cylinder of radius R, where θ = h/R).
+/// Radius of the smallest circle around a face's vertices, near enough: a triangle's
+/// circumradius (for an obtuse one, half its longest edge), a quad's half longer diagonal.
+fn face_radius(p: &[DVec3], f: &[u32]) -> f64 {
+    let q: Vec<DVec3> = f.iter().map(|&v| p[v as usize]).collect();
+    if q.len() == 4 {
+        return 0.5 * (q[2] - q[0]).length().max((q[3] - q[1]).length());
+    }
+    let (a, b, c) = ((q[1] - q[2]).length(), (q[2] - q[0]).length(), (q[0] - q[1]).length());
+    let longest = a.max(b).max(c);
+    let area2 = (q[1] - q[0]).cross(q[2] - q[0]).length();
+    let obtuse = 2.0 * longest * longest > a * a + b * b + c * c;
+    if obtuse || area2 <= f64::MIN_POSITIVE {
+        0.5 * longest
+    } else {
+        a * b * c / (2.0 * area2)
+    }
+}
+
+/// Per face of `faces`: the sagitta of the wall over it, ρ²κ/2 with ρ the face's radius
+/// ([`face_radius`]) and κ the largest curvature towards an edge neighbour turning by less
+/// than [`FEATURE_DEG`] (the normals' turn over the distance of the centroids). A point of a
+/// surface of curvature κ through a face's vertices lies that far from the face at most
+/// (h²/(8R) for a chord h = 2ρ of a circle of radius R = 1/κ, as in 2D).
 fn sagittas(p: &[DVec3], faces: &[&[u32]]) -> Vec<f64> {
     let geom: Vec<(DVec3, DVec3, f64)> = faces.iter().map(|f| face_geom(p, f)).collect();
     let mut edge: FastMap<(u32, u32), Vec<usize>> = FastMap::default();
@@ -201,19 +221,21 @@ fn sagittas(p: &[DVec3], faces: &[&[u32]]) -> Vec<f64> {
         .enumerate()
         .map(|(i, f)| {
             let n = geom[i].0.normalize_or_zero();
-            let mut turn: f64 = 0.0;
+            let mut kappa: f64 = 0.0;
             for k in 0..f.len() {
                 let (a, b) = (f[k], f[(k + 1) % f.len()]);
                 for &j in &edge[&(a.min(b), a.max(b))] {
-                    if j != i {
+                    let d = (geom[j].1 - geom[i].1).length();
+                    if j != i && d > 0.0 {
                         let t = n.angle_between(geom[j].0.normalize_or_zero());
                         if t <= feature {
-                            turn = turn.max(t);
+                            kappa = kappa.max(t / d);
                         }
                     }
                 }
             }
-            geom[i].2 * turn / 8.0
+            let rho = face_radius(p, f);
+            0.5 * rho * rho * kappa
         })
         .collect()
 }
@@ -829,4 +851,55 @@ pub fn zipper(
         triangles: zip.iter().map(tri3).collect(),
         seconds: clock.elapsed().as_secs_f64(),
     })
+}
+
+/// Background prism columns (boundary layers) standing on the wall near the shared wall
+/// that the blanking cut partway: their kept cells, which would leave a layer a few
+/// first-cell heights thin beside the zipper, with fill slivers on its top; the driver
+/// removes them so the column goes down to the wall and the fill meets the bare wall.
+pub fn cut_layer_columns(tb: &Topo3, blanked: &Blanked, shared: &SharedWall3) -> Vec<u32> {
+    let m = tb.mesh();
+    let keep = &blanked.background.keep;
+    let mut out = Vec::new();
+    let mut seen: FastSet<usize> = FastSet::default();
+    for f in &shared.background_near {
+        if m.cells.kind(f.cell) != CellKind::Prism || !seen.insert(f.cell) {
+            continue;
+        }
+        // Up the column: across the prism's triangle that is not the one we came in by.
+        let mut column = vec![f.cell];
+        let mut from_slot = f.slot;
+        let mut c = f.cell;
+        loop {
+            let kind = m.cells.kind(c);
+            let next = kind
+                .faces()
+                .iter()
+                .enumerate()
+                .filter(|(_, lf)| lf.len() == 3)
+                .map(|(k, _)| tb.face_slot(c, k))
+                .find(|&s| s != from_slot);
+            let Some(s) = next else { break };
+            let Some(o) = tb.across_cell(s) else { break };
+            let o = o as usize;
+            if m.cells.kind(o) != CellKind::Prism || column.contains(&o) {
+                break;
+            }
+            // The slot of the same face in the next cell.
+            let back = (0..m.cells.kind(o).faces().len())
+                .map(|k| tb.face_slot(o, k))
+                .find(|&t| tb.across_cell(t) == Some(c as u32));
+            let Some(back) = back else { break };
+            column.push(o);
+            from_slot = back;
+            c = o;
+        }
+        let kept = column.iter().filter(|&&c| keep[c]).count();
+        if kept > 0 && kept < column.len() {
+            out.extend(column.iter().filter(|&&c| keep[c]).map(|&c| c as u32));
+        }
+    }
+    out.sort_unstable();
+    out.dedup();
+    out
 }
