@@ -23,8 +23,25 @@ use common::{assert_valid, fixture, run_overmend};
 
 const BACKGROUND: &str = "shared_wall/cylinder_background.msh";
 const BLOCK: &str = "shared_wall/cylinder_hex_block.msh";
-/// The cylinder both walls discretize.
+/// The cylinder (case 3) and the sphere (case 4) both walls discretize.
 const RADIUS: f64 = 0.5;
+
+/// One case: the inputs, their markers, and the wall surface.
+struct Case {
+    what: &'static str,
+    background: &'static str,
+    block: &'static str,
+    far_field: &'static str,
+    bg_wall: &'static str,
+    /// Distance of a point from the analytic wall's axis or centre.
+    radius: fn(DVec3) -> f64,
+    /// Largest fraction of its area an inscribed face with longest edge h falls short of
+    /// the analytic surface by.
+    area_fraction: fn(f64) -> f64,
+    /// Floors of the zipper's smallest angle and the fill's smallest dihedral angle (degrees).
+    zipper_floor: f64,
+    fill_floor: f64,
+}
 
 /// A boundary face keyed by its vertices' exact coordinates (sorted).
 type Key = Vec<[u64; 3]>;
@@ -78,10 +95,19 @@ fn min_angle_deg(p: &[DVec3]) -> f64 {
 }
 
 fn merge(extra: &[&str], dir: &std::path::Path) -> (Option<i32>, String) {
+    merge_files(BACKGROUND, BLOCK, extra, dir)
+}
+
+fn merge_files(
+    background: &str,
+    block: &str,
+    extra: &[&str],
+    dir: &std::path::Path,
+) -> (Option<i32>, String) {
     let mut args: Vec<String> = vec![
         "merge".into(),
-        fixture(BACKGROUND).display().to_string(),
-        fixture(BLOCK).display().to_string(),
+        fixture(background).display().to_string(),
+        fixture(block).display().to_string(),
         "-o".into(),
         dir.join("out.msh").display().to_string(),
         "--report".into(),
@@ -94,18 +120,67 @@ fn merge(extra: &[&str], dir: &std::path::Path) -> (Option<i32>, String) {
 
 #[test]
 fn a_hexahedral_block_on_a_cylinder_wall_wins_it_and_is_zipped_in() {
+    check(&Case {
+        what: "block on the cylinder",
+        background: BACKGROUND,
+        block: BLOCK,
+        far_field: "farfield",
+        bg_wall: "cylinder",
+        radius: |p| p.truncate().length(),
+        // A chord of length h spans θ = 2 asin(h / 2R); a face on a cylinder falls short of
+        // it by at most 1 − sin(θ/2)/(θ/2) ≤ θ²/24.
+        area_fraction: |h| {
+            let theta = 2.0 * (h / (2.0 * RADIUS)).asin();
+            theta * theta / 24.0
+        },
+        // Measured 17.4 degrees (6.9 before background points next to the hem were
+        // degenerated); the fill 12.5.
+        zipper_floor: 15.0,
+        fill_floor: 12.0,
+    });
+}
+
+/// Case 4: a hexahedral cap on the sphere of the prism-layered near-body mesh (used as the
+/// background: its outer sphere is the far field).
+#[test]
+fn a_hexahedral_cap_on_a_sphere_wins_its_wall_and_is_zipped_in() {
+    check(&Case {
+        what: "cap on the sphere",
+        background: "sphere/sphere_overset.msh",
+        block: "shared_wall/sphere_cap_block.msh",
+        far_field: "fringe",
+        bg_wall: "sphere",
+        radius: |p| p.length(),
+        // A flat triangle with edges a, b, c inscribed in a sphere of radius R is short of
+        // its spherical triangle by (a² + b² + c²)/(24 R²) of its area to leading order:
+        // at most h²/(8R²) with h its longest edge (twice that for the higher orders).
+        area_fraction: |h| 2.0 * h * h / (8.0 * RADIUS * RADIUS),
+        // Measured: zipper 17.1 degrees; the fill 6.5: the background's prism layer (first
+        // cell 0.005 high under 0.07 wide faces) ends beside the strip, and the thin gap over
+        // the strip's edge holds flat tetrahedra the smoothing does not lift.
+        zipper_floor: 15.0,
+        fill_floor: 6.0,
+    });
+}
+
+fn check(case: &Case) {
+    let what = case.what;
     let dir = tempfile::tempdir().unwrap();
     let debug = dir.path().join("debug");
-    let (code, err) = merge(&["--debug-dir", debug.to_str().unwrap()], dir.path());
+    let (code, err) = merge_files(
+        case.background,
+        case.block,
+        &["--debug-dir", debug.to_str().unwrap()],
+        dir.path(),
+    );
     assert_eq!(code, Some(0), "{err}");
     eprintln!("{err}");
     let out = read_mesh(&dir.path().join("out.msh")).unwrap();
     let rep: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap())
             .unwrap();
-    let bg = read_mesh(&fixture(BACKGROUND)).unwrap();
-    let block = read_mesh(&fixture(BLOCK)).unwrap();
-    let what = "block on the cylinder";
+    let bg = read_mesh(&fixture(case.background)).unwrap();
+    let block = read_mesh(&fixture(case.block)).unwrap();
 
     // Everything every 3D merge guarantees.
     assert_valid(&out, what);
@@ -127,12 +202,12 @@ fn a_hexahedral_block_on_a_cylinder_wall_wins_it_and_is_zipped_in() {
     // The boundary: the background's far field exactly, and one watertight wall (a closed
     // shell) made of the block's kept wall, the background's remaining wall and the zipper.
     assert_eq!(walls.len(), 1, "{what}: one wall shell: {walls:?}");
-    let far = marked_faces(&out, &["farfield"]);
+    let far = marked_faces(&out, &[case.far_field]);
     assert!(
-        far.keys().eq(marked_faces(&bg, &["farfield"]).keys()),
+        far.keys().eq(marked_faces(&bg, &[case.far_field]).keys()),
         "{what}: the far field is the background's"
     );
-    let wall = marked_faces(&out, &["cylinder", "wall"]);
+    let wall = marked_faces(&out, &[case.bg_wall, "wall"]);
     assert_eq!(
         far.len() + wall.len(),
         out.boundary.len(),
@@ -149,7 +224,7 @@ fn a_hexahedral_block_on_a_cylinder_wall_wins_it_and_is_zipped_in() {
         wall.len(),
         "{what}: the wall shell is the wall"
     );
-    let bg_wall = marked_faces(&bg, &["cylinder"]);
+    let bg_wall = marked_faces(&bg, &[case.bg_wall]);
     let block_wall = marked_faces(&block, &["wall"]);
     let kept: BTreeMap<Key, Vec<DVec3>> = wall
         .iter()
@@ -182,7 +257,7 @@ fn a_hexahedral_block_on_a_cylinder_wall_wins_it_and_is_zipped_in() {
             "{what}: zipper vertex"
         );
         for q in p {
-            let r = q.truncate().length();
+            let r = (case.radius)(*q);
             assert!(
                 (r - RADIUS).abs() < 1e-12,
                 "{what}: zipper vertex off the wall {q}"
@@ -197,7 +272,8 @@ fn a_hexahedral_block_on_a_cylinder_wall_wins_it_and_is_zipped_in() {
     // The report's pieces are these.
     let sw = &rep["steps"][0]["shared_wall"];
     let num = |k: &str| sw[k].as_f64().unwrap_or_else(|| panic!("{k}: {sw}"));
-    assert_eq!(sw["winner"], "cylinder_hex_block");
+    let block_name = std::path::Path::new(case.block).file_stem().unwrap();
+    assert_eq!(sw["winner"], block_name.to_str().unwrap());
     assert!(
         rel(num("kept_area"), a_kept) < 1e-9,
         "{what}: kept {a_kept} {sw}"
@@ -218,12 +294,11 @@ fn a_hexahedral_block_on_a_cylinder_wall_wins_it_and_is_zipped_in() {
     );
     assert!(num("max_distance") <= num("tolerance_max"));
     // Bound: the kept wall + zipper and the degenerated wall are two inscribed polyhedral
-    // discretizations of the same piece of the cylinder; a chord of length h spanning the
-    // angle θ = 2 asin(h / 2R) makes a face short of the cylinder's area by at most the factor
-    // 1 − sin(θ/2)/(θ/2) ≤ θ²/24, so the wall areas agree to that on the degenerated area.
+    // discretizations of the same piece of the analytic wall, each short of it by at most
+    // `area_fraction` of its longest edge, so the wall areas agree to that on the
+    // degenerated area.
     let h = longest_edge(&bg_wall).max(longest_edge(&zipper));
-    let theta = 2.0 * (h / (2.0 * RADIUS)).asin();
-    let bound = a_deg * theta * theta / 24.0;
+    let bound = a_deg * (case.area_fraction)(h);
     let diff = a_wall - bg_walls[0];
     assert!(
         diff.abs() <= bound,
@@ -240,8 +315,7 @@ fn a_hexahedral_block_on_a_cylinder_wall_wins_it_and_is_zipped_in() {
          (bound {vbound:.2e})",
         bg_walls[0]
     );
-    // The zipper's smallest angle, reported and measured: 16.0 degrees (6.9 before
-    // background points next to the hem were degenerated).
+    // The zipper's smallest angle, reported and measured.
     let zmin = zipper
         .values()
         .map(|p| min_angle_deg(p))
@@ -250,11 +324,15 @@ fn a_hexahedral_block_on_a_cylinder_wall_wins_it_and_is_zipped_in() {
         (zmin - num("zipper_min_angle_deg")).abs() < 1e-9,
         "{zmin} {sw}"
     );
-    assert!(zmin >= 15.0, "{what}: zipper smallest angle {zmin}");
+    assert!(
+        zmin >= case.zipper_floor,
+        "{what}: zipper smallest angle {zmin}"
+    );
     let dih = rep["steps"][0]["fill"]["min_dihedral_deg"]
         .as_f64()
         .unwrap();
-    assert!(dih >= 12.0, "{what}: fill {dih}");
+    assert!(dih >= case.fill_floor, "{what}: fill {dih}");
+    eprintln!("{what}: zipper smallest angle {zmin:.2}°, fill smallest dihedral {dih:.2}°");
     // The debug dump holds the pieces.
     let dump = std::fs::metadata(debug.join("step1_shared_wall.vtu")).unwrap();
     assert!(dump.len() > 1000);

@@ -142,6 +142,17 @@ fn face_geom(p: &[DVec3], f: &[u32]) -> (DVec3, DVec3, f64) {
     (n, c, h)
 }
 
+/// Area of a face: its triangles' areas (quads split on the 0–2 diagonal, as everywhere).
+fn face_area(p: &[DVec3], f: &[u32]) -> f64 {
+    face_tris(f)
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|v| p[v as usize]);
+            0.5 * (b - a).cross(c - a).length()
+        })
+        .sum()
+}
+
 /// Closest-primitive queries on triangles of one mesh, each triangle naming its face.
 struct Triangles {
     index: Box<dyn ClosestPrimitiveIndex>,
@@ -190,7 +201,11 @@ fn face_radius(p: &[DVec3], f: &[u32]) -> f64 {
     if q.len() == 4 {
         return 0.5 * (q[2] - q[0]).length().max((q[3] - q[1]).length());
     }
-    let (a, b, c) = ((q[1] - q[2]).length(), (q[2] - q[0]).length(), (q[0] - q[1]).length());
+    let (a, b, c) = (
+        (q[1] - q[2]).length(),
+        (q[2] - q[0]).length(),
+        (q[0] - q[1]).length(),
+    );
     let longest = a.max(b).max(c);
     let area2 = (q[1] - q[0]).cross(q[2] - q[0]).length();
     let obtuse = 2.0 * longest * longest > a * a + b * b + c * c;
@@ -381,7 +396,7 @@ pub fn find(
     } else {
         Winner::Background
     };
-    let area = |p: &[DVec3], fs: &[&[u32]]| fs.iter().map(|f| face_geom(p, f).0.length()).sum();
+    let area = |p: &[DVec3], fs: &[&[u32]]| fs.iter().map(|f| face_area(p, f)).sum();
     let bg_shared_nodes: Vec<&[u32]> = shared_bg.iter().map(|&k| wall_nodes[k]).collect();
     let report = SharedWallReport3 {
         background: bg_owner.clone(),
@@ -618,14 +633,16 @@ pub fn zipper(
     let mut normal = DVec3::ZERO;
     let mut centre = DVec3::ZERO;
     let mut kept_area = 0.0;
+    let mut weight = 0.0;
     for f in &kept_nodes {
         let (n, c, _) = face_geom(op, f);
         normal -= n;
         centre += c * n.length();
-        kept_area += n.length();
+        weight += n.length();
+        kept_area += face_area(op, f);
     }
     let n = normal.normalize_or_zero();
-    centre /= kept_area.max(f64::MIN_POSITIVE);
+    centre /= weight.max(f64::MIN_POSITIVE);
     let u = n.any_orthonormal_vector();
     let v = n.cross(u);
     let proj = |p: DVec3| DVec2::new((p - centre).dot(u), (p - centre).dot(v));
@@ -828,10 +845,7 @@ pub fn zipper(
             .map(|t| t.map(|i| p[i as usize]))
             .collect()
     };
-    let degenerated_area = degen_nodes
-        .iter()
-        .map(|f| face_geom(bp, f).0.length())
-        .sum();
+    let degenerated_area = degen_nodes.iter().map(|f| face_area(bp, f)).sum();
     Ok(Zipper3 {
         fill: SharedFill3 {
             drop: [
