@@ -14,6 +14,7 @@ mod common;
 use std::collections::{BTreeMap, BTreeSet};
 
 use glam::DVec3;
+use overmend::component3::{transform_mesh3, Rigid3};
 use overmend::io::read_mesh;
 use overmend::mesh::shells::shells;
 use overmend::mesh::{validate, Mesh};
@@ -41,6 +42,12 @@ struct Case {
     /// Floors of the zipper's smallest angle and the fill's smallest dihedral angle (degrees).
     zipper_floor: f64,
     fill_floor: f64,
+    /// More `merge` flags (a motion of the block), the block's motion they give (to compare
+    /// against the block as placed), and whether to run once before through a prepare cache
+    /// and check the run reuses both prepares.
+    flags: &'static [&'static str],
+    moved: Option<Rigid3>,
+    cached: bool,
 }
 
 /// A boundary face keyed by its vertices' exact coordinates (sorted).
@@ -137,6 +144,9 @@ fn a_hexahedral_block_on_a_cylinder_wall_wins_it_and_is_zipped_in() {
         // degenerated); the fill 12.5.
         zipper_floor: 15.0,
         fill_floor: 12.0,
+        flags: &[],
+        moved: None,
+        cached: false,
     });
 }
 
@@ -160,6 +170,44 @@ fn a_hexahedral_cap_on_a_sphere_wins_its_wall_and_is_zipped_in() {
         // the strip's edge holds flat tetrahedra the smoothing does not lift.
         zipper_floor: 15.0,
         fill_floor: 6.0,
+        flags: &[],
+        moved: None,
+        cached: false,
+    });
+}
+
+/// The block rotated by 20° about the cylinder's axis (still on its wall, over other
+/// background faces), its prepare read from the cache a first unmoved run wrote.
+#[test]
+fn the_block_rotated_along_the_cylinder_wall_reuses_its_prepare_and_is_zipped_in() {
+    check(&Case {
+        what: "block rotated on the cylinder",
+        background: BACKGROUND,
+        block: BLOCK,
+        far_field: "farfield",
+        bg_wall: "cylinder",
+        radius: |p| p.truncate().length(),
+        area_fraction: |h| {
+            let theta = 2.0 * (h / (2.0 * RADIUS)).asin();
+            theta * theta / 24.0
+        },
+        zipper_floor: 15.0,
+        fill_floor: 12.0,
+        flags: &[
+            "--rotate",
+            "cylinder_hex_block",
+            "0",
+            "0",
+            "1",
+            "20",
+            "--pivot3",
+            "cylinder_hex_block",
+            "0",
+            "0",
+            "0",
+        ],
+        moved: Some(Rigid3::new(DVec3::Z, 20.0, DVec3::ZERO, DVec3::ZERO).unwrap()),
+        cached: true,
     });
 }
 
@@ -167,12 +215,21 @@ fn check(case: &Case) {
     let what = case.what;
     let dir = tempfile::tempdir().unwrap();
     let debug = dir.path().join("debug");
-    let (code, err) = merge_files(
-        case.background,
-        case.block,
-        &["--debug-dir", debug.to_str().unwrap()],
-        dir.path(),
-    );
+    let cache = dir.path().join("cache");
+    let mut flags: Vec<&str> = vec!["--debug-dir", debug.to_str().unwrap()];
+    flags.extend(case.flags);
+    if case.cached {
+        flags.extend(["--cache", cache.to_str().unwrap()]);
+        let first = tempfile::tempdir().unwrap();
+        let (code, err) = merge_files(
+            case.background,
+            case.block,
+            &["--cache", cache.to_str().unwrap()],
+            first.path(),
+        );
+        assert_eq!(code, Some(0), "{err}");
+    }
+    let (code, err) = merge_files(case.background, case.block, &flags, dir.path());
     assert_eq!(code, Some(0), "{err}");
     eprintln!("{err}");
     let out = read_mesh(&dir.path().join("out.msh")).unwrap();
@@ -181,6 +238,15 @@ fn check(case: &Case) {
             .unwrap();
     let bg = read_mesh(&fixture(case.background)).unwrap();
     let block = read_mesh(&fixture(case.block)).unwrap();
+    let block = match &case.moved {
+        Some(r) => transform_mesh3(&block, r),
+        None => block,
+    };
+    if case.cached {
+        for c in rep["components"].as_array().unwrap() {
+            assert_eq!(c["prepare"]["cache"], "hit", "{what}: {c}");
+        }
+    }
 
     // Everything every 3D merge guarantees.
     assert_valid(&out, what);
