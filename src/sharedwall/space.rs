@@ -326,7 +326,7 @@ pub fn find(
             if d > max_d.0 {
                 max_d = (d, at);
             }
-        } else if d <= 3.0 * tol && too_far.is_none_or(|w| d > w.0) {
+        } else if d <= 3.0 * tol && too_far.map_or(true, |w| d > w.0) {
             too_far = Some((d, at, tol));
         }
     }
