@@ -621,6 +621,18 @@ pub fn blank3_remove(
     cells: &[(usize, u32)],
     opts: &Cleanup3Options,
 ) -> Result<usize, String> {
+    blank3_remove_for(tb, to, blanked, cells, opts, Reason::FillQuality)
+}
+
+/// [`blank3_remove`] for another `reason` (a shared wall's degeneration).
+pub fn blank3_remove_for(
+    tb: &Topo3,
+    to: &Topo3,
+    blanked: &mut Blanked,
+    cells: &[(usize, u32)],
+    opts: &Cleanup3Options,
+    reason: Reason,
+) -> Result<usize, String> {
     let gap = if opts.gap_factor > 0.0 {
         opts.gap_factor
     } else {
@@ -633,7 +645,7 @@ pub fn blank3_remove(
         } else {
             &mut blanked.overset
         };
-        n += usize::from(remove(cut, c as usize, Reason::FillQuality));
+        n += usize::from(remove(cut, c as usize, reason));
     }
     if n > 0 {
         let before = blanked.passes;

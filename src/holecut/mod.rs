@@ -62,6 +62,9 @@ pub enum Reason {
     /// Its hull vertices forced a fill sliver (3D: or a concave pyramid; 2D: beside a shared
     /// wall's zipper).
     FillQuality,
+    /// 3D: stands on the loser's degenerated shared wall, or in a boundary-layer column the
+    /// blanking cut beside it ([`crate::sharedwall::space`]).
+    SharedWall,
 }
 
 /// One clean-up removal.

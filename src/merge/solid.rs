@@ -16,7 +16,9 @@ use crate::gapfill::fill3::{
     merge_pair3_shared, Fill3Options, Fill3Stats, Merged3, Sliver3, SliverCause,
 };
 use crate::gapfill::{CellSource, ORIGIN_FILL};
-use crate::holecut::blank3::{blank3_remove, blank3_with, Cleanup3Options, Topo3};
+use crate::holecut::blank3::{
+    blank3_remove, blank3_remove_for, blank3_with, Cleanup3Options, Topo3,
+};
 use crate::holecut::{Blanked, Reason};
 use crate::interface::cut3::{hole_region3_shared, HoleCut3};
 use crate::interface::CutOptions;
@@ -377,7 +379,7 @@ fn degenerate(
         if cells.is_empty() {
             return Ok(());
         }
-        blank3_remove(tb, to, blanked, &cells, &volume.cleanup)?;
+        blank3_remove_for(tb, to, blanked, &cells, &volume.cleanup, Reason::SharedWall)?;
     }
     Ok(())
 }
