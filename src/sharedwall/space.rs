@@ -917,3 +917,75 @@ pub fn cut_layer_columns(tb: &Topo3, blanked: &Blanked, shared: &SharedWall3) ->
     out.dedup();
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Quads of a cylinder of radius `r` (axis z): `nt` around, `nz` along, height `h` each.
+    fn cylinder(r: f64, nt: usize, nz: usize, h: f64) -> (Vec<DVec3>, Vec<Vec<u32>>) {
+        let mut p = Vec::new();
+        for k in 0..=nz {
+            for i in 0..nt {
+                let a = std::f64::consts::TAU * i as f64 / nt as f64;
+                p.push(DVec3::new(r * a.cos(), r * a.sin(), k as f64 * h));
+            }
+        }
+        let id = |i: usize, k: usize| (k * nt + i % nt) as u32;
+        let mut f = Vec::new();
+        for k in 0..nz {
+            for i in 0..nt {
+                f.push(vec![id(i, k), id(i + 1, k), id(i + 1, k + 1), id(i, k + 1)]);
+            }
+        }
+        (p, f)
+    }
+
+    #[test]
+    fn the_sagitta_bounds_the_cylinder_over_each_face_and_is_of_its_order() {
+        let (r, nt) = (0.5, 40);
+        let (p, f) = cylinder(r, nt, 6, 0.05);
+        let faces: Vec<&[u32]> = f.iter().map(|v| v.as_slice()).collect();
+        let sag = sagittas(&p, &faces);
+        // The cylinder lies at most r (1 − cos(π/nt)) off a face (its middle, between the
+        // two vertical edges).
+        let off = r * (1.0 - (std::f64::consts::PI / nt as f64).cos());
+        for s in sag {
+            assert!(s >= off && s <= 4.0 * off, "sagitta {s} vs {off}");
+        }
+    }
+
+    #[test]
+    fn a_flat_wall_has_no_sagitta_and_a_fold_is_a_feature_not_a_curvature() {
+        // Two squares folded by 90° along x = 1: each is flat, the fold a feature.
+        let p = vec![
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(1.0, 0.0, 0.0),
+            DVec3::new(1.0, 1.0, 0.0),
+            DVec3::new(0.0, 1.0, 0.0),
+            DVec3::new(1.0, 0.0, 1.0),
+            DVec3::new(1.0, 1.0, 1.0),
+        ];
+        let f: Vec<&[u32]> = vec![&[0, 1, 2, 3], &[1, 4, 5, 2]];
+        assert_eq!(sagittas(&p, &f), vec![0.0, 0.0]);
+    }
+
+    #[test]
+    fn the_hem_of_a_patch_is_its_boundary_and_planar_tests_agree() {
+        let (_, f) = cylinder(1.0, 8, 2, 0.1);
+        let faces: Vec<&[u32]> = f.iter().map(|v| v.as_slice()).collect();
+        // A closed ring of 8 × 2 quads: its hem is the two end circles.
+        assert_eq!(hem(&faces).len(), 16);
+        let t = [DVec2::ZERO, DVec2::X, DVec2::Y];
+        assert!(in_triangle(DVec2::new(0.2, 0.2), t, 0.0));
+        assert!(!in_triangle(DVec2::new(0.6, 0.6), t, 0.0));
+        assert!(in_triangle(DVec2::new(0.5, 0.5), t, 1e-12));
+        assert!(segments_cross(DVec2::ZERO, DVec2::ONE, DVec2::X, DVec2::Y));
+        assert!(!segments_cross(DVec2::ZERO, DVec2::X, DVec2::Y, DVec2::ONE));
+        // A right triangle's circumradius is half its hypotenuse; a quad's, half its
+        // longer diagonal.
+        let q = vec![DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::new(1.0, 1.0, 0.0)];
+        assert!((face_radius(&q, &[0, 1, 2]) - 0.5 * 2f64.sqrt()).abs() < 1e-15);
+        assert!((face_radius(&q, &[0, 1, 3, 2]) - 0.5 * 2f64.sqrt()).abs() < 1e-15);
+    }
+}
