@@ -443,3 +443,36 @@ fn a_background_winning_a_3d_shared_wall_is_refused_by_name() {
     );
     assert!(!dir.path().join("out.msh").exists());
 }
+
+/// The case file's keys reach the 3D merge: its wall tolerance (given, so one value) and its
+/// wall priorities (the block's 7 over the background's 3).
+#[test]
+fn a_case_file_gives_the_3d_shared_wall_its_tolerance_and_priorities() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out.msh");
+    let rep = dir.path().join("report.json");
+    let case = fixture("shared_wall/case3.toml");
+    let (code, _, err) = run_overmend([
+        "merge".as_ref(),
+        "--case".as_ref(),
+        case.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+        "--report".as_ref(),
+        rep.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert_eq!(code, Some(0), "{err}");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&rep).unwrap()).unwrap();
+    let sw = &r["steps"][0]["shared_wall"];
+    assert_eq!(sw["tolerance_given"], true, "{sw}");
+    assert_eq!(sw["tolerance_min"], 0.02, "{sw}");
+    assert_eq!(sw["tolerance_max"], 0.02, "{sw}");
+    assert_eq!(sw["background_priority"], 3, "{sw}");
+    assert_eq!(sw["overset_priority"], 7, "{sw}");
+    assert_eq!(sw["winner"], "cylinder_hex_block", "{sw}");
+    let m = read_mesh(&out).unwrap();
+    assert_valid(&m, "case file");
+    assert_eq!(boundary_of(&m).1.len(), 1, "case file: one wall");
+}
