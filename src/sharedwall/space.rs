@@ -374,9 +374,13 @@ pub fn find(
         if c[c.len() - 1].distance <= tol {
             shared_bg.push(k);
             // A partly covered face's far vertices are off the overset's wall, not a
-            // distance between the discretizations.
+            // distance between the discretizations: only probes whose closest point is
+            // straight under them (not on the shared part's rim) count.
             for (c, p) in c.iter().zip(pr) {
-                if c.distance <= tol && c.distance > max_d.0 {
+                let j = shared_ov[ov_shared.face[c.primitive as usize]];
+                let n = ov_geom[j].0.normalize_or_zero();
+                let under = (p - c.point).normalize_or_zero().dot(n).abs() >= cos_along;
+                if under && c.distance <= tol && c.distance > max_d.0 {
                     max_d = (c.distance, p);
                 }
             }
