@@ -216,7 +216,13 @@ fn check(case: &Case) {
     let dir = tempfile::tempdir().unwrap();
     let debug = dir.path().join("debug");
     let cache = dir.path().join("cache");
-    let mut flags: Vec<&str> = vec!["--debug-dir", debug.to_str().unwrap()];
+    let picture = dir.path().join("slice.png");
+    let mut flags: Vec<&str> = vec![
+        "--debug-dir",
+        debug.to_str().unwrap(),
+        "--picture",
+        picture.to_str().unwrap(),
+    ];
     flags.extend(case.flags);
     if case.cached {
         flags.extend(["--cache", cache.to_str().unwrap()]);
@@ -399,7 +405,10 @@ fn check(case: &Case) {
         .unwrap();
     assert!(dih >= case.fill_floor, "{what}: fill {dih}");
     eprintln!("{what}: zipper smallest angle {zmin:.2}°, fill smallest dihedral {dih:.2}°");
-    // The debug dump holds the pieces.
+    // The slice picture decodes; the debug dump holds the pieces.
+    let png = png::Decoder::new(std::fs::File::open(&picture).unwrap());
+    let info = png.read_info().unwrap().info().clone();
+    assert!(info.width > 100 && info.height > 100);
     let dump = std::fs::metadata(debug.join("step1_shared_wall.vtu")).unwrap();
     assert!(dump.len() > 1000);
 
@@ -475,4 +484,56 @@ fn a_case_file_gives_the_3d_shared_wall_its_tolerance_and_priorities() {
     let m = read_mesh(&out).unwrap();
     assert_valid(&m, "case file");
     assert_eq!(boundary_of(&m).1.len(), 1, "case file: one wall");
+}
+
+/// Several components: a second copy of the block, turned half round the cylinder, merged
+/// after the first; each step finds its own shared wall with the background's cylinder and
+/// wins it, and the output keeps one watertight wall.
+#[test]
+fn two_blocks_on_the_cylinder_each_win_their_part_of_the_wall() {
+    let dir = tempfile::tempdir().unwrap();
+    let second = dir.path().join("block_b.msh");
+    std::fs::copy(fixture(BLOCK), &second).unwrap();
+    let second = second.display().to_string();
+    let (code, err) = merge(
+        &[
+            &second, "--rotate", "block_b", "0", "0", "1", "180", "--pivot3", "block_b", "0", "0",
+            "0",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let out = read_mesh(&dir.path().join("out.msh")).unwrap();
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap())
+            .unwrap();
+    assert_valid(&out, "two blocks");
+    assert_eq!(regions(&out), 1);
+    let (_, walls, enclosed) = boundary_of(&out);
+    assert_eq!(walls.len(), 1, "two blocks: one wall shell");
+    assert!(rel(out.total_measure(), enclosed) < 1e-9);
+    let winners: Vec<&str> = rep["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["shared_wall"]["winner"].as_str().unwrap())
+        .collect();
+    assert_eq!(winners, ["cylinder_hex_block", "block_b"]);
+    // Each block keeps its wall: the output's wall has both blocks' kept faces.
+    let block_faces = marked_faces(&out, &["wall"]).len();
+    let kept: f64 = rep["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["shared_wall"]["kept_area"].as_f64().unwrap())
+        .sum();
+    let a_block = area(&marked_faces(&out, &["wall"]));
+    assert!(
+        rel(a_block, kept) < 1e-9,
+        "{a_block} vs {kept} ({block_faces} faces)"
+    );
+    if overmend::foam::openfoam_available() {
+        let fc = overmend::foam::check_mesh_3d(&dir.path().join("out.msh")).unwrap();
+        assert!(fc.is_ok_single_region(), "two blocks: checkMesh: {fc:#?}");
+    }
 }
