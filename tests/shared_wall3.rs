@@ -440,17 +440,63 @@ fn a_shared_wall_further_apart_than_the_tolerance_is_refused() {
     assert!(!dir.path().join("out.msh").exists());
 }
 
-/// The background given the wall: not done in 3D yet, refused by name (not mis-merged).
+/// The background given the wall (`--priority`): nothing changes upstream, the block's cells
+/// on the wall are blanked and the background keeps its whole wall; a block thicker than the
+/// background's wall cells (the fixture's block, 0.2 thick over 0.12 wall cells, keeps no
+/// cell then, which is refused by name) keeps the rest of its cells.
 #[test]
-fn a_background_winning_a_3d_shared_wall_is_refused_by_name() {
+fn a_background_given_the_priority_keeps_its_whole_wall() {
     let dir = tempfile::tempdir().unwrap();
     let (code, err) = merge(&["--priority", "cylinder_background", "5"], dir.path());
     assert_eq!(code, Some(2), "{err}");
     assert!(
-        err.contains("only an overset winning its shared wall"),
+        err.contains("no overset cell lies inside the hole-cutting region D")
+            && err.contains("'cylinder_background' won the shared wall"),
         "{err}"
     );
     assert!(!dir.path().join("out.msh").exists());
+
+    let thick = "shared_wall/cylinder_hex_block_thick.msh";
+    let (code, err) = merge_files(
+        BACKGROUND,
+        thick,
+        &["--priority", "cylinder_background", "5"],
+        dir.path(),
+    );
+    assert_eq!(code, Some(0), "{err}");
+    let out = read_mesh(&dir.path().join("out.msh")).unwrap();
+    let bg = read_mesh(&fixture(BACKGROUND)).unwrap();
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap())
+            .unwrap();
+    let what = "background wins";
+    assert_valid(&out, what);
+    assert_eq!(regions(&out), 1);
+    assert_eq!(validate(&out).unmarked_boundary_facets, 0);
+    // The output's wall is the background's, face for face; the block's wall is gone.
+    let wall = marked_faces(&out, &["cylinder", "wall"]);
+    assert!(
+        wall.keys().eq(marked_faces(&bg, &["cylinder"]).keys()),
+        "{what}: the background's whole wall"
+    );
+    assert!(marked_faces(&out, &["wall"]).is_empty());
+    let (outer, walls, enclosed) = boundary_of(&out);
+    let (bg_outer, bg_walls, bg_enclosed) = boundary_of(&bg);
+    assert!(rel(outer, bg_outer) < 1e-12 && rel(walls[0], bg_walls[0]) < 1e-12);
+    assert_eq!(walls.len(), 1);
+    // The domain is the background's exactly.
+    assert!(rel(out.total_measure(), bg_enclosed) < 1e-9);
+    assert!(rel(enclosed, bg_enclosed) < 1e-9);
+    let sw = &rep["steps"][0]["shared_wall"];
+    assert_eq!(sw["winner"], "cylinder_background", "{sw}");
+    assert_eq!(sw["zipper_triangles"], 0, "{sw}");
+    assert_eq!(sw["kept_area"], sw["background_area"], "{sw}");
+    let origin = &out.cell_field("origin").unwrap().data;
+    assert!(origin.contains(&1.0), "{what}: the block keeps cells");
+    if overmend::foam::openfoam_available() {
+        let fc = overmend::foam::check_mesh_3d(&dir.path().join("out.msh")).unwrap();
+        assert!(fc.is_ok_single_region(), "{what}: checkMesh: {fc:#?}");
+    }
 }
 
 /// The case file's keys reach the 3D merge: its wall tolerance (given, so one value) and its

@@ -184,9 +184,13 @@ pub(super) fn merge_placed3(
         // One face topology per mesh for the shared walls, the blanking and the fill.
         let mut tb = Topo3::new(&result, true, "background").map_err(pair_err)?;
         let mut to = Topo3::new(&ov_mesh, false, "overset").map_err(pair_err)?;
-        let shared = find_shared3(&tb, &to, &names, &origin, k, opts)?;
+        let found = find_shared3(&tb, &to, &names, &origin, k, opts)?;
+        // The background winning changes nothing upstream (as in 2D): the overset's shared
+        // faces stay fringe, D keeps the fringe margin from them, its cells on the wall are
+        // blanked and the background's wall is kept whole.
+        let shared = found.clone().filter(|s| s.winner == Winner::Overset);
         let shared_cut = match &shared {
-            Some(s) if s.winner == Winner::Overset => {
+            Some(s) => {
                 let world = if ov.rigid.is_identity() {
                     ov.component.tree.nodes().to_vec()
                 } else {
@@ -202,20 +206,6 @@ pub(super) fn merge_placed3(
                     &c.outer_distance,
                     backend,
                 )?)
-            }
-            Some(s) => {
-                return Err(Error::Components {
-                    first: parts_name(&names[..k]),
-                    second: names[k].clone(),
-                    msg: format!(
-                        "shared wall: '{}' has priority {} over the overset's {} on the wall \
-                         they share; in 3D only an overset winning its shared wall is \
-                         supported so far (give the overset the higher --priority)",
-                        s.report.background,
-                        s.report.background_priority,
-                        s.report.overset_priority
-                    ),
-                });
             }
             None => None,
         };
@@ -238,7 +228,16 @@ pub(super) fn merge_placed3(
             return Err(Error::Components {
                 first: parts_name(&names[..k]),
                 second: names[k].clone(),
-                msg: "no overset cell lies inside the hole-cutting region D".into(),
+                msg: match &found {
+                    Some(f) if f.winner == Winner::Background => format!(
+                        "no overset cell lies inside the hole-cutting region D: '{}' won the \
+                         shared wall, so the overset's cells on it and within the clean-up's \
+                         gap of its wall cells went, which leaves none (give the overset the \
+                         priority, or make it thicker than the background's wall cells)",
+                        f.report.background
+                    ),
+                    _ => "no overset cell lies inside the hole-cutting region D".into(),
+                },
             });
         }
         tell(&format!("step {k}: gap fill"));
@@ -271,8 +270,14 @@ pub(super) fn merge_placed3(
         merged.stats.removed_for_quality = quality_removed;
         merged.stats.fill_rounds = rounds;
         timed(format!("step {k}: gap fill"), t);
-        let (shared_wall, shared_wall_faces) = match &shared {
-            Some(s) => {
+        let (shared_wall, shared_wall_faces) = match (&shared, &found) {
+            (None, Some(f)) => {
+                let mut r = f.report.clone();
+                r.kept_area = r.background_area;
+                r.degenerated_area = r.overset_area;
+                (Some(r), Vec::new())
+            }
+            (Some(s), _) => {
                 let z = zip_of(&blanked)?.expect("a shared wall has a zipper");
                 let mut r = s.report.clone();
                 r.kept_area = z.kept_area;
@@ -290,7 +295,7 @@ pub(super) fn merge_placed3(
                     .collect();
                 (Some(r), faces)
             }
-            None => (None, Vec::new()),
+            (None, None) => (None, Vec::new()),
         };
         let new_origin: Vec<f64> = merged
             .sources
