@@ -336,6 +336,19 @@ fn check(case: &Case) {
             );
         }
     }
+    // And the zipper triangles lie on the wall within the tolerance (their centroids, the
+    // furthest off an inscribed triangle's plane up to its edges' sagitta).
+    let tol = rep["steps"][0]["shared_wall"]["tolerance_max"]
+        .as_f64()
+        .unwrap();
+    for p in zipper.values() {
+        let c = (p[0] + p[1] + p[2]) / 3.0;
+        let off = (RADIUS - (case.radius)(c)).abs();
+        assert!(
+            off <= tol,
+            "{what}: zipper triangle {off:.3e} off the wall at {c}"
+        );
+    }
     // Wall area: the output's wall is the three pieces, nothing else.
     let (a_kept, a_rem, a_zip, a_wall) =
         (area(&kept), area(&remaining), area(&zipper), area(&wall));
