@@ -288,8 +288,37 @@ pub fn merge_pair3_with(
     opts: &Fill3Options,
     backend: Backend,
 ) -> Result<Merged3> {
-    let gap = fill_gap3(tb, bg_keep, to, ov_keep, opts, backend)?;
-    Ok(assemble3(tb, bg_keep, to, ov_keep, gap))
+    merge_pair3_shared(tb, bg_keep, to, ov_keep, opts, backend, None)
+}
+
+/// What a shared wall changes in the 3D fill ([`crate::sharedwall::space`]).
+#[derive(Debug, Clone, Default)]
+pub struct SharedFill3 {
+    /// Per mesh (background, overset): boundary face slots that vanish where their cell is
+    /// removed (neither hull face nor output boundary): the loser's degenerated wall, the
+    /// winner's shared faces outside its kept wall.
+    pub drop: [crate::geometry::FastSet<usize>; 2],
+    /// Zipper triangles in the combined numbering (background points, then overset points
+    /// offset by the background's count), normal into the fluid: hull faces of no kept
+    /// cell, and output wall.
+    pub zipper: Vec<[u32; 3]>,
+    /// The background wall's marker, given to the zipper triangles.
+    pub marker: u32,
+}
+
+/// [`merge_pair3_with`] with a shared wall's degenerated faces and zipper.
+#[allow(clippy::too_many_arguments)]
+pub fn merge_pair3_shared(
+    tb: &Topo3,
+    bg_keep: &[bool],
+    to: &Topo3,
+    ov_keep: &[bool],
+    opts: &Fill3Options,
+    backend: Backend,
+    shared: Option<&SharedFill3>,
+) -> Result<Merged3> {
+    let gap = fill_gap3(tb, bg_keep, to, ov_keep, opts, backend, shared)?;
+    Ok(assemble3(tb, bg_keep, to, ov_keep, gap, shared))
 }
 
 /// The fill of a gap before it is assembled with the kept cells ([`fill_gap3`]): enough to
@@ -313,7 +342,9 @@ pub struct GapFill3 {
 }
 
 /// The gap between the kept cells of two 3D meshes filled: hull, pyramids on the hull's
-/// quads, TetGen fill, smoothing; [`assemble3`] with the same keep flags builds the mesh.
+/// quads, TetGen fill, smoothing; [`assemble3`] with the same keep flags and shared wall
+/// builds the mesh.
+#[allow(clippy::too_many_arguments)]
 pub fn fill_gap3(
     tb: &Topo3,
     bg_keep: &[bool],
@@ -321,7 +352,9 @@ pub fn fill_gap3(
     ov_keep: &[bool],
     opts: &Fill3Options,
     backend: Backend,
+    shared: Option<&SharedFill3>,
 ) -> Result<GapFill3> {
+    let dropped = |k: usize, j: usize| shared.is_some_and(|s| s.drop[k].contains(&j));
     let (background, overset) = (tb.mesh(), to.mesh());
     let meshes = [background, overset];
     let keeps = [bg_keep, ov_keep];
@@ -380,7 +413,7 @@ pub fn fill_gap3(
                             kept: Some((k, i as u32)),
                         });
                     }
-                } else if other.is_none() && t.boundary_stays(j) {
+                } else if other.is_none() && t.boundary_stays(j) && !dropped(k, j) {
                     let mut v: Vec<u32> = f().collect();
                     v.reverse();
                     hull.push(HullFace {
@@ -390,6 +423,15 @@ pub fn fill_gap3(
                     boundary_faces += 1;
                 }
             }
+        }
+    }
+    if let Some(s) = shared {
+        for z in &s.zipper {
+            hull.push(HullFace {
+                nodes: z.to_vec(),
+                kept: None,
+            });
+            boundary_faces += 1;
         }
     }
     if hull.is_empty() {
@@ -736,14 +778,17 @@ pub fn fill_gap3(
     })
 }
 
-/// The merged mesh of the kept cells (the keep flags [`fill_gap3`] was given) and the fill.
+/// The merged mesh of the kept cells (the keep flags and shared wall [`fill_gap3`] was
+/// given) and the fill.
 pub fn assemble3(
     tb: &Topo3,
     bg_keep: &[bool],
     to: &Topo3,
     ov_keep: &[bool],
     gap: GapFill3,
+    shared: Option<&SharedFill3>,
 ) -> Merged3 {
+    let dropped = |k: usize, j: usize| shared.is_some_and(|s| s.drop[k].contains(&j));
     let (background, overset) = (tb.mesh(), to.mesh());
     let meshes = [background, overset];
     let keeps = [bg_keep, ov_keep];
@@ -847,7 +892,7 @@ pub fn assemble3(
         for (i, (kind, nodes)) in m.cells.iter().enumerate() {
             for (lf, face) in kind.faces().iter().enumerate() {
                 let j = t.face_slot(i, lf);
-                if !t.boundary_stays(j) {
+                if !t.boundary_stays(j) || (!keeps[k][i] && dropped(k, j)) {
                     continue;
                 }
                 let f: Vec<u32> = face.iter().map(|&v| nodes[v]).collect();
@@ -865,6 +910,23 @@ pub fn assemble3(
                 };
                 mesh.push_boundary(kind, &out_nodes, marker);
             }
+        }
+    }
+    if let Some(s) = shared {
+        let coord = |g: u32| -> DVec3 {
+            if g < nb {
+                background.points[g as usize]
+            } else {
+                overset.points[(g - nb) as usize]
+            }
+        };
+        for z in &s.zipper {
+            // Boundary faces run out of the domain, hull faces into the gap.
+            let out_nodes: Vec<u32> = [z[0], z[2], z[1]]
+                .iter()
+                .map(|&g| map(g, coord(g), &mut points))
+                .collect();
+            mesh.push_boundary(CellKind::Triangle, &out_nodes, s.marker);
         }
     }
     mesh.points = points;

@@ -16,12 +16,16 @@ use crate::gapfill::fill3::{
     assemble3, fill_gap3, Fill3Options, Fill3Stats, GapFill3, Sliver3, SliverCause,
 };
 use crate::gapfill::{CellSource, ORIGIN_FILL};
-use crate::holecut::blank3::{blank3_remove, blank3_with, Cleanup3Options, CleanupMemo, Topo3};
+use crate::holecut::blank3::{
+    blank3_remove, blank3_remove_for, blank3_with, Cleanup3Options, CleanupMemo, Topo3,
+};
 use crate::holecut::{Blanked, Reason};
-use crate::interface::cut3::{hole_region3, HoleCut3};
+use crate::interface::cut3::{hole_region3_shared, HoleCut3};
 use crate::interface::CutOptions;
 use crate::io::write_mesh;
 use crate::mesh::{CellKind, Field, Mesh};
+use crate::sharedwall::space::{self, SharedCut3, SharedWall3, SharedWallReport3};
+use crate::sharedwall::{Sides, Winner};
 use crate::{Error, Result};
 
 /// Options of the 3D merge that have no 2D counterpart.
@@ -51,6 +55,11 @@ pub struct Step3 {
     pub fill: Fill3Stats,
     /// Fill cells still under the quality target, worst first ([`Fill3Options`]).
     pub slivers: Vec<Sliver3>,
+    /// The step's shared wall, when the two share one.
+    pub shared_wall: Option<SharedWallReport3>,
+    /// Its pieces for the debug dump, as placed: the winner's kept shared faces, the loser's
+    /// degenerated faces and the zipper triangles.
+    pub shared_wall_faces: Vec<(&'static str, [glam::DVec3; 3])>,
     /// The mesh after this step.
     pub mesh: Mesh,
     pub sources: Vec<CellSource>,
@@ -164,35 +173,88 @@ pub(super) fn merge_placed3(
         let cut = cuts[k].as_ref().unwrap_or(&opts.cut);
         tell(&format!("step {k}: hole cutting"));
         let t = Instant::now();
-        let hole = hole_region3(&placed[..k], ov, cut)?;
-        timed(format!("step {k}: hole cutting"), t);
-        tell(&format!("step {k}: blanking"));
-        let t = Instant::now();
         // The blanking and the fill see the overset's mesh where it is; D stays in the
         // overset's frame and is queried there.
         let ov_mesh = ov.mesh();
-        let in_d = |p: glam::DVec3| hole.contains_world(p);
         let pair_err = |msg: String| Error::Components {
             first: parts_name(&names[..k]),
             second: names[k].clone(),
             msg: format!("blanking: {msg}"),
         };
-        // One face topology per mesh for the blanking and the fill.
-        let tb = Topo3::new(&result, true, "background").map_err(pair_err)?;
-        let to = Topo3::new(&ov_mesh, false, "overset").map_err(pair_err)?;
-        let (mut blanked, memo) =
+        // One face topology per mesh for the shared walls, the blanking and the fill.
+        let mut tb = Topo3::new(&result, true, "background").map_err(pair_err)?;
+        let mut to = Topo3::new(&ov_mesh, false, "overset").map_err(pair_err)?;
+        let found = find_shared3(&tb, &to, &names, &origin, k, opts)?;
+        // The background winning changes nothing upstream (as in 2D): the overset's shared
+        // faces stay fringe, D keeps the fringe margin from them, its cells on the wall are
+        // blanked and the background's wall is kept whole.
+        let shared = found.clone().filter(|s| s.winner == Winner::Overset);
+        let shared_cut = match &shared {
+            Some(s) => {
+                let world = if ov.rigid.is_identity() {
+                    ov.component.tree.nodes().to_vec()
+                } else {
+                    ov.world_nodes()
+                };
+                let c = ov.component;
+                Some(SharedCut3::new(
+                    s,
+                    &tb,
+                    &to,
+                    &world,
+                    &c.distance,
+                    &c.outer_distance,
+                    backend,
+                )?)
+            }
+            None => None,
+        };
+        let hole = hole_region3_shared(&placed[..k], ov, cut, shared_cut.as_ref())?;
+        timed(format!("step {k}: hole cutting"), t);
+        tell(&format!("step {k}: blanking"));
+        let t = Instant::now();
+        let in_d = |p: glam::DVec3| hole.contains_world(p);
+        if let Some(s) = &shared {
+            to.share_walls(&s.overset_slots(), &[]);
+            tb.share_walls(&[], &s.unprotect());
+        }
+        let (tb, to) = (tb, to);
+        let (mut blanked, mut memo) =
             blank3_with(&tb, &to, &in_d, &volume.cleanup).map_err(pair_err)?;
+        if let Some(s) = &shared {
+            degenerate(&tb, &to, &mut blanked, &mut memo, s, volume, backend).map_err(pair_err)?;
+        }
         timed(format!("step {k}: blanking"), t);
         if blanked.overset.kept() == 0 {
             return Err(Error::Components {
                 first: parts_name(&names[..k]),
                 second: names[k].clone(),
-                msg: "no overset cell lies inside the hole-cutting region D".into(),
+                msg: match &found {
+                    Some(f) if f.winner == Winner::Background => format!(
+                        "no overset cell lies inside the hole-cutting region D: '{}' won the \
+                         shared wall, so the overset's cells on it and within the clean-up's \
+                         gap of its wall cells went, which leaves none (give the overset the \
+                         priority, or make it thicker than the background's wall cells)",
+                        f.report.background
+                    ),
+                    _ => "no overset cell lies inside the hole-cutting region D".into(),
+                },
             });
         }
         tell(&format!("step {k}: gap fill"));
         let t = Instant::now();
+        let zip_of = |b: &Blanked| -> Result<Option<space::Zipper3>> {
+            let Some(s) = &shared else { return Ok(None) };
+            let z = space::zipper(&tb, &to, b, s, backend)?;
+            if let Some(&c) = z.must_remove.first() {
+                return Err(Error::Unsupported(format!(
+                    "shared wall: background cell {c} still stands on the degenerated wall"
+                )));
+            }
+            Ok(Some(z))
+        };
         let fill = |b: &Blanked| {
+            let z = zip_of(b)?;
             fill_gap3(
                 &tb,
                 &b.background.keep,
@@ -200,6 +262,7 @@ pub(super) fn merge_placed3(
                 &b.overset.keep,
                 &volume.fill,
                 backend,
+                z.as_ref().map(|z| &z.fill),
             )
         };
         let mut gap = fill(&blanked).map_err(|e| e.in_stage(&names[k], "gap fill (TetGen)"))?;
@@ -207,14 +270,43 @@ pub(super) fn merge_placed3(
             give_way_for_fill(&tb, &to, &mut blanked, memo, &mut gap, volume, &fill);
         gap.stats.removed_for_quality = quality_removed;
         gap.stats.fill_rounds = rounds;
+        let zipped = zip_of(&blanked)?;
         let merged = assemble3(
             &tb,
             &blanked.background.keep,
             &to,
             &blanked.overset.keep,
             gap,
+            zipped.as_ref().map(|z| &z.fill),
         );
         timed(format!("step {k}: gap fill"), t);
+        let (shared_wall, shared_wall_faces) = match (&shared, &found) {
+            (None, Some(f)) => {
+                let mut r = f.report.clone();
+                r.kept_area = r.background_area;
+                r.degenerated_area = r.overset_area;
+                (Some(r), Vec::new())
+            }
+            (Some(s), _) => {
+                let z = zipped.expect("a shared wall has a zipper");
+                let mut r = s.report.clone();
+                r.kept_area = z.kept_area;
+                r.degenerated_area = z.degenerated_area;
+                r.zipper_area = z.zipper_area;
+                r.zipper_triangles = z.fill.zipper.len();
+                r.zipper_min_angle_deg = z.zipper_min_angle_deg;
+                r.zipper_seconds = z.seconds;
+                let faces = z
+                    .kept
+                    .iter()
+                    .map(|t| ("kept", *t))
+                    .chain(z.degenerated.iter().map(|t| ("degenerated", *t)))
+                    .chain(z.triangles.iter().map(|t| ("zipper", *t)))
+                    .collect();
+                (Some(r), faces)
+            }
+            (None, None) => (None, Vec::new()),
+        };
         let new_origin: Vec<f64> = merged
             .sources
             .iter()
@@ -234,6 +326,8 @@ pub(super) fn merge_placed3(
             blanked,
             fill: merged.stats,
             slivers: merged.slivers,
+            shared_wall,
+            shared_wall_faces,
             mesh,
             sources: merged.sources,
         });
@@ -248,6 +342,70 @@ pub(super) fn merge_placed3(
         prepare: Vec::new(),
         motions: vec![None; n],
     })
+}
+
+/// The step's shared wall (thesis §2.2.1), between the result so far (`tb`, its cells'
+/// `origin` naming the component each came from) and overset `k` (`to`).
+fn find_shared3(
+    tb: &Topo3,
+    to: &Topo3,
+    names: &[String],
+    origin: &[f64],
+    k: usize,
+    opts: &MergeOptions,
+) -> Result<Option<SharedWall3>> {
+    let owner = |cell: usize| -> (String, i64) {
+        let c = origin
+            .get(cell)
+            .filter(|&&o| o >= 0.0 && (o as usize) < k)
+            .map_or(0, |&o| o as usize);
+        (names[c].clone(), opts.shared.priority_of(c))
+    };
+    let bg_name = parts_name(&names[..k]);
+    let sides = Sides {
+        background: &bg_name,
+        overset: &names[k],
+        overset_priority: opts.shared.priority_of(k),
+        owner: &owner,
+    };
+    space::find(tb, to, &opts.shared, &sides, opts.backend)
+}
+
+/// Wall degeneration: the background cells standing on wall faces the zipper degenerates
+/// (under the overset's kept shared wall) go, and so do the kept parts of boundary-layer
+/// columns the blanking cut beside it ([`space::cut_layer_columns`]); the clean-up runs
+/// again; a few rounds, as the clean-up may take overset cells and so change the kept wall.
+fn degenerate(
+    tb: &Topo3,
+    to: &Topo3,
+    blanked: &mut Blanked,
+    memo: &mut CleanupMemo,
+    shared: &SharedWall3,
+    volume: &VolumeOptions,
+    backend: crate::kernels::Backend,
+) -> std::result::Result<(), String> {
+    for _ in 0..4 {
+        let z = space::zipper(tb, to, blanked, shared, backend).map_err(|e| e.to_string())?;
+        let mut cells: Vec<(usize, u32)> = z.must_remove.iter().map(|&c| (0, c)).collect();
+        cells.extend(
+            space::cut_layer_columns(tb, blanked, shared)
+                .into_iter()
+                .map(|c| (0, c)),
+        );
+        if cells.is_empty() {
+            return Ok(());
+        }
+        blank3_remove_for(
+            tb,
+            to,
+            blanked,
+            memo,
+            &cells,
+            &volume.cleanup,
+            Reason::SharedWall,
+        )?;
+    }
+    Ok(())
 }
 
 /// Most fills of one step: the first and the refills after the clean-up gave way.
@@ -449,6 +607,9 @@ pub struct StepReport3 {
     /// The worst fill cells still under the quality target (at most
     /// [`REPORTED_SLIVERS`]), each with its cause, location and the kept cells forcing it.
     pub slivers: Vec<Sliver3>,
+    /// The shared wall of the step, when the overset lies on the background's wall.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shared_wall: Option<SharedWallReport3>,
 }
 
 /// Slivers named per step in the summary on stderr.
@@ -560,6 +721,7 @@ impl MergeReport3 {
                     prisms_in_d: prisms_in,
                     fill: s.fill,
                     slivers: s.slivers.iter().take(REPORTED_SLIVERS).cloned().collect(),
+                    shared_wall: s.shared_wall.clone(),
                 }
             })
             .collect();
@@ -680,6 +842,32 @@ impl MergeReport3 {
                 f.slivers,
                 f.sliver_target_deg
             );
+            if let Some(w) = &st.shared_wall {
+                let _ = writeln!(
+                    s,
+                    "  step {}: shared wall with '{}' ({:.4e} of its wall, {:.4e} of the \
+                     overset's), won by '{}'; tolerance {:.2e}..{:.2e}{}, largest distance \
+                     {:.2e} at ({:.4}, {:.4}, {:.4}); kept {:.4e}, degenerated {:.4e}, zipper \
+                     {:.4e} ({} triangles, smallest angle {:.1}°)",
+                    st.overset,
+                    w.background,
+                    w.background_area,
+                    w.overset_area,
+                    w.winner,
+                    w.tolerance_min,
+                    w.tolerance_max,
+                    if w.tolerance_given { " (given)" } else { "" },
+                    w.max_distance,
+                    w.max_distance_at[0],
+                    w.max_distance_at[1],
+                    w.max_distance_at[2],
+                    w.kept_area,
+                    w.degenerated_area,
+                    w.zipper_area,
+                    w.zipper_triangles,
+                    w.zipper_min_angle_deg
+                );
+            }
             for sl in st.slivers.iter().take(SUMMARY_SLIVERS) {
                 let _ = writeln!(
                     s,
@@ -865,6 +1053,28 @@ pub fn write_debug3(dir: &Path, m: &MergedMany3) -> Result<()> {
         fill.boundary = crate::mesh::Cells::new();
         fill.boundary_marker.clear();
         write_mesh(&fill, &dir.join(format!("step{step}_fill.vtu")))?;
+        if !s.shared_wall_faces.is_empty() {
+            // A surface in space, as D's: field `piece` 0 kept (winner), 1 degenerated
+            // (loser), 2 zipper.
+            let mut w = Mesh::new(2);
+            let mut piece = Vec::new();
+            for (what, t) in &s.shared_wall_faces {
+                let base = w.points.len() as u32;
+                w.points.extend_from_slice(t);
+                w.push_cell(
+                    CellKind::Triangle,
+                    &[base, base + 1, base + 2],
+                    crate::mesh::NO_MARKER,
+                );
+                piece.push(match *what {
+                    "kept" => 0.0,
+                    "degenerated" => 1.0,
+                    _ => 2.0,
+                });
+            }
+            w.cell_fields.push(field("piece", piece));
+            write_mesh(&w, &dir.join(format!("step{step}_shared_wall.vtu")))?;
+        }
     }
     Ok(())
 }
