@@ -1,0 +1,586 @@
+#!/usr/bin/env python3
+"""Helper of scripts/validate-solver.sh: mesh recipes, OpenFOAM case files, and the report.
+
+    validate_solver.py geo CASE LEVEL OUT_DIR      .geo files of one refinement level
+    validate_solver.py foamcase CASE_DIR ITER [chimera]
+                                                   0/, constant/, system/ for simpleFoam
+                                                   (or overSimpleFoam on two zones)
+    validate_solver.py setspan CASE_DIR T [PATCH]  slab of span T; PATCH becomes type overset
+    validate_solver.py report RUN_ROOT OUT_DIR     validation.json, VALIDATION.md, plots
+
+Grid families: level L (0 = coarsest, the bundled fixtures) divides every length of the
+recipe (wall point spacing, first boundary-layer height, triangle sizes) by R**L with
+R = sqrt(2), so each level has about twice the cells of the one before. The boundary
+layer keeps its ratio and at least its total thickness, so it gains layers with the level.
+
+Only the standard library is needed; matplotlib, when installed, draws the plots.
+"""
+import glob
+import json
+import math
+import os
+import re
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+R = math.sqrt(2.0)  # refinement ratio between levels (lengths)
+
+# Flow of the airFoil2D tutorial: |U| = 26 m/s at 8 degrees, nu = 1e-5, chord 1 (Re 2.6e6).
+ALPHA_DEG = 8.0
+U_INF = 26.0
+NU = 1.0e-5
+# Spalart-Allmaras free stream nuTilda = 3 nu (NASA TMR) instead of the tutorial's 0.14,
+# which is nut/nu = 14000 and swamps the boundary layer.
+NUTILDA_INF = 3.0 * NU
+
+
+# ---------------------------------------------------------------- meshes
+def naca_module(level):
+    sys.path.insert(0, os.path.join(ROOT, "tests", "fixtures", "naca0012"))
+    import make_geo as mg
+    f = R ** level
+    base_thick = mg.bl_thickness()
+    mg.N_SIDE = int(round(80 * f))
+    mg.H_FRINGE = 0.04 / f
+    mg.BL_FIRST = 1.0e-3 / f
+    layers = 12
+    while mg.BL_FIRST * (mg.BL_RATIO ** layers - 1) / (mg.BL_RATIO - 1) * 1.0001 < base_thick:
+        layers += 1
+    mg.BL_LAYERS = layers
+    far_lc = 1.0 / f
+    orig_circle = mg.circle
+
+    def circle(lines, first_pt, first_curve, c, r, lc):
+        return orig_circle(lines, first_pt, first_curve, c, r, far_lc if r == mg.R_FAR else lc)
+
+    mg.circle = circle
+    return mg, far_lc
+
+
+def naca_single(mg, far_lc):
+    """One gmsh domain: the near-body component's surface as it is (wall, boundary layer,
+    trailing-edge fan, triangles out to the fringe circle, which becomes an interior curve)
+    and an annulus out to the background's far field, sized from the fringe circle's and the
+    far field's points. So the single mesh has the components' wall spacing and boundary
+    layer by construction. (A single surface with the background's box size field folds a
+    triangle into the trailing-edge fan at level 2 with gmsh 4.8.4, whatever the fan count,
+    smoothing or layer thickness.)"""
+    text = mg.nearbody()
+    n = 2 * mg.N_SIDE
+    out = [l for l in text.splitlines() if not l.startswith("Physical Curve(\"overset\")")]
+    _, arcs = mg.circle(out, n + 6, n + 5, mg.CENTER, mg.R_FAR, far_lc)
+    out += [
+        "Curve Loop(3) = {%s};" % ", ".join(map(str, arcs)),
+        "Plane Surface(2) = {3, 2};",
+        "Physical Curve(\"farfield\") = {%s};" % ", ".join(map(str, arcs)),
+    ]
+    out = [l.replace("Physical Surface(\"fluid\") = {1};", "Physical Surface(\"fluid\") = {1, 2};")
+           for l in out]
+    return "// single-domain NACA0012 (validate_solver.py)\n" + "\n".join(out) + "\n"
+
+
+def geo(case, level, out_dir):
+    os.makedirs(out_dir, exist_ok=True)
+    if case != "naca0012":
+        raise SystemExit("validate_solver.py: no recipe for case %r (naca0012 only)" % case)
+    mg, far_lc = naca_module(level)
+    files = {
+        "nearbody.geo": mg.nearbody(),
+        "background.geo": mg.background().replace(
+            "Field[1].VOut = 1.0;", "Field[1].VOut = %r;" % far_lc),
+        "single.geo": naca_single(mg, far_lc),
+    }
+    for name, text in files.items():
+        with open(os.path.join(out_dir, name), "w") as f:
+            f.write(text)
+    print("level %d: N_SIDE %d, first height %.3g, %d layers, fringe size %.3g, far size %.3g"
+          % (level, mg.N_SIDE, mg.BL_FIRST, mg.BL_LAYERS, mg.H_FRINGE, far_lc))
+
+
+# ---------------------------------------------------------------- OpenFOAM case
+HEADER = """FoamFile
+{
+    version     2.0;
+    format      ascii;
+    class       %s;
+    object      %s;
+}
+"""
+
+
+def patches(case_dir):
+    text = open(os.path.join(case_dir, "constant", "polyMesh", "boundary")).read()
+    return re.findall(r"^\s*(\w+)\s*\n\s*\{\s*\n\s*type\s+(\w+);", text, re.M)
+
+
+def span(case_dir):
+    zs = set()
+    with open(os.path.join(case_dir, "constant", "polyMesh", "points")) as f:
+        for line in f:
+            m = re.match(r"\(\S+ \S+ (\S+)\)", line)
+            if m:
+                zs.add(float(m.group(1)))
+    return max(zs) - min(zs)
+
+
+def field(name, cls, dims, internal, bc):
+    body = HEADER % (cls, name) + "dimensions %s;\ninternalField uniform %s;\nboundaryField\n{\n" % (
+        dims, internal)
+    for patch, text in bc:
+        body += "    %s\n    {\n%s    }\n" % (patch, "".join("        %s\n" % t for t in text))
+    return body + "}\n"
+
+
+def setspan(case_dir, t, overset_patch=None):
+    """Puts a slab's top points at z = t: Chimera's components must have one span, which
+    overmend's slabs (one median edge thick) do not."""
+    poly = os.path.join(case_dir, "constant", "polyMesh")
+    path = os.path.join(poly, "points")
+    out = []
+    for line in open(path):
+        m = re.match(r"\((\S+) (\S+) (\S+)\)$", line.strip())
+        if m:
+            z = float(m.group(3))
+            line = "(%s %s %.10g)\n" % (m.group(1), m.group(2), t if z > 0 else 0.0)
+        out.append(line)
+    with open(path, "w") as f:
+        f.write("".join(out))
+    if overset_patch:
+        path = os.path.join(poly, "boundary")
+        text = open(path).read()
+        text = re.sub(r"(\n\s*%s\s*\n\s*\{\s*\n\s*type\s+)\w+;" % overset_patch, r"\1overset;", text)
+        open(path, "w").write(text)
+
+
+def foamcase(case_dir, iters, chimera=False, settings="tutorial"):
+    a = math.radians(ALPHA_DEG)
+    u = "(%.10g %.10g 0)" % (U_INF * math.cos(a), U_INF * math.sin(a))
+    ps = patches(case_dir)
+    walls = [p for p, t in ps if t == "wall"]
+    kinds = {}
+    for p, t in ps:
+        kinds[p] = t if t in ("empty", "wall", "overset") else "far"
+    if not walls or "far" not in kinds.values():
+        raise SystemExit("validate_solver.py: %s has no wall or no far-field patch: %s"
+                         % (case_dir, ps))
+
+    def bcs(far, wall):
+        return [(p, {"empty": ["type empty;"], "overset": ["type overset;", "value $internalField;"], "wall": wall,
+                     "far": far}[k]) for p, k in kinds.items()]
+
+    files = {
+        "0/U": field("U", "volVectorField", "[0 1 -1 0 0 0 0]", u, bcs(
+            ["type freestreamVelocity;", "freestreamValue uniform %s;" % u, "value uniform %s;" % u],
+            ["type noSlip;"])),
+        "0/p": field("p", "volScalarField", "[0 2 -2 0 0 0 0]", "0", bcs(
+            ["type freestreamPressure;", "freestreamValue uniform 0;", "value uniform 0;"],
+            ["type zeroGradient;"])),
+        "0/nuTilda": field("nuTilda", "volScalarField", "[0 2 -1 0 0 0 0]", "%g" % NUTILDA_INF, bcs(
+            ["type freestream;", "freestreamValue uniform %g;" % NUTILDA_INF],
+            ["type fixedValue;", "value uniform 0;"])),
+        "0/nut": field("nut", "volScalarField", "[0 2 -1 0 0 0 0]", "0", bcs(
+            ["type calculated;", "value uniform 0;"],
+            ["type nutUSpaldingWallFunction;", "value uniform 0;"])),
+        "constant/transportProperties": HEADER % ("dictionary", "transportProperties")
+        + "transportModel Newtonian;\nnu %g;\n" % NU,
+        "constant/turbulenceProperties": HEADER % ("dictionary", "turbulenceProperties")
+        + "simulationType RAS;\nRAS\n{\n    RASModel SpalartAllmaras;\n    turbulence on;\n"
+          "    printCoeffs on;\n}\n",
+        "system/controlDict": HEADER % ("dictionary", "controlDict") + CONTROL % dict(
+            iters=iters, walls=" ".join(walls), lift="(%.10g %.10g 0)" % (-math.sin(a), math.cos(a)),
+            drag="(%.10g %.10g 0)" % (math.cos(a), math.sin(a)), uinf=U_INF,
+            aref="%.10g" % span(case_dir)),
+        "system/fvSchemes": HEADER % ("dictionary", "fvSchemes") + SCHEMES,
+        "system/fvSolution": HEADER % ("dictionary", "fvSolution") + SOLUTION[settings],
+    }
+    if chimera:
+        chimera_files(case_dir, files, bcs)
+    for rel, text in files.items():
+        path = os.path.join(case_dir, rel)
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(path, "w") as f:
+            f.write(text)
+
+
+def chimera_files(case_dir, files, bcs):
+    """overSimpleFoam's additions, after the aeroFoil overset tutorial: the zone of every cell
+    (0 background, 1 near-body), a static overset mesh, inverse-distance interpolation, and a
+    non-symmetric p solver (GAMG does not take the overset matrix). Schemes and relaxation
+    stay those of the other kinds."""
+    files["0/zoneID"] = field("zoneID", "volScalarField", "[0 0 0 0 0 0 0]", "0", bcs(
+        ["type zeroGradient;"], ["type zeroGradient;"]))
+    files["0/pointDisplacement"] = field(
+        "pointDisplacement", "pointVectorField", "[0 1 0 0 0 0 0]", "(0 0 0)",
+        [("\".*\"", ["type uniformFixedValue;", "uniformValue (0 0 0);"]),
+         ("frontAndBack", ["type empty;"])])
+    files["constant/dynamicMeshDict"] = HEADER % ("dictionary", "dynamicMeshDict") + (
+        "dynamicFvMesh dynamicOversetFvMesh;\nmotionSolverLibs (fvMotionSolvers);\n"
+        "solver displacementLaplacian;\n"
+        "displacementLaplacianCoeffs { diffusivity uniform 1; }\n")
+    # The background's far field is the outermost boundary: the point far from the body
+    # is in the background alone.
+    files["system/topoSetDict"] = HEADER % ("dictionary", "topoSetDict") + """actions
+(
+    { name c0; type cellSet; action new; source regionToCell; insidePoints ((0.5 8 0.05)); }
+    { name c1; type cellSet; action new; source cellToCell; set c0; }
+    { name c1; type cellSet; action invert; }
+);
+"""
+    files["system/setFieldsDict"] = HEADER % ("dictionary", "setFieldsDict") + """defaultFieldValues
+(
+    volScalarFieldValue zoneID 123
+);
+regions
+(
+    cellToCell { set c0; fieldValues ( volScalarFieldValue zoneID 0 ); }
+    cellToCell { set c1; fieldValues ( volScalarFieldValue zoneID 1 ); }
+);
+"""
+    files["system/fvSchemes"] += """fluxRequired { default no; pcorr; p; }
+oversetInterpolation
+{
+    method inverseDistance;
+    searchBox (-10 -10.5 -0.01) (11 10.5 0.11);
+    searchBoxDivisions (1000 1000 1);
+}
+oversetInterpolationSuppressed {}
+"""
+    files["system/fvSolution"] = re.sub(
+        r"p \{ solver GAMG; tolerance 1e-06; relTol (\S+); smoother GaussSeidel; \}",
+        r"p { solver PBiCGStab; preconditioner DILU; tolerance 1e-06; relTol \1; }\n"
+        "    pcorr { solver PBiCGStab; preconditioner DILU; tolerance 1e-06; relTol 0; }\n"
+        "    cellDisplacement { solver PCG; preconditioner DIC; tolerance 1e-06; relTol 0; }",
+        files["system/fvSolution"]).replace(
+        "nNonOrthogonalCorrectors 0;", "nNonOrthogonalCorrectors 0;\n    oversetAdjustPhi true;")
+    files["system/controlDict"] = files["system/controlDict"].replace(
+        "application simpleFoam;", "application overSimpleFoam;").replace(
+        "libs (\"libforces.so\");", "libs (\"libforces.so\");\n        // the near-body wall only: "
+        "the background has none")
+
+
+CONTROL = """application simpleFoam;
+startFrom startTime;
+startTime 0;
+stopAt endTime;
+endTime %(iters)d;
+deltaT 1;
+writeControl timeStep;
+writeInterval %(iters)d;
+purgeWrite 1;
+writeFormat binary;
+writePrecision 8;
+writeCompression off;
+timeFormat general;
+timePrecision 8;
+runTimeModifiable false;
+functions
+{
+    forces
+    {
+        type forceCoeffs;
+        libs ("libforces.so");
+        writeControl timeStep;
+        writeInterval 1;
+        log false;
+        patches (%(walls)s);
+        rho rhoInf;
+        rhoInf 1;
+        liftDir %(lift)s;
+        dragDir %(drag)s;
+        CofR (0.25 0 0);
+        pitchAxis (0 0 1);
+        magUInf %(uinf)g;
+        lRef 1;
+        Aref %(aref)s;
+    }
+}
+"""
+
+# The airFoil2D tutorial's schemes; its wallDist method.
+SCHEMES = """ddtSchemes { default steadyState; }
+gradSchemes { default Gauss linear; }
+divSchemes
+{
+    default none;
+    div(phi,U) bounded Gauss linearUpwind grad(U);
+    div(phi,nuTilda) bounded Gauss linearUpwind grad(nuTilda);
+    div((nuEff*dev2(T(grad(U))))) Gauss linear;
+}
+laplacianSchemes { default Gauss linear corrected; }
+interpolationSchemes { default linear; }
+snGradSchemes { default corrected; }
+wallDist { method meshWave; }
+"""
+
+# The airFoil2D tutorial's solvers and SIMPLE (p relaxed 0.3, U and nuTilda 0.7): the settings
+# a user starts from. SETTINGS=simplec selects SIMPLEC (consistent, p relTol 0.01), with which
+# issue 12 got the merged 30P30N to converge where the tutorial's SIMPLE diverged; but
+# overSimpleFoam (v1912) diverges with it from the second iteration on the NACA0012 Chimera
+# components, so a case that runs Chimera keeps the tutorial's SIMPLE.
+SOLUTION = {
+    "tutorial": """solvers
+{
+    p { solver GAMG; tolerance 1e-06; relTol 0.1; smoother GaussSeidel; }
+    U { solver smoothSolver; smoother GaussSeidel; nSweeps 2; tolerance 1e-08; relTol 0.1; }
+    nuTilda { solver smoothSolver; smoother GaussSeidel; nSweeps 2; tolerance 1e-08; relTol 0.1; }
+}
+SIMPLE
+{
+    nNonOrthogonalCorrectors 0;
+    residualControl { p 1e-5; U 1e-5; nuTilda 1e-5; }
+}
+relaxationFactors
+{
+    fields { p 0.3; }
+    equations { U 0.7; nuTilda 0.7; }
+}
+""",
+    "simplec": """solvers
+{
+    p { solver GAMG; tolerance 1e-06; relTol 0.01; smoother GaussSeidel; }
+    U { solver smoothSolver; smoother GaussSeidel; nSweeps 2; tolerance 1e-08; relTol 0.1; }
+    nuTilda { solver smoothSolver; smoother GaussSeidel; nSweeps 2; tolerance 1e-08; relTol 0.1; }
+}
+SIMPLE
+{
+    nNonOrthogonalCorrectors 0;
+    consistent yes;
+    residualControl { p 1e-5; U 1e-5; nuTilda 1e-5; }
+}
+relaxationFactors
+{
+    equations { U 0.9; nuTilda 0.9; }
+}
+""",
+}
+
+
+# ---------------------------------------------------------------- report
+def parse_log(path):
+    """Initial residuals per field per iteration, and whether simpleFoam converged itself."""
+    res = {}
+    it = 0
+    fpe = False
+    converged_msg = False
+    for line in open(path, errors="replace"):
+        if line.startswith("Time = "):
+            it = int(float(line.split()[2]))
+        m = re.search(r"Solving for (\w+), Initial residual = (\S+),", line)
+        if m:
+            # The first solve of a field in an iteration (p is solved once with SIMPLEC).
+            res.setdefault(m.group(1), {}).setdefault(it, float(m.group(2).rstrip(",")))
+        # Not the banner "Floating point exception trapping enabled".
+        if (line.startswith("#") and "sigFpe" in line) or re.search(r"\bnan\b", line, re.I):
+            fpe = True
+        if "reached convergence" in line:
+            converged_msg = True
+    return res, it, fpe, converged_msg
+
+
+def parse_forces(case_dir):
+    files = sorted(glob.glob(os.path.join(case_dir, "postProcessing", "forces", "*", "*.dat")))
+    rows = []
+    for path in files:
+        head = None
+        for line in open(path):
+            if line.startswith("#"):
+                if "Cd" in line and "Cl" in line:
+                    head = line[1:].split()
+                continue
+            if head:
+                v = line.split()
+                rows.append({k: float(x) for k, x in zip(head, v)})
+    return rows
+
+
+def band(values):
+    tail = values[-max(1, len(values) // 10):]
+    return sum(tail) / len(tail), max(tail) - min(tail)
+
+
+def checkmesh_verdict(path):
+    if not os.path.exists(path):
+        return "not run"
+    text = open(path, errors="replace").read()
+    if "Mesh OK." in text:
+        return "OK"
+    m = re.search(r"Failed (\d+) mesh checks", text)
+    return "FAILED %s checks" % m.group(1) if m else "error"
+
+
+def checkmesh_cells(path):
+    m = re.search(r"^\s*cells:\s+(\d+)", open(path, errors="replace").read(), re.M) \
+        if os.path.exists(path) else None
+    return int(m.group(1)) if m else None
+
+
+def richardson(levels):
+    """Three levels (coarse, medium, fine) -> (extrapolated value, observed order p).
+
+    With ratio R between consecutive levels and f1 the finest value:
+        p     = ln((f3 - f2) / (f2 - f1)) / ln R       (f3 coarsest)
+        f_ext = f1 + (f1 - f2) / (R**p - 1)
+    Undefined (None) when the differences change sign (no asymptotic convergence)."""
+    if len(levels) < 3:
+        return None, None
+    f3, f2, f1 = levels[-3:]
+    d32, d21 = f3 - f2, f2 - f1
+    if d21 == 0 or d32 == 0 or (d32 > 0) != (d21 > 0):
+        return None, None
+    p = math.log(d32 / d21) / math.log(R)
+    return f1 + (f1 - f2) / (R ** p - 1), p
+
+
+def report(run_root, out_dir):
+    records = []
+    for meta_path in sorted(glob.glob(os.path.join(run_root, "*", "*", "*", "run.json"))):
+        meta = json.load(open(meta_path))
+        d = os.path.dirname(meta_path)
+        rec = dict(case=meta["case"], kind=meta["kind"], level=meta["level"],
+                   wall_time_s=meta.get("wall_time_s"), iter_budget=meta.get("iter"),
+                   checkmesh=checkmesh_verdict(os.path.join(d, "log.checkMesh")),
+                   cells=checkmesh_cells(os.path.join(d, "log.checkMesh")))
+        log = os.path.join(d, "log.simpleFoam")
+        rec.update(cl=None, cd=None, converged=False, iterations=0)
+        if os.path.exists(log):
+            res, it, fpe, conv_msg = parse_log(log)
+            rec["iterations"] = it
+            rec["fpe_or_nan"] = fpe
+            res = {k: v for k, v in res.items() if v and not k.startswith("cellDisplacement")}
+            rec["final_residuals"] = {k: v[max(v)] for k, v in res.items()}
+            rec["residual_drop_orders"] = {
+                k: round(math.log10(max(v.values()) / v[max(v)]), 2)
+                for k, v in res.items() if v[max(v)] > 0}
+            forces = parse_forces(d)
+            if forces and not fpe:
+                cl, cl_band = band([r["Cl"] for r in forces])
+                cd, cd_band = band([r["Cd"] for r in forces])
+                rec.update(cl=cl, cd=cd, cl_band=cl_band, cd_band=cd_band)
+                steady = cl_band <= 1e-3 * abs(cl) and cd_band <= 1e-3 * abs(cd)
+                drop3 = all(o >= 3 for o in rec["residual_drop_orders"].values())
+                rec["converged"] = bool(conv_msg or drop3 or steady)
+                rec["history"] = [(r["Time"] if "Time" in r else i, r["Cl"], r["Cd"])
+                                  for i, r in enumerate(forces)]
+        records.append(rec)
+    os.makedirs(out_dir, exist_ok=True)
+    slim = [{k: v for k, v in r.items() if k != "history"} for r in records]
+    with open(os.path.join(out_dir, "validation.json"), "w") as f:
+        json.dump(slim, f, indent=1)
+        f.write("\n")
+    plots = make_plots(records, out_dir)
+    write_md(records, out_dir, plots)
+
+
+def make_plots(records, out_dir):
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    made = []
+    for case in sorted({r["case"] for r in records}):
+        fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
+        for r in records:
+            if r["case"] == case and r.get("history"):
+                t = [h[0] for h in r["history"]]
+                label = "%s L%d" % (r["kind"], r["level"])
+                axes[0].plot(t, [h[1] for h in r["history"]], label=label)
+                axes[1].plot(t, [h[2] for h in r["history"]], label=label)
+        axes[0].set_ylabel("CL")
+        axes[1].set_ylabel("CD")
+        axes[1].set_xlabel("iteration")
+        axes[0].legend()
+        name = "forces_%s.png" % case
+        fig.savefig(os.path.join(out_dir, name), dpi=100)
+        made.append(name)
+    return made
+
+
+def fmt(x, spec="%.5f"):
+    return "-" if x is None else spec % x
+
+
+def write_md(records, out_dir, plots):
+    meta = {}
+    mp = os.path.join(out_dir, "run-info.json")
+    if os.path.exists(mp):
+        meta = json.load(open(mp))
+    partial = meta.get("partial", True)
+    out = ["# Flow-solver validation (issue 12)", ""]
+    if partial:
+        out += ["**PARTIAL SMOKE RUN: not a validation.** The iteration budget, the levels or the",
+                "cases are reduced; unconverged forces below show that the pipeline runs end to",
+                "end, not what the meshes give.", ""]
+    out += ["- date: %s" % meta.get("date", "?"),
+            "- machine: %s; load average at start: %s" % (meta.get("machine", "?"),
+                                                          meta.get("load", "?")),
+            "- command: `%s`" % meta.get("command", "?"),
+            "- solver: %s" % meta.get("solver", "simpleFoam (OpenFOAM v1912)"),
+            "- flow: |U| %g m/s at %g deg, nu %g, chord 1 (Re %.3g), Spalart-Allmaras, "
+            "nutUSpaldingWallFunction; the airFoil2D tutorial's schemes; solver settings: %s "
+            "(Chimera: p by PBiCGStab, GAMG does not take the overset matrix)"
+            % (U_INF, ALPHA_DEG, NU, U_INF / NU, meta.get("settings", "tutorial")),
+            "- CL, CD: mean over the last 10 % of iterations; band = max - min there",
+            "- converged: simpleFoam's residualControl (1e-5) met, or every initial residual "
+            "down 3 orders from its largest, or CL and CD bands under 0.1 %", ""]
+    out += ["| case | kind | level | cells | checkMesh | iterations | final residuals (p, Ux, nuTilda) "
+            "| drop, orders (p, Ux, nuTilda) | CL | CL band | CD | CD band | converged "
+            "| wall time s |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in records:
+        fr = r.get("final_residuals", {})
+        dr = r.get("residual_drop_orders", {})
+        out.append("| %s | %s | %d | %s | %s | %s / %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
+            r["case"], r["kind"], r["level"], r["cells"], r["checkmesh"], r["iterations"],
+            r.get("iter_budget"), ", ".join("%.2e" % fr[k] for k in ("p", "Ux", "nuTilda") if k in fr),
+            ", ".join("%.1f" % dr[k] for k in ("p", "Ux", "nuTilda") if k in dr),
+            fmt(r["cl"]), fmt(r.get("cl_band"), "%.2e"), fmt(r["cd"]),
+            fmt(r.get("cd_band"), "%.2e"), "yes" if r["converged"] else "**no**",
+            fmt(r["wall_time_s"], "%.0f")))
+    out += ["", "## Richardson extrapolation (ratio sqrt(2) per level; three finest levels)", "",
+            "| case | kind | CL ext | order | CD ext | order |", "|---|---|---|---|---|---|"]
+    for case in sorted({r["case"] for r in records}):
+        for kind in sorted({r["kind"] for r in records if r["case"] == case}):
+            rs = sorted((r for r in records if r["case"] == case and r["kind"] == kind
+                         and r["cl"] is not None), key=lambda r: r["level"])
+            cl = richardson([r["cl"] for r in rs])
+            cd = richardson([r["cd"] for r in rs])
+            out.append("| %s | %s | %s | %s | %s | %s |" % (
+                case, kind, fmt(cl[0]), fmt(cl[1], "%.2f"), fmt(cd[0]), fmt(cd[1], "%.2f")))
+    out.append("")
+    out += ["## Against the single-domain mesh of the same level (issue 12: CL within 1 %, CD within "
+            "5 %)", "", "| case | level | kind | CL diff % | CD diff % |", "|---|---|---|---|---|"]
+    for r in records:
+        ref = [q for q in records if q["case"] == r["case"] and q["level"] == r["level"]
+               and q["kind"] == "single" and q["cl"] is not None]
+        if r["kind"] != "single" and ref and r["cl"] is not None:
+            out.append("| %s | %d | %s | %+.2f | %+.2f |" % (
+                r["case"], r["level"], r["kind"], 100 * (r["cl"] / ref[0]["cl"] - 1),
+                100 * (r["cd"] / ref[0]["cd"] - 1)))
+    out.append("")
+    if len({r["level"] for r in records}) < 3:
+        out += ["Fewer than three levels ran: no extrapolation.", ""]
+    if plots is None:
+        out += ["Plots: matplotlib is not installed, none drawn.", ""]
+    else:
+        out += ["![%s](%s)" % (p, p) for p in plots] + [""]
+    out += ["Wall Cp plots: not yet made.", ""]
+    with open(os.path.join(out_dir, "VALIDATION.md"), "w") as f:
+        f.write("\n".join(out))
+
+
+if __name__ == "__main__":
+    cmd = sys.argv[1] if len(sys.argv) > 1 else ""
+    if cmd == "geo":
+        geo(sys.argv[2], int(sys.argv[3]), sys.argv[4])
+    elif cmd == "foamcase":
+        foamcase(sys.argv[2], int(sys.argv[3]), "chimera" in sys.argv[4:],
+                 os.environ.get("SETTINGS", "tutorial"))
+    elif cmd == "setspan":
+        setspan(sys.argv[2], float(sys.argv[3]), sys.argv[4] if len(sys.argv) > 4 else None)
+    elif cmd == "report":
+        report(sys.argv[2], sys.argv[3])
+    else:
+        raise SystemExit(__doc__)
