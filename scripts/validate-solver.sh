@@ -105,11 +105,12 @@ nlev=$(wc -w <<<"$LEVELS")
 partial=true
 # Partial until every bundled 2D case runs (30p30n has no level recipe yet).
 [ "$nlev" -ge 3 ] && [ "$ITER" -ge 3000 ] && [[ " $CASES " == *" 30p30n "* ]] && [[ " $CASES " == *" naca0012 "* ]] && partial=false
+foam=$(grep -ho 'OPENFOAM=[0-9]*' "$OUT"/runs/*/*/*/log.simpleFoam 2>/dev/null | sort -u | xargs) || foam=OpenFOAM
 cat >"$OUT/run-info.json" <<EOF
 {"date": "$(date -u '+%Y-%m-%d %H:%M UTC')", "machine": "$(uname -srm), $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)",
  "load": "$START_LOAD", "partial": $partial, "settings": "$SETTINGS",
  "command": "CASES='$CASES' LEVELS='$LEVELS' KINDS='$KINDS' ITER=$ITER SETTINGS=$SETTINGS scripts/validate-solver.sh",
- "solver": "simpleFoam / overSimpleFoam, $(cat "$OUT"/runs/*/*/*/log.simpleFoam 2>/dev/null | grep -m1 -o 'OPENFOAM=[0-9]*' || echo OpenFOAM)"}
+ "solver": "simpleFoam / overSimpleFoam, $foam"}
 EOF
 $PY report "$OUT/runs" "$OUT"
 echo "validate-solver: wrote $OUT/VALIDATION.md and $OUT/validation.json" >&2

@@ -510,9 +510,18 @@ def write_md(records, out_dir, plots):
     partial = meta.get("partial", True)
     out = ["# Flow-solver validation (issue 12)", ""]
     if partial:
-        out += ["**PARTIAL SMOKE RUN: not a validation.** The iteration budget, the levels or the",
-                "cases are reduced; unconverged forces below show that the pipeline runs end to",
-                "end, not what the meshes give.", ""]
+        why = []
+        if len({r["level"] for r in records}) < 3:
+            why.append("fewer than three levels (no extrapolation)")
+        if any((r.get("iter_budget") or 0) < 3000 for r in records):
+            why.append("an iteration budget under 3000")
+        missing = sorted({"naca0012", "30p30n"} - {r["case"] for r in records})
+        if missing:
+            why.append("case(s) not run: %s" % ", ".join(missing))
+        if any(not r["converged"] for r in records):
+            why.append("unconverged runs (their forces are not results)")
+        out += ["**PARTIAL RUN: not the full validation of issue 12.** Reduced: %s."
+                % "; ".join(why or ["see the command"]), ""]
     out += ["- date: %s" % meta.get("date", "?"),
             "- machine: %s; load average at start: %s" % (meta.get("machine", "?"),
                                                           meta.get("load", "?")),
@@ -541,15 +550,31 @@ def write_md(records, out_dir, plots):
             fmt(r["wall_time_s"], "%.0f")))
     out += ["", "## Richardson extrapolation (ratio sqrt(2) per level; three finest levels)", "",
             "| case | kind | CL ext | order | CD ext | order |", "|---|---|---|---|---|---|"]
+    notes = []
     for case in sorted({r["case"] for r in records}):
+        ext = {}
         for kind in sorted({r["kind"] for r in records if r["case"] == case}):
             rs = sorted((r for r in records if r["case"] == case and r["kind"] == kind
                          and r["cl"] is not None), key=lambda r: r["level"])
             cl = richardson([r["cl"] for r in rs])
             cd = richardson([r["cd"] for r in rs])
+            ext[kind] = (cl[0], cd[0])
             out.append("| %s | %s | %s | %s | %s | %s |" % (
                 case, kind, fmt(cl[0]), fmt(cl[1], "%.2f"), fmt(cd[0]), fmt(cd[1], "%.2f")))
-    out.append("")
+        ref = ext.get("single", (None, None))
+        for kind, (cl, cd) in sorted(ext.items()):
+            if kind != "single" and None not in (cl, cd) + ref:
+                notes.append("- %s, extrapolated, %s against single: CL %+.2f %%, CD %+.2f %%"
+                             % (case, kind, 100 * (cl / ref[0] - 1), 100 * (cd / ref[1] - 1)))
+    if any(r.get("residual_drop_orders", {}).get("nuTilda", 9) < 3 and r["converged"]
+           for r in records):
+        notes.append("- The nuTilda initial residual stalls (drop under 3 orders) on these runs "
+                     "while p and U fall 5-7 orders and CL, CD are steady: they count as "
+                     "converged by the force criterion.")
+    notes.append("- An observed order far from the schemes' 2 (say outside 1-3) means the "
+                 "levels are not in the asymptotic range and the extrapolation is not reliable; "
+                 "'-' where the differences change sign.")
+    out += [""] + notes + [""]
     out += ["## Against the single-domain mesh of the same level (issue 12: CL within 1 %, CD within "
             "5 %)", "", "| case | level | kind | CL diff % | CD diff % |", "|---|---|---|---|---|"]
     for r in records:
@@ -566,7 +591,10 @@ def write_md(records, out_dir, plots):
         out += ["Plots: matplotlib is not installed, none drawn.", ""]
     else:
         out += ["![%s](%s)" % (p, p) for p in plots] + [""]
-    out += ["Wall Cp plots: not yet made.", ""]
+    out += ["Wall Cp plots: not yet made.", "",
+            "Open for Chimera: the wall distance (meshWave, as on the other meshes) walks faces, "
+            "so the background zone, which has no wall of its own, may not see the near-body "
+            "wall; its Spalart-Allmaras destruction term would then be off there.", ""]
     with open(os.path.join(out_dir, "VALIDATION.md"), "w") as f:
         f.write("\n".join(out))
 
