@@ -40,6 +40,10 @@ pub struct Component {
     pub walls: Vec<BoundaryLoop>,
     /// Outer loops: far field or overset fringe.
     pub outer: Vec<BoundaryLoop>,
+    /// The loops as the prepare's validation of `mesh` found them: a step merging this
+    /// component needs them, and need not validate the mesh again (a rigid motion keeps
+    /// them).
+    pub validated_loops: Vec<crate::mesh::validate::BoundaryLoop>,
     pub pierce: Vec<PiercePoint>,
     pub grid: AuxGrid,
     /// Per auxiliary node: signed distance to the walls (negative inside a body; `+∞` when
@@ -62,6 +66,7 @@ pub struct PrepareOptions {
 pub struct PreparedData {
     pub walls: Vec<BoundaryLoop>,
     pub outer: Vec<BoundaryLoop>,
+    pub validated_loops: Vec<crate::mesh::validate::BoundaryLoop>,
     pub pierce: Vec<PiercePoint>,
     pub grid: AuxGrid,
     pub distance: Vec<f64>,
@@ -73,9 +78,23 @@ impl Component {
     /// cell (a cell turning the other way from the rest of the mesh, or a twisted quad), a
     /// boundary that is not made of closed loops, a 3D mesh.
     pub fn boundaries(
-        mut mesh: Mesh,
+        mesh: Mesh,
         name: &str,
     ) -> Result<(Mesh, Vec<BoundaryLoop>, Vec<BoundaryLoop>)> {
+        Self::boundaries_validated(mesh, name).map(|(m, w, o, _)| (m, w, o))
+    }
+
+    /// [`Component::boundaries`], and the validation's loops.
+    #[allow(clippy::type_complexity)]
+    fn boundaries_validated(
+        mut mesh: Mesh,
+        name: &str,
+    ) -> Result<(
+        Mesh,
+        Vec<BoundaryLoop>,
+        Vec<BoundaryLoop>,
+        Vec<crate::mesh::validate::BoundaryLoop>,
+    )> {
         let bad = |msg: String| Error::Component {
             component: name.to_string(),
             msg,
@@ -153,7 +172,7 @@ impl Component {
         if outer.is_empty() {
             return Err(bad("has no outer boundary loop".into()));
         }
-        Ok((mesh, walls, outer))
+        Ok((mesh, walls, outer, report.loops))
     }
 
     /// Items 1–4 of the hole cutting for one component: boundaries, pierce points,
@@ -166,7 +185,7 @@ impl Component {
         opts: &PrepareOptions,
         backend: Backend,
     ) -> Result<Component> {
-        let (mesh, walls, outer) = Self::boundaries(mesh, name)?;
+        let (mesh, walls, outer, validated_loops) = Self::boundaries_validated(mesh, name)?;
         let wall_pts: Vec<Vec<DVec2>> = walls.iter().map(|w| w.points.clone()).collect();
         let outer_pts: Vec<Vec<DVec2>> = outer.iter().map(|w| w.points.clone()).collect();
         let named = |e: Error| match e {
@@ -194,6 +213,7 @@ impl Component {
             mesh,
             walls,
             outer,
+            validated_loops,
             pierce,
             grid,
             distance,
@@ -207,6 +227,7 @@ impl Component {
         PreparedData {
             walls: self.walls.clone(),
             outer: self.outer.clone(),
+            validated_loops: self.validated_loops.clone(),
             pierce: self.pierce.clone(),
             grid: self.grid.clone(),
             distance: self.distance.clone(),
@@ -229,6 +250,11 @@ impl Component {
             || data.outer_distance.len() != n
             || data.grid.inside.len() != n
             || max_point.is_some_and(|m| m >= mesh.points.len())
+            || data
+                .validated_loops
+                .iter()
+                .flat_map(|l| &l.points)
+                .any(|&p| p >= mesh.points.len())
             || data.outer.is_empty()
         {
             return Err(Error::Component {
@@ -243,6 +269,7 @@ impl Component {
             mesh,
             walls: data.walls,
             outer: data.outer,
+            validated_loops: data.validated_loops,
             pierce: data.pierce,
             grid: data.grid,
             distance: data.distance,

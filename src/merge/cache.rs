@@ -19,7 +19,7 @@ use crate::{Error, Result};
 
 /// Version of the 2D cache entry layout; part of the key (of 3D entries too, which only adds
 /// to their own version), so an old layout is never read.
-const CACHE_FORMAT: u32 = 1;
+const CACHE_FORMAT: u32 = 2;
 
 /// What tells one kind of cache entry from another; checked on read, so an entry of another
 /// kind or an old layout is recomputed ("stale").

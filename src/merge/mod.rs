@@ -147,6 +147,7 @@ pub fn merge_two(
     let mut m = merge_step(
         vec![(bg, Rigid::IDENTITY), (ov, Rigid::IDENTITY)],
         mesh,
+        true,
         &opts.cut,
         opts,
     )?;
@@ -167,9 +168,13 @@ pub fn merge_two(
 }
 
 /// One step: the last of `placed` merged into `background_mesh`, the union of the others.
+/// `first`: the background is the first component's mesh as placed (step 1), whose
+/// prepare's validation stands for it as the overset's does for the overset; a later
+/// step's background (the previous step's output) is validated here.
 fn merge_step(
     placed: Vec<(Arc<Component>, Rigid)>,
     background_mesh: Mesh,
+    first: bool,
     cut_opts: &CutOptions,
     opts: &MergeOptions,
 ) -> Result<Merged> {
@@ -191,10 +196,19 @@ fn merge_step(
         &overset,
         ov.name(),
     )?;
-    // Each mesh validated once, for the shared-wall search and the merge.
+    // Each mesh validated once, for the shared-wall search and the merge; a component's
+    // mesh when it was prepared (a rigid motion changes no loop and no validity).
+    let prepared = |c: &Component| crate::mesh::validate::ValidationReport {
+        loops: c.validated_loops.clone(),
+        ..Default::default()
+    };
     let reports = [
-        crate::mesh::validate(&background_mesh),
-        crate::mesh::validate(&overset),
+        if first {
+            prepared(parts[0].component)
+        } else {
+            crate::mesh::validate(&background_mesh)
+        },
+        prepared(ov.component),
     ];
     let shared = find_shared(&background_mesh, &reports, parts, ov, &overset, opts)?;
     lap("shared walls");

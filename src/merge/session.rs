@@ -231,7 +231,7 @@ impl Session {
                 .cut
                 .clone()
                 .unwrap_or_else(|| self.opts.cut.clone());
-            let mut merged = merge_step(placed[..=k].to_vec(), current, &cut, &self.opts)?;
+            let mut merged = merge_step(placed[..=k].to_vec(), current, k == 1, &cut, &self.opts)?;
             done += 2;
             background_origins.push(relabel_origin(&mut merged, k as f64)?);
             current = merged.mesh().clone();

@@ -142,7 +142,7 @@ impl Finding {
 }
 
 /// A closed loop of boundary edges of a 2D mesh.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BoundaryLoop {
     /// Point ids in loop order (first not repeated), starting at the smallest id.
     pub points: Vec<usize>,
