@@ -37,21 +37,23 @@ fn median_edge(m: &Mesh) -> f64 {
     *len.select_nth_unstable_by(mid, f64::total_cmp).1
 }
 
-/// The longest finite cell edge (0 for no edges); an upper bound of [`median_edge`].
-fn longest_edge(m: &Mesh) -> f64 {
-    let mut longest = 0.0f64;
-    for (_, n) in m.cells.iter() {
-        for k in 0..n.len() {
-            let (a, b) = (n[k] as usize, n[(k + 1) % n.len()] as usize);
+/// Whether [`median_edge`] is at most `limit`: at least `n / 2 + 1` of the `n` edges it
+/// ranks are (so the one of rank `n / 2` is), counted without collecting them.
+fn median_at_most(m: &Mesh, limit: f64) -> bool {
+    let (mut n, mut within) = (0usize, 0usize);
+    for (_, c) in m.cells.iter() {
+        for k in 0..c.len() {
+            let (a, b) = (c[k] as usize, c[(k + 1) % c.len()] as usize);
             if let (Some(p), Some(q)) = (m.points.get(a), m.points.get(b)) {
                 let d = p.distance(*q);
-                if d.is_finite() {
-                    longest = longest.max(d);
+                if d.is_finite() && d > 0.0 {
+                    n += 1;
+                    within += usize::from(d <= limit);
                 }
             }
         }
     }
-    longest
+    n > 0 && within > n / 2
 }
 
 /// The power of 1000 nearest to `ratio` (1 when the ratio is closer to 1 than to 1000).
@@ -72,9 +74,10 @@ pub fn check_units(background: &Mesh, bg: &str, overset: &Mesh, ov: &str) -> Res
         return Ok(());
     }
     let (bsize, osize) = ((bhi - blo).length(), (ohi - olo).length());
-    // The medians (a sort's worth of work on every step's background) only when the
-    // overset could be under two background cells: the longest edge bounds the median.
-    if osize <= 20.0 * bsize && osize >= 2.0 * longest_edge(background) {
+    // The medians (a selection over every edge of every step's background) only when the
+    // overset could be under two background cells: counting the edges no longer than half
+    // the overset's size tells whether the median is.
+    if osize <= 20.0 * bsize && median_at_most(background, 0.5 * osize) {
         return Ok(());
     }
     let (hb, ho) = (median_edge(background), median_edge(overset));
@@ -109,4 +112,35 @@ pub fn check_units(background: &Mesh, bg: &str, overset: &Mesh, ov: &str) -> Res
         second: ov.to_string(),
         msg,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::CellKind;
+
+    /// The count agrees with the selected median at and around every edge length.
+    #[test]
+    fn median_bound_agrees_with_the_median() {
+        let mut m = Mesh::new(2);
+        for i in 0..40 {
+            let (x, s) = (i as f64 * 3.0, 0.1 + ((i * 37) % 11) as f64 * 0.3);
+            let b = m.points.len() as u32;
+            m.points.push(DVec3::new(x, 0.0, 0.0));
+            m.points.push(DVec3::new(x + s, 0.0, 0.0));
+            m.points.push(DVec3::new(x, s * 0.7, 0.0));
+            m.push_cell(CellKind::Triangle, &[b, b + 1, b + 2], 0);
+        }
+        let med = median_edge(&m);
+        let mut limits = vec![0.0, med, 1e9];
+        for (_, c) in m.cells.iter() {
+            for k in 0..3 {
+                let d = m.points[c[k] as usize].distance(m.points[c[(k + 1) % 3] as usize]);
+                limits.extend([d, d * (1.0 - 1e-12), d * (1.0 + 1e-12)]);
+            }
+        }
+        for l in limits {
+            assert_eq!(median_at_most(&m, l), med <= l, "limit {l}, median {med}");
+        }
+    }
 }
