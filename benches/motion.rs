@@ -63,7 +63,8 @@ fn main() {
         s.set_motion(2, slat_motion(k));
         s.merge().expect("fresh merge")
     });
-    let mut kept = session();
+    // Kept prepared work and kept steps: the slat is step 2 of 3, so step 1 is reused.
+    let mut kept = session().with_step_reuse();
     kept.merge().expect("first merge");
     let (remerge, r) = best(runs, |k| {
         kept.set_motion(2, slat_motion(k));
@@ -83,5 +84,16 @@ fn main() {
     println!(
         "{:<52}{:>8.3} s",
         "  time saved (report)", rep.time_saved_seconds
+    );
+    println!(
+        "{:<52}{:>8} of {}",
+        "  steps reused (report)",
+        rep.steps_reused,
+        r.steps.len()
+    );
+    println!(
+        "{:<52}{:>8.3}",
+        "  re-merge / fresh (goal <= 0.2)",
+        remerge / fresh
     );
 }

@@ -470,3 +470,60 @@ fn a_refused_move_leaves_the_session_ready_for_the_next_one() {
     assert!((0..3).all(|k| s.prepare_count(k) == 1));
     assert_valid(m.mesh(), "after a refused move");
 }
+
+/// Step reuse (issue 14): with `with_step_reuse`, moving the slat (step 2 of 3) re-merges
+/// from step 2 on and takes step 1 as it was; the result is the fresh merge's exactly.
+/// Moving the flap (the last step) keeps steps 1 and 2; moving the background, changing
+/// an option or a step's hole-cutting options keeps none; a second merge with nothing
+/// changed keeps all.
+#[test]
+fn step_reuse_redoes_only_the_steps_a_move_touches() {
+    let (names, meshes) = inputs();
+    let mut s = session(&names, &meshes).with_step_reuse();
+    let first = s.merge().unwrap();
+    assert_eq!(first.steps_reused, 0);
+    assert_eq!(s.merge().unwrap().steps_reused, 3, "nothing changed");
+    let te = trailing_edge(s.component(SLAT).unwrap());
+    s.set_motion(SLAT, slat_motion(te));
+    let moved = s.merge().unwrap();
+    assert_eq!(moved.steps_reused, 1, "the slat is step 2");
+    let mut fresh = session(&names, &meshes);
+    fresh.set_motion(SLAT, slat_motion(te));
+    let fresh = fresh.merge().unwrap();
+    assert_eq!(fresh.steps_reused, 0);
+    assert_same(&moved, &fresh, "step reuse vs fresh");
+    assert_valid(moved.mesh(), "step reuse");
+    let report = MergeReport::new(&moved);
+    assert_eq!(report.steps_reused, 1);
+    assert!(report.summary().contains("steps: 1 of 3 reused"));
+
+    let flap = Motion {
+        dx: 0.001,
+        dy: 0.0,
+        angle_deg: 0.0,
+        pivot: None,
+    };
+    s.set_motion(3, flap);
+    assert_eq!(
+        s.merge().unwrap().steps_reused,
+        2,
+        "the flap is the last step"
+    );
+    s.set_motion(0, flap);
+    assert_eq!(s.merge().unwrap().steps_reused, 0, "the background moved");
+    s.set_motion(0, Motion::default());
+    assert_eq!(
+        s.merge().unwrap().steps_reused,
+        0,
+        "back: step 1 changed again"
+    );
+    assert_eq!(s.merge().unwrap().steps_reused, 3);
+    s.options_mut().fill.min_angle_deg += 0.0;
+    assert_eq!(s.merge().unwrap().steps_reused, 0, "options touched");
+    s.set_cut_options(3, MergeOptions::default().cut);
+    assert_eq!(
+        s.merge().unwrap().steps_reused,
+        0,
+        "a step's cut options set"
+    );
+}

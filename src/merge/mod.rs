@@ -334,6 +334,8 @@ pub struct MergedMany {
     pub prepare: Vec<PrepareInfo>,
     /// Per component: its motion, when it has one.
     pub motions: Vec<Option<MotionReport>>,
+    /// Leading steps taken from the session's last merge ([`Session::with_step_reuse`]).
+    pub steps_reused: usize,
 }
 
 impl MergedMany {

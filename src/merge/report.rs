@@ -110,6 +110,9 @@ pub struct MergeReport {
     pub time_saved_seconds: f64,
     /// Seconds spent preparing (or reading cache entries) in this merge.
     pub prepare_seconds: f64,
+    /// Leading steps taken as they were from the session's last merge (their components,
+    /// placements and options unchanged; `Session::with_step_reuse`).
+    pub steps_reused: usize,
 }
 
 impl MergeReport {
@@ -254,6 +257,7 @@ impl MergeReport {
             reused: reused_names(&m.names, &m.prepare),
             time_saved_seconds: time_saved(&m.prepare),
             prepare_seconds: m.prepare.iter().map(|p| p.seconds).sum(),
+            steps_reused: m.steps_reused,
         }
     }
 
@@ -354,6 +358,14 @@ impl MergeReport {
             self.reused.len(),
             self.time_saved_seconds
         );
+        if self.steps_reused > 0 {
+            let _ = writeln!(
+                s,
+                "steps: {} of {} reused from the last merge",
+                self.steps_reused,
+                self.steps.len()
+            );
+        }
         for (k, st) in self.steps.iter().enumerate() {
             let t: Vec<String> = st
                 .times

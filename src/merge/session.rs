@@ -7,7 +7,7 @@ use std::sync::Arc;
 use super::cache::{feature_hash, prepare_cached};
 use super::entries::Entries;
 use super::{merge_step, MergeOptions, Merged, MergedMany, MotionReport, PrepareInfo};
-use crate::component::{transform_mesh, Component, Motion, PrepareOptions};
+use crate::component::{transform_mesh, Component, Motion, PrepareOptions, Rigid};
 use crate::gapfill::{CellSource, ORIGIN_FILL};
 use crate::interface::CutOptions;
 use crate::kernels::Backend;
@@ -45,6 +45,35 @@ pub struct Session {
     entries: Entries2,
     cache: Option<PathBuf>,
     progress: Option<ProgressFn>,
+    /// The last merge's steps, kept for [`Session::with_step_reuse`] (empty otherwise).
+    kept: Vec<KeptStep>,
+    keep_steps: bool,
+    /// Bumped by every change a step's result may depend on besides the components and
+    /// their placements (options, hole-cutting options): kept steps of another generation
+    /// are not reused.
+    generation: u64,
+}
+
+/// One step of the last merge, with what it was made from.
+struct KeptStep {
+    generation: u64,
+    /// The components (prepared work, by identity) and placements of the step, background
+    /// parts first, the overset last.
+    parts: Vec<(Arc<Component>, Rigid)>,
+    merged: Merged,
+    background_origin: Vec<f64>,
+}
+
+impl KeptStep {
+    fn made_from(&self, generation: u64, parts: &[(Arc<Component>, Rigid)]) -> bool {
+        self.generation == generation
+            && self.parts.len() == parts.len()
+            && self
+                .parts
+                .iter()
+                .zip(parts)
+                .all(|((a, ra), (b, rb))| Arc::ptr_eq(a, b) && ra == rb)
+    }
 }
 
 impl std::fmt::Debug for Session {
@@ -64,7 +93,19 @@ impl Session {
             entries: Entries::new(),
             cache: None,
             progress: None,
+            kept: Vec::new(),
+            keep_steps: false,
+            generation: 0,
         }
+    }
+
+    /// Keep each merge's steps, so that the next merge reuses the leading steps whose
+    /// components, placements and options did not change (after moving the component of
+    /// step k, steps 1..k-1 are taken as they were; the report says how many). Costs the
+    /// memory of one more copy of every step's meshes.
+    pub fn with_step_reuse(mut self) -> Session {
+        self.keep_steps = true;
+        self
     }
 
     /// Keep prepared components in `dir` too (created when first written): one file per
@@ -89,6 +130,7 @@ impl Session {
     /// The options; changing the prepare options or the kernels makes the next merge
     /// prepare every component again.
     pub fn options_mut(&mut self) -> &mut MergeOptions {
+        self.generation += 1;
         &mut self.opts
     }
 
@@ -132,6 +174,7 @@ impl Session {
     /// Hole-cutting options (criterion, fringe) for the step in which component `k` is the
     /// overset, instead of the session's.
     pub fn set_cut_options(&mut self, k: usize, cut: CutOptions) {
+        self.generation += 1;
         self.entries.0[k].cut = Some(cut);
     }
 
@@ -180,6 +223,7 @@ impl Session {
             entries,
             cache,
             progress,
+            ..
         } = self;
         let prepared = entries.prepare_all(
             &keys,
@@ -215,6 +259,7 @@ impl Session {
         let names = self.names();
         let mut current = transform_mesh(&placed[0].0.mesh, &placed[0].1);
         let mut steps: Vec<Merged> = Vec::with_capacity(n - 1);
+        let mut reused = 0;
         let mut background_origins = Vec::with_capacity(n - 1);
         for k in 1..n {
             // Step 1's background has no origin field yet: all its cells are component 0.
@@ -227,6 +272,22 @@ impl Session {
             }
             let stage = format!("merge {} ({k}/{})", names[k], n - 1);
             self.tick(done, total, &stage);
+            // A kept step stands while every step before it was kept too (its background
+            // is their output).
+            if reused + 1 == k {
+                if let Some(kept) = self
+                    .kept
+                    .get(k - 1)
+                    .filter(|s| s.made_from(self.generation, &placed[..=k]))
+                {
+                    done += 2;
+                    reused += 1;
+                    background_origins.push(kept.background_origin.clone());
+                    current = kept.merged.mesh().clone();
+                    steps.push(kept.merged.clone());
+                    continue;
+                }
+            }
             let cut = self.entries.0[k]
                 .cut
                 .clone()
@@ -237,6 +298,21 @@ impl Session {
             current = merged.mesh().clone();
             steps.push(merged);
         }
+        self.kept = if self.keep_steps {
+            steps
+                .iter()
+                .zip(&background_origins)
+                .enumerate()
+                .map(|(j, (m, o))| KeptStep {
+                    generation: self.generation,
+                    parts: placed[..=j + 1].to_vec(),
+                    merged: m.clone(),
+                    background_origin: o.clone(),
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         self.tick(total, total, "done");
         Ok(MergedMany {
             names,
@@ -244,6 +320,7 @@ impl Session {
             background_origins,
             prepare,
             motions,
+            steps_reused: reused,
         })
     }
 }
