@@ -29,7 +29,16 @@ ITER=${ITER:-3000}
 export SETTINGS=${SETTINGS:-tutorial}
 OVERMEND=${OVERMEND:-$ROOT/target/release/overmend}
 NICE=${NICE:-19}
-PY="python3 $ROOT/scripts/validate_solver.py"
+# The system python (Debian's python3-matplotlib draws the plots), not one a version
+# manager put first on PATH.
+PYTHON=${PYTHON:-$( [ -x /usr/bin/python3 ] && echo /usr/bin/python3 || echo python3 )}
+PY="$PYTHON $ROOT/scripts/validate_solver.py"
+if ! $PYTHON -c 'import matplotlib' 2>/dev/null && command -v apt-get >/dev/null; then
+    echo "validate-solver: installing python3-matplotlib for the plots" >&2
+    SUDO=$([ "$(id -u)" = 0 ] || echo sudo)
+    $SUDO apt-get install -y -qq python3-matplotlib >/dev/null \
+        || echo "validate-solver: python3-matplotlib not installed; no plots" >&2
+fi
 export WM_PROJECT_DIR=${WM_PROJECT_DIR:-/usr/share/openfoam}
 export FOAM_ETC=${FOAM_ETC:-$WM_PROJECT_DIR/etc}
 

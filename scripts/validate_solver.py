@@ -488,10 +488,21 @@ def make_plots(records, out_dir):
                 label = "%s L%d" % (r["kind"], r["level"])
                 axes[0].plot(t, [h[1] for h in r["history"]], label=label)
                 axes[1].plot(t, [h[2] for h in r["history"]], label=label)
+        # The start-up transient (CL of +-15) would flatten the curves: the axes show the
+        # range of the last 80 % of every run.
+        for ax, col in ((axes[0], 1), (axes[1], 2)):
+            tail = [h[col] for r in records if r["case"] == case and r.get("history")
+                    for h in r["history"][len(r["history"]) // 5:]]
+            if tail:
+                lo, hi = min(tail), max(tail)
+                pad = 0.05 * (hi - lo) or 0.01 * abs(hi) or 1e-3
+                ax.set_ylim(lo - pad, hi + pad)
+            ax.grid(True, alpha=0.3)
         axes[0].set_ylabel("CL")
         axes[1].set_ylabel("CD")
         axes[1].set_xlabel("iteration")
-        axes[0].legend()
+        axes[0].set_title("%s: force convergence, every mesh kind and level" % case)
+        axes[0].legend(fontsize="small", ncol=3)
         name = "forces_%s.png" % case
         fig.savefig(os.path.join(out_dir, name), dpi=100)
         made.append(name)
