@@ -462,14 +462,108 @@ def report(run_root, out_dir):
                 rec["converged"] = bool(conv_msg or drop3 or steady)
                 rec["history"] = [(r["Time"] if "Time" in r else i, r["Cl"], r["Cd"])
                                   for i, r in enumerate(forces)]
+                rec["cp"] = wall_cp(d)
         records.append(rec)
     os.makedirs(out_dir, exist_ok=True)
-    slim = [{k: v for k, v in r.items() if k != "history"} for r in records]
+    slim = [{k: v for k, v in r.items() if k not in ("history", "cp")} for r in records]
     with open(os.path.join(out_dir, "validation.json"), "w") as f:
         json.dump(slim, f, indent=1)
         f.write("\n")
     plots = make_plots(records, out_dir)
     write_md(records, out_dir, plots)
+
+
+def foam_list(text, start):
+    """The entries of the OpenFOAM list whose count starts at `start`: (items, end)."""
+    m = re.compile(r"\s*(\d+)\s*\(").match(text, start)
+    n, pos = int(m.group(1)), m.end()
+    items = []
+    while len(items) < n:
+        while text[pos] in " \n\t\r":
+            pos += 1
+        if text[pos] == "(":
+            end = text.index(")", pos)
+            items.append(text[pos + 1:end].split())
+            pos = end + 1
+        else:
+            m = re.compile(r"[^\s)]+").match(text, pos)
+            items.append(m.group(0))
+            pos = m.end()
+    return items, pos
+
+
+def scalar_list(data, pos):
+    """The nonuniform scalar list after `pos` in an OpenFOAM field file's bytes, ASCII or
+    binary (`writeFormat binary`: the doubles as raw little-endian bytes)."""
+    import struct
+    m = re.compile(rb"nonuniform\s+List<scalar>\s*(\d+)\s*\(").search(data, pos)
+    if not m:
+        return None, pos
+    n, pos = int(m.group(1)), m.end()
+    if re.search(rb"format\s+binary;", data[:2000]):
+        return list(struct.unpack("<%dd" % n, data[pos:pos + 8 * n])), pos + 8 * n
+    end = data.index(b")", pos)
+    return [float(v) for v in data[pos:end].split()], end
+
+
+def patch_scalars(path, patch, owners):
+    """A patch's face values of a scalar field: its own `value` list, or for a patch written
+    without one (zeroGradient) the values of the cells `owners` next to its faces."""
+    data = open(path, "rb").read()
+    internal, _ = scalar_list(data, data.index(b"internalField"))
+    m = re.search(rb"boundaryField\s*\{", data)
+    m = re.compile(rb"\n\s*" + patch.encode() + rb"\s*\{([^}]*)\}").search(data, m.end())
+    if m and b"nonuniform" in m.group(1):
+        values, _ = scalar_list(data, m.start(1))
+        return values
+    if internal is None:
+        return None
+    return [internal[c] for c in owners]
+
+
+def wall_cp(case_dir):
+    """(x, Cp) at the wall faces of the latest time (ASCII polyMesh and fields; kinematic
+    p, so Cp = p / (0.5 |U|^2)); faces of the slab's one-cell span all have the same x."""
+    times = [t for t in os.listdir(case_dir) if re.fullmatch(r"\d+", t) and t != "0"]
+    if not times:
+        return None
+    latest = os.path.join(case_dir, max(times, key=int))
+    mesh = os.path.join(case_dir, "constant", "polyMesh")
+    try:
+        bnd = open(os.path.join(mesh, "boundary")).read()
+        m = re.search(r"\n\s*(\w+)\s*\{[^}]*type\s+wall;[^}]*nFaces\s+(\d+);[^}]*"
+                      r"startFace\s+(\d+);", bnd)
+        if not m:
+            return None
+        name, nfaces, start = m.group(1), int(m.group(2)), int(m.group(3))
+        text = open(os.path.join(mesh, "points")).read()
+        pts, _ = foam_list(text, re.search(r"\n(\d+)\s*\n\(", text).start())
+        pts = [tuple(float(c) for c in p) for p in pts]
+        text = open(os.path.join(mesh, "faces")).read()
+        body = re.search(r"\n(\d+)\s*\n\(", text)
+        faces = []
+        pos = body.end()
+        count = int(body.group(1))
+        for _ in range(count):
+            m2 = re.compile(r"\s*(\d+)\(([^)]*)\)").match(text, pos)
+            faces.append([int(v) for v in m2.group(2).split()])
+            pos = m2.end()
+        text = open(os.path.join(mesh, "owner")).read()
+        owner_body = re.search(r"\n(\d+)\s*\n\(", text)
+        owner = text[owner_body.end():].split(")", 1)[0].split()
+        owners = [int(owner[start + k]) for k in range(nfaces)]
+        values = patch_scalars(os.path.join(latest, "p"), name, owners)
+        if values is None or len(values) != nfaces:
+            return None
+        out = []
+        for k in range(nfaces):
+            f = faces[start + k]
+            x = sum(pts[v][0] for v in f) / len(f)
+            y = sum(pts[v][1] for v in f) / len(f)
+            out.append((x, y, values[k] / (0.5 * U_INF ** 2)))
+        return out
+    except (OSError, ValueError, AttributeError, IndexError):
+        return None
 
 
 def make_plots(records, out_dir):
@@ -506,6 +600,26 @@ def make_plots(records, out_dir):
         name = "forces_%s.png" % case
         fig.savefig(os.path.join(out_dir, name), dpi=100)
         made.append(name)
+        plt.close(fig)
+        fig, ax = plt.subplots(figsize=(7, 5))
+        drawn = False
+        for r in records:
+            if r["case"] == case and r.get("cp"):
+                pts = sorted(r["cp"])
+                ax.plot([p[0] for p in pts], [p[2] for p in pts], ".", ms=2.5,
+                        label="%s L%d" % (r["kind"], r["level"]))
+                drawn = True
+        if drawn:
+            ax.invert_yaxis()
+            ax.set_xlabel("x")
+            ax.set_ylabel("Cp at the wall (zeroGradient p: the wall cells), last iteration")
+            ax.set_title("%s: wall pressure, every mesh kind and level" % case)
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize="small", ncol=3, markerscale=3)
+            name = "cp_%s.png" % case
+            fig.savefig(os.path.join(out_dir, name), dpi=100)
+            made.append(name)
+        plt.close(fig)
     return made
 
 
@@ -602,8 +716,7 @@ def write_md(records, out_dir, plots):
         out += ["Plots: matplotlib is not installed, none drawn.", ""]
     else:
         out += ["![%s](%s)" % (p, p) for p in plots] + [""]
-    out += ["Wall Cp plots: not yet made.", "",
-            "Open for Chimera: the wall distance (meshWave, as on the other meshes) walks faces, "
+    out += ["Open for Chimera: the wall distance (meshWave, as on the other meshes) walks faces, "
             "so the background zone, which has no wall of its own, may not see the near-body "
             "wall; its Spalart-Allmaras destruction term would then be off there.", ""]
     with open(os.path.join(out_dir, "VALIDATION.md"), "w") as f:
