@@ -413,3 +413,134 @@ fn a_higher_target_makes_the_clean_up_give_way_and_lists_what_is_left() {
         "{summary}"
     );
 }
+
+/// Polygon area and area centroid of cell `i`.
+fn area_centroid(m: &Mesh, i: usize) -> (f64, DVec2) {
+    let p: Vec<DVec2> = m
+        .cells
+        .nodes(i)
+        .iter()
+        .map(|&n| m.points[n as usize].truncate())
+        .collect();
+    let (mut a, mut c) = (0.0, DVec2::ZERO);
+    for k in 0..p.len() {
+        let (u, v) = (p[k], p[(k + 1) % p.len()]);
+        let cr = u.perp_dot(v);
+        a += cr;
+        c += (u + v) * cr;
+    }
+    (a.abs() / 2.0, c / (3.0 * a))
+}
+
+/// Distance from `x` to the segment `a`-`b`.
+fn segment_distance(x: DVec2, a: DVec2, b: DVec2) -> f64 {
+    let e = b - a;
+    let t = ((x - a).dot(e) / e.length_squared()).clamp(0.0, 1.0);
+    (a + e * t).distance(x)
+}
+
+/// Issue 12: simpleFoam with the airFoil2D tutorial's SIMPLE blew up (floating-point
+/// exception at iteration 28) on this merge, in the components' own wall-resolved
+/// boundary-layer cells (the main element's cove, the flap's pressure side, the slat cove's
+/// triangles), 21 to 64 mm from the nearest fill triangle; a single-domain NACA0012 mesh
+/// without any merge diverges the same way once its first layer is as thin (3e-5 chord), and
+/// the merged mesh's worst faces are the main element's (checkMesh: 76.4° non-orthogonality,
+/// volume ratio 0.0076 in its cove corners). This keeps the merge out of it: no fill triangle
+/// inside a boundary layer or against a quad, and the fill's faces far better than the
+/// components' worst. Face measures as checkMesh's: the angle between the centre-to-centre
+/// line and the face normal, the smaller over the larger cell area.
+#[test]
+fn thirty_p30n_tutorial_simple_blowup_cells_are_the_components() {
+    let m = merge_case("30p30n/case.toml");
+    let out = m.mesh();
+    let origin = &out.cell_field("origin").expect("origin").data;
+    let pts = out.points_2d();
+    let mut edge_cells: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+    for (i, (_, n)) in out.cells.iter().enumerate() {
+        for k in 0..n.len() {
+            edge_cells
+                .entry(key(n[k], n[(k + 1) % n.len()]))
+                .or_default()
+                .push(i);
+        }
+    }
+    // Each element's boundary-layer thickness (make_geo.py: first height, ratio 1.2,
+    // layers), by the origin of the cell on the wall: 1 main, 2 slat, 3 flap.
+    let layer = |h1: f64, n: i32| h1 * (1.2f64.powi(n) - 1.0) / 0.2;
+    let thickness = [0.0, layer(5e-5, 12), layer(2e-5, 10), layer(3e-5, 12)];
+    let walls: Vec<(DVec2, DVec2, f64)> = out
+        .boundary
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| out.marker_name(out.boundary_marker[i]) == Some("wall"))
+        .map(|(_, (_, n))| {
+            let c = edge_cells[&key(n[0], n[1])][0];
+            let t = thickness[origin[c] as usize];
+            (pts[n[0] as usize], pts[n[1] as usize], t)
+        })
+        .collect();
+    assert!(walls.len() > 500, "wall edges {}", walls.len());
+    // The smallest distance from `x` to a wall less that wall's boundary-layer thickness.
+    let clearance = |x: DVec2| {
+        walls
+            .iter()
+            .map(|&(a, b, t)| segment_distance(x, a, b) - t)
+            .fold(f64::INFINITY, f64::min)
+    };
+    let fill: Vec<usize> = (0..out.cells.len())
+        .filter(|&i| origin[i] == ORIGIN_FILL)
+        .collect();
+    let nearest = fill
+        .iter()
+        .flat_map(|&i| out.cells.nodes(i).iter().map(|&n| pts[n as usize]))
+        .map(clearance)
+        .fold(f64::INFINITY, f64::min);
+    let geo: Vec<(f64, DVec2)> = (0..out.cells.len())
+        .map(|i| area_centroid(out, i))
+        .collect();
+    // (largest non-orthogonality in degrees, smallest area ratio) over the faces of fill
+    // cells and over the faces between component cells.
+    let (mut on_fill, mut kept) = ((0.0f64, 1.0f64), (0.0f64, 1.0f64));
+    for (&(a, b), cells) in &edge_cells {
+        let &[c, d] = cells.as_slice() else { continue };
+        if origin[c] == ORIGIN_FILL || origin[d] == ORIGIN_FILL {
+            for &e in [c, d].iter().filter(|&&e| origin[e] != ORIGIN_FILL) {
+                assert_ne!(
+                    out.cells.kind(e),
+                    CellKind::Quad,
+                    "a fill triangle against quad {e} (origin {})",
+                    origin[e]
+                );
+            }
+        }
+        let normal = (pts[b as usize] - pts[a as usize]).perp().normalize();
+        let link = (geo[d].1 - geo[c].1).normalize();
+        let angle = normal.dot(link).abs().min(1.0).acos().to_degrees();
+        let ratio = geo[c].0.min(geo[d].0) / geo[c].0.max(geo[d].0);
+        let w = if origin[c] == ORIGIN_FILL || origin[d] == ORIGIN_FILL {
+            &mut on_fill
+        } else {
+            &mut kept
+        };
+        *w = (w.0.max(angle), w.1.min(ratio));
+    }
+    eprintln!(
+        "30p30n case: {} fill triangles, the nearest fill vertex {nearest:.3e} outside a \
+         boundary layer; faces of fill cells: non-orthogonality max {:.1}°, area ratio min \
+         {:.3}; faces between component cells: {:.1}°, {:.4}",
+        fill.len(),
+        on_fill.0,
+        on_fill.1,
+        kept.0,
+        kept.1
+    );
+    assert!(
+        nearest > 0.0,
+        "a fill vertex {nearest} inside a boundary layer"
+    );
+    assert!(on_fill.0 < 50.0 && on_fill.1 > 0.1, "{on_fill:?}");
+    assert!(
+        on_fill.0 < kept.0 && on_fill.1 > kept.1,
+        "{on_fill:?} {kept:?}"
+    );
+}
