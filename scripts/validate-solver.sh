@@ -8,7 +8,10 @@
 #   scripts/validate-solver.sh [OUT_DIR]          (default: target/validate-solver)
 #
 # Environment:
-#   CASES="naca0012"        cases to run (only naca0012 has a level recipe so far)
+#   CASES="naca0012"        cases to run (naca0012 at three levels; 30p30n at level 0 only,
+#                           merged only: the bundled fixtures and case file)
+#   FIRST_HEIGHT_SCALE=1    30p30n: scales every element's first boundary-layer height,
+#   LAYERS_DELTA=0          and adds to its layer count (validate_solver.py p30n_geo)
 #   LEVELS="0 1 2"          refinement levels (0 = coarsest = the bundled fixtures; each level
 #                           divides every recipe length by sqrt(2))
 #   KINDS="single chimera merged"
@@ -64,11 +67,17 @@ for case in $CASES; do
         mkdir -p "$base/geo"
         echo "$case level $level" >&2
         $PY geo "$case" "$level" "$base/geo" >&2
-        for m in nearbody background single; do
-            run gmsh -2 -format msh22 "$base/geo/$m.geo" -o "$base/geo/$m.msh" >"$base/geo/$m.log" 2>&1
+        for g in "$base"/geo/*.geo; do
+            run gmsh -2 -format msh22 "$g" -o "${g%.geo}.msh" >"${g%.geo}.log" 2>&1
         done
         for kind in $KINDS; do
             dir="$base/$kind"
+            # 30p30n: four components by the bundled case file, no single-domain recipe, and
+            # no Chimera set-up for more than two zones.
+            if [ -f "$base/geo/case.toml" ] && [ "$kind" != merged ]; then
+                echo "  $case: no $kind recipe, skipped" >&2
+                continue
+            fi
             case $kind in
             single)
                 run "$OVERMEND" convert "$base/geo/single.msh" "$dir/" >&2
@@ -76,8 +85,12 @@ for case in $CASES; do
                 solve "$dir" "$case" "$kind" "$level" simpleFoam
                 ;;
             merged)
-                run "$OVERMEND" merge "$base/geo/background.msh" "$base/geo/nearbody.msh" -o "$dir/" \
-                    >"$base/merge.log" 2>&1
+                if [ -f "$base/geo/case.toml" ]; then
+                    run "$OVERMEND" merge --case "$base/geo/case.toml" -o "$dir/" >"$base/merge.log" 2>&1
+                else
+                    run "$OVERMEND" merge "$base/geo/background.msh" "$base/geo/nearbody.msh" -o "$dir/" \
+                        >"$base/merge.log" 2>&1
+                fi
                 $PY foamcase "$dir" "$ITER"
                 solve "$dir" "$case" "$kind" "$level" simpleFoam
                 ;;
@@ -103,7 +116,7 @@ done
 
 nlev=$(wc -w <<<"$LEVELS")
 partial=true
-# Partial until every bundled 2D case runs (30p30n has no level recipe yet).
+# Partial until every bundled 2D case runs (30p30n has level 0 only).
 [ "$nlev" -ge 3 ] && [ "$ITER" -ge 3000 ] && [[ " $CASES " == *" 30p30n "* ]] && [[ " $CASES " == *" naca0012 "* ]] && partial=false
 foam=$(grep -ho 'OPENFOAM=[0-9]*' "$OUT"/runs/*/*/*/log.simpleFoam 2>/dev/null | sort -u | xargs) || foam=OpenFOAM
 cat >"$OUT/run-info.json" <<EOF

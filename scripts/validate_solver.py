@@ -80,10 +80,45 @@ def naca_single(mg, far_lc):
     return "// single-domain NACA0012 (validate_solver.py)\n" + "\n".join(out) + "\n"
 
 
+def p30n_geo(level, out_dir):
+    """The 30P30N case at level 0 only: the bundled fixtures' recipe (make_geo.py; its wall
+    points are the .dat's, and gmsh 4.8.4 segfaults on a boundary layer over walls split
+    finer) and the bundled case.toml (slat +4 degrees). No single-domain mesh: gmsh 4.8.4's
+    one boundary layer over the three walls folds cells at the trailing-edge fans (checkMesh:
+    non-orthogonality 180 degrees at the main and flap trailing edges). FIRST_HEIGHT_SCALE
+    multiplies every element's first boundary-layer height and LAYERS_DELTA is added to its
+    layer count. Issue 12: with the fixtures' wall-resolved layers (first cell y+ about 1)
+    the tutorial's SIMPLE diverges (FPE at iteration 28) in the components' own
+    boundary-layer cells, as it does on a single-domain NACA0012 mesh with a first height of
+    3e-5 chord; FIRST_HEIGHT_SCALE=10 LAYERS_DELTA=-6 converged in 3000 iterations, but
+    FIRST_HEIGHT_SCALE=3 LAYERS_DELTA=-3 diverged at 31 and FIRST_HEIGHT_SCALE=10
+    LAYERS_DELTA=-8 at 85: the tutorial's SIMPLE is marginal on these layers."""
+    if level != 0:
+        raise SystemExit("validate_solver.py: 30p30n has level 0 only (the .dat wall points)")
+    sys.path.insert(0, os.path.join(ROOT, "tests", "fixtures", "30p30n", "elements"))
+    import make_geo as mg
+    scale = float(os.environ.get("FIRST_HEIGHT_SCALE", "1"))
+    delta = int(os.environ.get("LAYERS_DELTA", "0"))
+    files = {"30p30n_background.geo": mg.background()}
+    for name, p in mg.ELEMENTS.items():
+        q = dict(p)
+        q["h1"] = p["h1"] * scale
+        q["layers"] = max(1, p["layers"] + delta)
+        files["30p30n_%s.geo" % name] = mg.nearbody(name, q)
+        print("30p30n %s: first height %.3g, %d layers" % (name, q["h1"], q["layers"]))
+    case = open(os.path.join(ROOT, "tests", "fixtures", "30p30n", "case.toml")).read()
+    files["case.toml"] = case.replace("elements/", "")
+    for name, text in files.items():
+        with open(os.path.join(out_dir, name), "w") as f:
+            f.write(text)
+
+
 def geo(case, level, out_dir):
     os.makedirs(out_dir, exist_ok=True)
+    if case == "30p30n":
+        return p30n_geo(level, out_dir)
     if case != "naca0012":
-        raise SystemExit("validate_solver.py: no recipe for case %r (naca0012 only)" % case)
+        raise SystemExit("validate_solver.py: no recipe for case %r" % case)
     mg, far_lc = naca_module(level)
     files = {
         "nearbody.geo": mg.nearbody(),
