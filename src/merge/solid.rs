@@ -197,7 +197,7 @@ pub(super) fn merge_placed3(
                     ov.world_nodes()
                 };
                 let c = ov.component;
-                Some(SharedCut3::new(
+                Some(SharedCut3::new_on_octree(
                     s,
                     &tb,
                     &to,

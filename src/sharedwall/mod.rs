@@ -114,3 +114,79 @@ impl std::fmt::Debug for Sides<'_> {
             .finish_non_exhaustive()
     }
 }
+
+/// The hole cutting's fields at the overset's auxiliary nodes (quadtree or octree) when the
+/// overset wins a shared wall: built by [`plane::SharedCut`]'s and [`space::shared_cut`]'s
+/// searches, combined here the same way in 2D and 3D.
+#[derive(Debug, Clone)]
+pub struct SharedCut {
+    /// The overset's wall distance: to its own walls and its shared edges or faces.
+    pub distance: Vec<f64>,
+    /// Its distance to the rest of its outer boundary, positive inside its domain, inside a
+    /// background body with a shared wall or within twice the tolerance of its shared wall
+    /// (so that the level function is continuous across the shared wall and D reaches into
+    /// the body).
+    pub outer_distance: Vec<f64>,
+    /// The background's distance to its walls minus the shared part (+∞ when none is left).
+    rest: Vec<f64>,
+    /// The node lies in a background body with a shared wall.
+    in_body: Vec<bool>,
+}
+
+impl SharedCut {
+    /// The fields from the overset's own distances at its nodes (`own_distance`,
+    /// `own_outer`) and the distances the search measured there: to its shared wall, to the
+    /// rest of its fringe, to the background's remaining walls; `band` is twice the largest
+    /// tolerance.
+    fn combine(
+        own_distance: &[f64],
+        own_outer: &[f64],
+        in_body: Vec<bool>,
+        to_shared: &[f64],
+        to_fringe: &[f64],
+        rest: Vec<f64>,
+        band: f64,
+    ) -> SharedCut {
+        let distance = own_distance
+            .iter()
+            .zip(to_shared)
+            .map(|(&a, &b)| a.min(b))
+            .collect();
+        // Between the two discretizations (a sliver outside both the overset's domain and
+        // the body) the sign must not flip either, or D gets a hole on the wall there.
+        let outer_distance = (0..own_outer.len())
+            .map(|i| {
+                if own_outer[i] > 0.0 || in_body[i] || to_shared[i] <= band {
+                    to_fringe[i]
+                } else {
+                    -to_fringe[i]
+                }
+            })
+            .collect();
+        SharedCut {
+            distance,
+            outer_distance,
+            rest,
+            in_body,
+        }
+    }
+
+    /// The background's transferred distance with the shared wall taken out: inside the
+    /// background's domain, the distance to its remaining walls (also inside a body with a
+    /// shared wall, where the overset may claim); elsewhere as transferred.
+    pub fn other(
+        &self,
+        transferred: Vec<crate::distance::Transferred>,
+    ) -> Vec<crate::distance::Transferred> {
+        use crate::distance::Transferred;
+        transferred
+            .into_iter()
+            .enumerate()
+            .map(|(i, t)| match t {
+                Transferred::Outside => Transferred::Outside,
+                Transferred::Blanked if !self.in_body[i] => Transferred::Blanked,
+                _ => Transferred::Value(self.rest[i]),
+            })
+            .collect()
+    }
+}

@@ -22,9 +22,9 @@
 
 use glam::{DVec2, DVec3};
 
+pub use super::SharedCut;
 pub use super::Sides;
 use super::{local_tolerance, SharedWallOptions, SharedWallReport, Winner};
-use crate::distance::Transferred;
 use crate::gapfill::{Hull, NO_GLOBAL};
 use crate::geometry::index2::SlabIndex;
 use crate::geometry::{key, EdgeKey, FastMap, FastSet};
@@ -336,22 +336,6 @@ pub fn find(
     }))
 }
 
-/// The hole cutting's fields at the overset's auxiliary nodes when the overset wins a shared
-/// wall (see the module comment).
-#[derive(Debug, Clone)]
-pub struct SharedCut {
-    /// The overset's wall distance: to its own walls and its shared edges.
-    pub distance: Vec<f64>,
-    /// Its distance to the rest of its outer boundary, positive inside its domain, inside a
-    /// background body with a shared wall or within twice the tolerance of its shared edges
-    /// (so that the level function is continuous across the shared wall).
-    pub outer_distance: Vec<f64>,
-    /// The background's distance to its walls minus the shared edges (+∞ when none are left).
-    rest: Vec<f64>,
-    /// The node lies in a background body with a shared wall.
-    in_body: Vec<bool>,
-}
-
 impl SharedCut {
     /// `world`: the overset's auxiliary nodes as placed; `own_distance`, `own_outer`: its
     /// prepared wall and outer-boundary distances there.
@@ -413,44 +397,15 @@ impl SharedCut {
         let to_shared = dist(Segments::new(&op, shared.overset_edges.clone(), backend)?)?;
         let to_fringe = dist(Segments::new(&op, fringe, backend)?)?;
         let rest = dist(Segments::new(&bp, rest, backend)?)?;
-        let distance = own_distance
-            .iter()
-            .zip(&to_shared)
-            .map(|(&a, &b)| a.min(b))
-            .collect();
-        // Between the two discretizations (a sliver outside both the overset's domain and
-        // the body) the sign must not flip either, or D gets a hole on the wall there.
-        let band = 2.0 * shared.report.tolerance_max;
-        let outer_distance = (0..world.len())
-            .map(|i| {
-                if own_outer[i] > 0.0 || in_body[i] || to_shared[i] <= band {
-                    to_fringe[i]
-                } else {
-                    -to_fringe[i]
-                }
-            })
-            .collect();
-        Ok(SharedCut {
-            distance,
-            outer_distance,
-            rest,
+        Ok(SharedCut::combine(
+            own_distance,
+            own_outer,
             in_body,
-        })
-    }
-
-    /// The background's transferred distance with the shared wall taken out: inside the
-    /// background's domain, the distance to its remaining walls (also inside a body with a
-    /// shared wall, where the overset may claim); elsewhere as transferred.
-    pub fn other(&self, transferred: Vec<Transferred>) -> Vec<Transferred> {
-        transferred
-            .into_iter()
-            .enumerate()
-            .map(|(i, t)| match t {
-                Transferred::Outside => Transferred::Outside,
-                Transferred::Blanked if !self.in_body[i] => Transferred::Blanked,
-                _ => Transferred::Value(self.rest[i]),
-            })
-            .collect()
+            &to_shared,
+            &to_fringe,
+            rest,
+            2.0 * shared.report.tolerance_max,
+        ))
     }
 }
 

@@ -28,9 +28,8 @@
 use glam::{DVec2, DVec3};
 use serde::Serialize;
 
-use super::{local_tolerance, SharedWallOptions, Sides, Winner};
+use super::{local_tolerance, SharedCut, SharedWallOptions, Sides, Winner};
 use crate::distance::signed3::InsideTest;
-use crate::distance::Transferred;
 use crate::gapfill::fill3::SharedFill3;
 use crate::geometry::{FastMap, FastSet};
 use crate::holecut::blank3::{BoundaryFace3, Topo3};
@@ -438,24 +437,13 @@ pub fn find(
 }
 
 /// The hole cutting's fields on the overset's octree nodes when the overset wins a shared
-/// wall (see the module doc).
-#[derive(Debug, Clone)]
-pub struct SharedCut3 {
-    /// The overset's wall distance: to its walls and its shared faces.
-    pub distance: Vec<f64>,
-    /// Signed distance to the rest of its outer shell (positive inside its domain, and in the
-    /// body and the thin band between the two discretizations, so D reaches into the body).
-    pub outer_distance: Vec<f64>,
-    /// Distance to the background's walls minus the shared part.
-    rest: Vec<f64>,
-    /// Inside a body of the background.
-    in_body: Vec<bool>,
-}
+/// wall (see the module doc; the fields are combined as in 2D, [`SharedCut`]).
+pub type SharedCut3 = SharedCut;
 
-impl SharedCut3 {
+impl SharedCut {
     /// The fields at the overset's octree nodes `world` (placed), from its own signed
     /// distances there, for the shared wall `shared` of `tb` and `to` (placed).
-    pub fn new(
+    pub fn new_on_octree(
         shared: &SharedWall3,
         tb: &Topo3,
         to: &Topo3,
@@ -463,7 +451,7 @@ impl SharedCut3 {
         own_distance: &[f64],
         own_outer: &[f64],
         backend: Backend,
-    ) -> Result<SharedCut3> {
+    ) -> Result<SharedCut> {
         let (bp, op) = (&tb.mesh().points, &to.mesh().points);
         let ov_set: FastSet<usize> = shared.overset.iter().map(|f| f.slot).collect();
         let bg_set: FastSet<usize> = shared.background.iter().map(|f| f.slot).collect();
@@ -493,44 +481,15 @@ impl SharedCut3 {
         let to_shared = dist(op, &shared_nodes)?;
         let to_fringe = dist(op, &fringe)?;
         let rest = dist(bp, &rest)?;
-        let distance = own_distance
-            .iter()
-            .zip(&to_shared)
-            .map(|(&a, &b)| a.min(b))
-            .collect();
-        // Between the two discretizations (a sliver outside both the overset's domain and
-        // the body) the sign must not flip either, or D gets a hole on the wall there.
-        let band = 2.0 * shared.report.tolerance_max;
-        let outer_distance = (0..world.len())
-            .map(|i| {
-                if own_outer[i] > 0.0 || in_body[i] || to_shared[i] <= band {
-                    to_fringe[i]
-                } else {
-                    -to_fringe[i]
-                }
-            })
-            .collect();
-        Ok(SharedCut3 {
-            distance,
-            outer_distance,
-            rest,
+        Ok(SharedCut::combine(
+            own_distance,
+            own_outer,
             in_body,
-        })
-    }
-
-    /// The background's transferred distance with the shared wall taken out: inside the
-    /// background's domain, the distance to its remaining walls (also inside a body with a
-    /// shared wall, where the overset may claim); elsewhere as transferred.
-    pub fn other(&self, transferred: Vec<Transferred>) -> Vec<Transferred> {
-        transferred
-            .into_iter()
-            .enumerate()
-            .map(|(i, t)| match t {
-                Transferred::Outside => Transferred::Outside,
-                Transferred::Blanked if !self.in_body[i] => Transferred::Blanked,
-                _ => Transferred::Value(self.rest[i]),
-            })
-            .collect()
+            &to_shared,
+            &to_fringe,
+            rest,
+            2.0 * shared.report.tolerance_max,
+        ))
     }
 }
 
