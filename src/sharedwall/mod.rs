@@ -116,8 +116,9 @@ impl std::fmt::Debug for Sides<'_> {
 }
 
 /// The hole cutting's fields at the overset's auxiliary nodes (quadtree or octree) when the
-/// overset wins a shared wall: built by [`plane::SharedCut`]'s and [`space::shared_cut`]'s
-/// searches, combined here the same way in 2D and 3D.
+/// overset wins a shared wall: built by `SharedCut::new` (2D, [`plane`]) and
+/// `SharedCut::new_on_octree` (3D, [`space`]) from their searches,
+/// combined here the same way in 2D and 3D.
 #[derive(Debug, Clone)]
 pub struct SharedCut {
     /// The overset's wall distance: to its own walls and its shared edges or faces.
