@@ -206,7 +206,9 @@ fn merge_step(
         if first {
             prepared(parts[0].component)
         } else {
-            crate::mesh::validate(&background_mesh)
+            // The previous step's output: its loops and structure (the geometric checks
+            // hold by the assembly, and the final output is validated whole).
+            crate::mesh::validate::boundary_loops_2d(&background_mesh)
         },
         prepared(ov.component),
     ];

@@ -255,6 +255,37 @@ pub(crate) fn validate_with_faces(mesh: &Mesh) -> (ValidationReport, Option<Vec<
     (report, faces)
 }
 
+/// The boundary loops of a 2D mesh that the merge assembled itself (a step's output, the
+/// next step's background), with the structural findings (inconsistent arrays, bad cells,
+/// edges in three or more cells, orientation): [`validate`] without its geometric checks
+/// (duplicate and hanging points, boundary crossings, cell shapes), which the assembly keeps
+/// by construction and the merged output's own validation repeats at the end. The loops are
+/// [`validate`]'s, in its order.
+pub(crate) fn boundary_loops_2d(mesh: &Mesh) -> ValidationReport {
+    let mut report = ValidationReport::default();
+    if let Err(msg) = mesh.check_consistency() {
+        report.findings.push(Finding::new(
+            FindingKind::Inconsistent,
+            vec![],
+            vec![],
+            format!("{msg}; no further checks were run"),
+        ));
+        return report;
+    }
+    let mut findings = Vec::new();
+    let cell_ok: Vec<bool> = (0..mesh.cells.len())
+        .into_par_iter()
+        .map(|i| structure_problem(mesh, i).is_none())
+        .collect();
+    let topo = topology(mesh, &cell_ok, key2, &mut findings);
+    report.regions = topo.regions;
+    report.boundary_facets = topo.bnd.len();
+    loops_2d(mesh, &topo, &mut findings, &mut report);
+    findings.sort_by_key(|f| f.kind);
+    report.findings = findings;
+    report
+}
+
 // ---------------------------------------------------------------------------------------------
 // Points
 
@@ -1621,5 +1652,66 @@ fn crossing_boundary(mesh: &Mesh, loops: &[BoundaryLoop], tol: f64, findings: &m
                 list_ids(&cells)
             ),
         ));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The loops-only pass gives `validate`'s loops, regions and structural findings, on real
+    /// meshes (gmsh fixtures, a merged 30P30N output) and on one with an edge in three cells.
+    #[test]
+    fn boundary_loops_2d_are_validates_loops() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+        let mut meshes: Vec<Mesh> = [
+            "naca0012/naca0012_background.msh",
+            "30p30n/elements/30p30n_main.msh",
+        ]
+        .iter()
+        .filter_map(|f| crate::io::read_mesh(&dir.join(f)).ok())
+        .collect();
+        assert_eq!(meshes.len(), 2, "fixtures readable");
+        let merged = crate::merge::merge_many(
+            vec![
+                ("bg".into(), meshes[0].clone()),
+                (
+                    "near".into(),
+                    crate::io::read_mesh(&dir.join("naca0012/naca0012_nearbody.msh")).unwrap(),
+                ),
+            ],
+            &crate::merge::MergeOptions::default(),
+        )
+        .unwrap();
+        meshes.push(merged.mesh().clone());
+        for m in &mut meshes {
+            m.orient_2d_cells_ccw();
+            let (full, fast) = (validate(m), boundary_loops_2d(m));
+            assert_eq!(full.loops, fast.loops);
+            assert_eq!(full.regions, fast.regions);
+            assert_eq!(full.findings, fast.findings);
+        }
+        // An edge in three cells: both name it.
+        let mut m = Mesh::new(2);
+        m.points = vec![
+            DVec3::ZERO,
+            DVec3::X,
+            DVec3::new(0.5, 1.0, 0.0),
+            DVec3::new(0.5, -1.0, 0.0),
+            DVec3::new(0.5, 2.0, 0.0),
+        ];
+        for c in [[0, 1, 2], [1, 0, 3], [0, 1, 4]] {
+            m.push_cell(crate::mesh::CellKind::Triangle, &c, crate::mesh::NO_MARKER);
+        }
+        let (full, fast) = (validate(&m), boundary_loops_2d(&m));
+        let kinds = |r: &ValidationReport| -> Vec<FindingKind> {
+            r.findings.iter().map(|f| f.kind).collect()
+        };
+        assert!(
+            kinds(&fast).contains(&FindingKind::NonManifold),
+            "{:?}",
+            kinds(&fast)
+        );
+        assert!(kinds(&full).contains(&FindingKind::NonManifold));
     }
 }
