@@ -330,8 +330,6 @@ pub struct GapFill3 {
     /// pyramid apexes and TetGen's Steiner points.
     points: Vec<DVec3>,
     global: Vec<u32>,
-    /// Points of the PLC (hull points and apexes).
-    plc_points: usize,
     pyramids: Vec<[u32; 5]>,
     tets: Vec<[u32; 4]>,
     /// Statistics so far: everything but the neighbour volume ratios and the TAU failures,
@@ -770,7 +768,6 @@ pub fn fill_gap3(
     Ok(GapFill3 {
         points: fill_pts,
         global,
-        plc_points: all_pts.len(),
         pyramids,
         tets: fill_tets,
         stats,
@@ -798,14 +795,12 @@ pub fn assemble3(
     let GapFill3 {
         points: fill_pts,
         global,
-        plc_points,
         pyramids,
         tets: fill_tets,
         mut stats,
         slivers,
     } = gap;
     let nh = global.len();
-    debug_assert!(plc_points >= nh);
     // Combined numbering: background, overset, apexes, Steiner points.
     let no = overset.points.len() as u32;
     let plc_global = |v: u32| -> u32 {

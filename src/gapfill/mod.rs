@@ -420,20 +420,7 @@ pub fn fill(hull: &Hull, opts: &FillOptions, backend: Backend) -> Result<Fill> {
         for &(_, k, too_big) in &bad {
             let t = tris[k];
             let [a, b, c] = t.map(|v| points[v as usize]);
-            let mut cands = Vec::with_capacity(5);
-            if let Some(cc) = circumcentre(a, b, c) {
-                cands.push(cc);
-            }
-            // Apex of the equilateral triangle on each hull edge of the triangle: where Ruppert
-            // would split an encroached segment, this point fixes the triangle instead.
-            for i in 0..3 {
-                let (u, v) = (t[i], t[(i + 1) % 3]);
-                if constrained.contains(&key(u, v)) {
-                    let (pu, pv) = (points[u as usize], points[v as usize]);
-                    let e = pv - pu;
-                    cands.push(0.5 * (pu + pv) + 0.5 * 3f64.sqrt() * e.perp());
-                }
-            }
+            let mut cands = insertion_candidates(t, &points, &constrained);
             if too_big {
                 cands.push((a + b + c) / 3.0);
             }
@@ -556,18 +543,7 @@ fn repair(
             let t = tris[k];
             let [a, b, c] = t.map(|v| points[v as usize]);
             let shortest = (a - b).length().min((b - c).length()).min((c - a).length());
-            let mut cands = Vec::with_capacity(4);
-            if let Some(cc) = circumcentre(a, b, c) {
-                cands.push(cc);
-            }
-            for i in 0..3 {
-                let (u, v) = (t[i], t[(i + 1) % 3]);
-                if constrained.contains(&key(u, v)) {
-                    let (pu, pv) = (points[u as usize], points[v as usize]);
-                    cands.push(0.5 * (pu + pv) + 0.5 * 3f64.sqrt() * (pv - pu).perp());
-                }
-            }
-            for p in cands {
+            for p in insertion_candidates(t, points, constrained) {
                 if !region.contains(p)
                     || encroach.in_lens(p, limit)
                     || near.any_within(points, p, 0.5 * shortest)
@@ -770,6 +746,30 @@ fn select(
         .filter(|(_, &i)| i)
         .map(|(t, _)| *t)
         .collect())
+}
+
+/// Where a point may go to fix triangle `t`: its circumcentre, and the apex of the
+/// equilateral triangle on each of its hull (constrained) edges — where Ruppert would split
+/// an encroached segment, that point fixes the triangle instead. Both the refinement and the
+/// repair rounds try these, in this order.
+fn insertion_candidates(
+    t: [u32; 3],
+    points: &[DVec2],
+    constrained: &FastSet<EdgeKey>,
+) -> Vec<DVec2> {
+    let [a, b, c] = t.map(|v| points[v as usize]);
+    let mut cands = Vec::with_capacity(5);
+    if let Some(cc) = circumcentre(a, b, c) {
+        cands.push(cc);
+    }
+    for i in 0..3 {
+        let (u, v) = (t[i], t[(i + 1) % 3]);
+        if constrained.contains(&key(u, v)) {
+            let (pu, pv) = (points[u as usize], points[v as usize]);
+            cands.push(0.5 * (pu + pv) + 0.5 * 3f64.sqrt() * (pv - pu).perp());
+        }
+    }
+    cands
 }
 
 fn circumcentre(a: DVec2, b: DVec2, c: DVec2) -> Option<DVec2> {

@@ -196,16 +196,10 @@ pub fn validate(mesh: &Mesh) -> ValidationReport {
 /// [`shells_of_faces`](super::shells::shells_of_faces) needs, so the shells need not match
 /// the faces a second time.
 pub(crate) fn validate_with_faces(mesh: &Mesh) -> (ValidationReport, Option<Vec<(u32, u32)>>) {
-    let mut report = ValidationReport::default();
-    if let Err(msg) = mesh.check_consistency() {
-        report.findings.push(Finding::new(
-            FindingKind::Inconsistent,
-            vec![],
-            vec![],
-            format!("{msg}; no further checks were run"),
-        ));
+    if let Some(report) = inconsistent(mesh) {
         return (report, None);
     }
+    let mut report = ValidationReport::default();
     let mut findings = Vec::new();
     let mut faces = None;
     let point_ok = check_points(mesh, &mut findings);
@@ -262,16 +256,10 @@ pub(crate) fn validate_with_faces(mesh: &Mesh) -> (ValidationReport, Option<Vec<
 /// by construction and the merged output's own validation repeats at the end. The loops are
 /// [`validate`]'s, in its order.
 pub(crate) fn boundary_loops_2d(mesh: &Mesh) -> ValidationReport {
-    let mut report = ValidationReport::default();
-    if let Err(msg) = mesh.check_consistency() {
-        report.findings.push(Finding::new(
-            FindingKind::Inconsistent,
-            vec![],
-            vec![],
-            format!("{msg}; no further checks were run"),
-        ));
+    if let Some(report) = inconsistent(mesh) {
         return report;
     }
+    let mut report = ValidationReport::default();
     let mut findings = Vec::new();
     let cell_ok: Vec<bool> = (0..mesh.cells.len())
         .into_par_iter()
@@ -284,6 +272,20 @@ pub(crate) fn boundary_loops_2d(mesh: &Mesh) -> ValidationReport {
     findings.sort_by_key(|f| f.kind);
     report.findings = findings;
     report
+}
+
+/// The report of a mesh whose arrays do not fit together (nothing else can be checked), or
+/// None.
+fn inconsistent(mesh: &Mesh) -> Option<ValidationReport> {
+    let msg = mesh.check_consistency().err()?;
+    let mut report = ValidationReport::default();
+    report.findings.push(Finding::new(
+        FindingKind::Inconsistent,
+        vec![],
+        vec![],
+        format!("{msg}; no further checks were run"),
+    ));
+    Some(report)
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -191,3 +191,71 @@ impl SharedCut {
             .collect()
     }
 }
+
+/// What the shared-wall search found over the overset's boundary pieces (edges in 2D, faces
+/// in 3D), written once for both: the tolerance range of the pieces found shared, the
+/// largest distance between the two discretizations and where (at points `P`), and the
+/// farthest piece that runs along the wall 1–3 tolerances away (a discretization too far
+/// off to be the same wall, refused).
+#[derive(Debug, Clone)]
+pub(crate) struct Tally<P> {
+    pub tol_range: [f64; 2],
+    pub max_d: (f64, P),
+    too_far: Option<(f64, P, f64)>,
+}
+
+impl<P: Copy> Tally<P> {
+    pub fn new(origin: P) -> Self {
+        Tally {
+            tol_range: [f64::INFINITY, 0.0],
+            max_d: (0.0, origin),
+            too_far: None,
+        }
+    }
+
+    /// One overset piece along the wall, `d` from the background's wall at its farthest
+    /// probe `at`, with tolerance `tol`: true when it is shared.
+    pub fn add(&mut self, d: f64, at: P, tol: f64) -> bool {
+        if d <= tol {
+            self.tol_range = [self.tol_range[0].min(tol), self.tol_range[1].max(tol)];
+            self.farther(d, at);
+            true
+        } else {
+            if d <= 3.0 * tol && self.too_far.map_or(true, |w| d > w.0) {
+                self.too_far = Some((d, at, tol));
+            }
+            false
+        }
+    }
+
+    /// A distance between the discretizations measured later (the background's side).
+    pub fn farther(&mut self, d: f64, at: P) {
+        if d > self.max_d.0 {
+            self.max_d = (d, at);
+        }
+    }
+
+    /// The refusal of the farthest piece 1–3 tolerances away, if any: `coords` gives a
+    /// point's coordinates, `geometry` what both walls should lie on ("curve", "surface").
+    pub fn refuse_too_far(
+        &self,
+        sides: &Sides,
+        coords: impl Fn(P) -> Vec<f64>,
+        geometry: &str,
+    ) -> crate::Result<()> {
+        let Some((d, at, tol)) = self.too_far else {
+            return Ok(());
+        };
+        let at: Vec<String> = coords(at).iter().map(|c| format!("{c:.6}")).collect();
+        Err(crate::Error::Components {
+            first: sides.background.to_string(),
+            second: sides.overset.to_string(),
+            msg: format!(
+                "shared wall too far apart: the two discretizations of the wall are {d:.3e} \
+                 apart at ({}), more than the wall tolerance {tol:.3e} there; give a larger \
+                 --wall-tolerance or put both walls on the same {geometry}",
+                at.join(", ")
+            ),
+        })
+    }
+}

@@ -24,7 +24,7 @@ use glam::{DVec2, DVec3};
 
 pub use super::SharedCut;
 pub use super::Sides;
-use super::{local_tolerance, SharedWallOptions, SharedWallReport, Winner};
+use super::{local_tolerance, SharedWallOptions, SharedWallReport, Tally, Winner};
 use crate::gapfill::{Hull, NO_GLOBAL};
 use crate::geometry::index2::SlabIndex;
 use crate::geometry::{key, EdgeKey, FastMap, FastSet};
@@ -181,9 +181,7 @@ pub fn find(
     }
     let near = bg_walls.closest(&q)?;
     let mut shared_ov = Vec::new();
-    let mut tol_range = [f64::INFINITY, 0.0f64];
-    let mut max_d = (0.0f64, DVec2::ZERO);
-    let mut too_far: Option<(f64, DVec2, f64)> = None;
+    let mut tally = Tally::new(DVec2::ZERO);
     for (k, &e) in ov_edges.iter().enumerate() {
         let c = &near[3 * k..3 * k + 3];
         let (d, at) = c
@@ -204,28 +202,11 @@ pub fn find(
         let tol = opts.tolerance.unwrap_or_else(|| {
             local_tolerance(len(&op, e).max(len(&bp, s)), ov_sag[k].max(bg_sag[j]))
         });
-        if d <= tol {
+        if tally.add(d, at, tol) {
             shared_ov.push(e);
-            tol_range = [tol_range[0].min(tol), tol_range[1].max(tol)];
-            if d > max_d.0 {
-                max_d = (d, at);
-            }
-        } else if d <= 3.0 * tol && too_far.map_or(true, |w| d > w.0) {
-            too_far = Some((d, at, tol));
         }
     }
-    if let Some((d, at, tol)) = too_far {
-        return Err(Error::Components {
-            first: sides.background.to_string(),
-            second: sides.overset.to_string(),
-            msg: format!(
-                "shared wall too far apart: the two discretizations of the wall are {d:.3e} \
-                 apart at ({:.6}, {:.6}), more than the wall tolerance {tol:.3e} there; give \
-                 a larger --wall-tolerance or put both walls on the same curve",
-                at.x, at.y
-            ),
-        });
-    }
+    tally.refuse_too_far(sides, |p: DVec2| p.to_array().to_vec(), "curve")?;
     if shared_ov.is_empty() {
         return Ok(None);
     }
@@ -266,9 +247,7 @@ pub fn find(
             // A partly covered edge's far end is off the overset's wall, not a distance
             // between the discretizations.
             let (d, at) = if ds[2].0 <= tol { ds[2] } else { (d, at) };
-            if d > max_d.0 {
-                max_d = (d, at);
-            }
+            tally.farther(d, at);
         }
     }
     if shared_bg.is_empty() {
@@ -316,11 +295,11 @@ pub fn find(
         overset_priority: sides.overset_priority,
         background_length: total(&bp, &shared_bg),
         overset_length: total(&op, &shared_ov),
-        tolerance_min: tol_range[0],
-        tolerance_max: tol_range[1],
+        tolerance_min: tally.tol_range[0],
+        tolerance_max: tally.tol_range[1],
         tolerance_given: opts.tolerance.is_some(),
-        max_distance: max_d.0,
-        max_distance_at: max_d.1.to_array(),
+        max_distance: tally.max_d.0,
+        max_distance_at: tally.max_d.1.to_array(),
         kept_length: 0.0,
         degenerated_length: 0.0,
         zipper_length: 0.0,

@@ -28,7 +28,7 @@
 use glam::{DVec2, DVec3};
 use serde::Serialize;
 
-use super::{local_tolerance, SharedCut, SharedWallOptions, Sides, Winner};
+use super::{local_tolerance, SharedCut, SharedWallOptions, Sides, Tally, Winner};
 use crate::distance::signed3::InsideTest;
 use crate::gapfill::fill3::SharedFill3;
 use crate::geometry::{FastMap, FastSet};
@@ -298,9 +298,7 @@ pub fn find(
     let near = bg_walls.closest(&q)?;
     let cos_along = ALONG_DEG.to_radians().cos();
     let mut shared_ov = Vec::new();
-    let mut tol_range = [f64::INFINITY, 0.0f64];
-    let mut max_d = (0.0f64, DVec3::ZERO);
-    let mut too_far: Option<(f64, DVec3, f64)> = None;
+    let mut tally = Tally::new(DVec3::ZERO);
     for (k, f) in ov_nodes.iter().enumerate() {
         let c = &near[first[k]..first[k + 1]];
         let (d, at) = c
@@ -319,28 +317,11 @@ pub fn find(
         let tol = opts.tolerance.unwrap_or_else(|| {
             local_tolerance(ov_geom[k].2.max(bg_geom[j].2), ov_sag[k].max(bg_sag[j]))
         });
-        if d <= tol {
+        if tally.add(d, at, tol) {
             shared_ov.push(k);
-            tol_range = [tol_range[0].min(tol), tol_range[1].max(tol)];
-            if d > max_d.0 {
-                max_d = (d, at);
-            }
-        } else if d <= 3.0 * tol && too_far.map_or(true, |w| d > w.0) {
-            too_far = Some((d, at, tol));
         }
     }
-    if let Some((d, at, tol)) = too_far {
-        return Err(Error::Components {
-            first: sides.background.to_string(),
-            second: sides.overset.to_string(),
-            msg: format!(
-                "shared wall too far apart: the two discretizations of the wall are {d:.3e} \
-                 apart at ({:.6}, {:.6}, {:.6}), more than the wall tolerance {tol:.3e} there; \
-                 give a larger --wall-tolerance or put both walls on the same surface",
-                at.x, at.y, at.z
-            ),
-        });
-    }
+    tally.refuse_too_far(sides, |p: DVec3| p.to_array().to_vec(), "surface")?;
     if shared_ov.is_empty() {
         return Ok(None);
     }
@@ -379,8 +360,8 @@ pub fn find(
                 let j = shared_ov[ov_shared.face[c.primitive as usize]];
                 let n = ov_geom[j].0.normalize_or_zero();
                 let under = (p - c.point).normalize_or_zero().dot(n).abs() >= cos_along;
-                if under && c.distance <= tol && c.distance > max_d.0 {
-                    max_d = (c.distance, p);
+                if under && c.distance <= tol {
+                    tally.farther(c.distance, p);
                 }
             }
         }
@@ -414,11 +395,11 @@ pub fn find(
         overset_area: area(op, &shared_nodes),
         background_faces: shared_bg.len(),
         overset_faces: shared_ov.len(),
-        tolerance_min: tol_range[0],
-        tolerance_max: tol_range[1],
+        tolerance_min: tally.tol_range[0],
+        tolerance_max: tally.tol_range[1],
         tolerance_given: opts.tolerance.is_some(),
-        max_distance: max_d.0,
-        max_distance_at: max_d.1.to_array(),
+        max_distance: tally.max_d.0,
+        max_distance_at: tally.max_d.1.to_array(),
         kept_area: 0.0,
         degenerated_area: 0.0,
         zipper_area: 0.0,
