@@ -6,6 +6,7 @@
 #include <CGAL/AABB_tree.h>
 #include <CGAL/AABB_triangle_primitive.h>
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Simple_cartesian.h>
 
 #include <cmath>
 #include <stdexcept>
@@ -25,10 +26,17 @@ namespace detail {
 
 using K = CGAL::Exact_predicates_inexact_constructions_kernel;
 using Point3 = K::Point_3;
+// The triangle trees (3D wall and outer-shell distances) use plain double arithmetic, as
+// CGAL's AABB manual advises for distance queries: the filtered predicates of Epick only
+// decide which boxes a query visits, never the closest point's coordinates (constructions
+// are inexact in both), and cost 15 % of the queries' time. The 2D segment trees keep Epick,
+// whose outputs are pinned byte for byte.
+using KS = CGAL::Simple_cartesian<double>;
 
-template <class Datum, class Primitive>
+template <class Kernel, class Datum, class Primitive>
 struct TreeImpl {
-  using Tree = CGAL::AABB_tree<CGAL::AABB_traits<K, Primitive>>;
+  using Point3 = typename Kernel::Point_3;
+  using Tree = CGAL::AABB_tree<CGAL::AABB_traits<Kernel, Primitive>>;
   // The primitives refer into `data` by iterator, so it must not move after the tree is built.
   std::vector<Datum> data;
   Tree tree;
@@ -72,17 +80,18 @@ struct TreeImpl {
 using SegmentPrimitive =
     CGAL::AABB_segment_primitive<K, std::vector<K::Segment_3>::const_iterator>;
 using TrianglePrimitive =
-    CGAL::AABB_triangle_primitive<K, std::vector<K::Triangle_3>::const_iterator>;
+    CGAL::AABB_triangle_primitive<KS, std::vector<KS::Triangle_3>::const_iterator>;
 
 }  // namespace detail
 
 using detail::K;
 using detail::Point3;
 
-struct SegmentTree::Impl : detail::TreeImpl<K::Segment_3, detail::SegmentPrimitive> {
+struct SegmentTree::Impl : detail::TreeImpl<K, K::Segment_3, detail::SegmentPrimitive> {
   using TreeImpl::TreeImpl;
 };
-struct TriangleTree::Impl : detail::TreeImpl<K::Triangle_3, detail::TrianglePrimitive> {
+struct TriangleTree::Impl
+    : detail::TreeImpl<detail::KS, detail::KS::Triangle_3, detail::TrianglePrimitive> {
   using TreeImpl::TreeImpl;
 };
 
@@ -115,9 +124,11 @@ std::unique_ptr<SegmentTree> segment_tree_new(rust::Slice<const double> xy,
 
 std::unique_ptr<TriangleTree> triangle_tree_new(rust::Slice<const double> xyz,
                                                 rust::Slice<const std::uint32_t> tri) {
-  std::vector<K::Triangle_3> data;
+  std::vector<detail::KS::Triangle_3> data;
   data.reserve(tri.size() / 3);
-  auto p = [&](std::uint32_t i) { return Point3(xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]); };
+  auto p = [&](std::uint32_t i) {
+    return detail::KS::Point_3(xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]);
+  };
   for (std::size_t k = 0; k + 2 < tri.size(); k += 3)
     data.emplace_back(p(tri[k]), p(tri[k + 1]), p(tri[k + 2]));
   return std::make_unique<TriangleTree>(std::make_unique<TriangleTree::Impl>(std::move(data)));

@@ -20,7 +20,7 @@ use crate::auxgrid::octree::Octree;
 use crate::auxgrid::piercing::Spacing;
 use crate::auxgrid::piercing3::{pierce3, PiercePoint3};
 use crate::auxgrid::GridOptions;
-use crate::distance::signed3::signed_distance_3d;
+use crate::distance::signed3::signed_distance_on_octree;
 use crate::distance::Inside;
 use crate::kernels::Backend;
 use crate::mesh::shells::{shells, shells_of_faces, Shell};
@@ -183,17 +183,14 @@ impl Component3 {
         let distance = if wall_tris.is_empty() {
             vec![f64::INFINITY; tree.node_count()]
         } else {
-            signed_distance_3d(points, &wall_tris, tree.nodes(), Inside::Negative, &*cp)
+            signed_distance_on_octree(points, &wall_tris, &tree, Inside::Negative, &*cp)
                 .map_err(|e| Error::from(e).in_stage(name, "wall distance (closest primitive)"))?
         };
-        let outer_distance = signed_distance_3d(
-            points,
-            &outer.triangles,
-            tree.nodes(),
-            Inside::Positive,
-            &*cp,
-        )
-        .map_err(|e| Error::from(e).in_stage(name, "outer-shell distance (closest primitive)"))?;
+        let outer_distance =
+            signed_distance_on_octree(points, &outer.triangles, &tree, Inside::Positive, &*cp)
+                .map_err(|e| {
+                    Error::from(e).in_stage(name, "outer-shell distance (closest primitive)")
+                })?;
         Ok(Component3 {
             name: name.to_string(),
             mesh,

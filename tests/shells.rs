@@ -9,8 +9,9 @@ use std::path::Path;
 
 use common::hex_grid::hex_grid;
 use glam::DVec3;
+use overmend::auxgrid::octree::Octree;
 use overmend::auxgrid::piercing3::{pierce3, pierce3_with_rays, Lattice3, Ray3};
-use overmend::distance::signed3::{signed_distance_3d, InsideTest};
+use overmend::distance::signed3::{signed_distance_3d, signed_distance_on_octree, InsideTest};
 use overmend::distance::Inside;
 use overmend::kernels::Backend;
 use overmend::mesh::shells::{shells, Shell};
@@ -494,6 +495,39 @@ fn signed_distance_to_a_cube_hole_and_its_box_is_exact_at_faces_edges_and_corner
     let cp = Backend::Native.closest_primitive().unwrap();
     let none = signed_distance_3d(&m.points, &[], &qs[..3], Inside::Negative, &*cp).unwrap();
     assert!(none.iter().all(|d| *d == f64::INFINITY));
+}
+
+/// The octree version spreads signs from nodes far from the surface instead of casting a
+/// ray at every node: bit for bit the per-point result, on a graded octree around a sphere
+/// (refined on the surface, coarse far away and in the middle) and a cube with a cube hole
+/// (flat faces, edges and corners through leaf corners).
+#[test]
+fn octree_signed_distance_equals_the_per_point_one() {
+    let (p, t) = sphere(24, 48);
+    let targets: Vec<(DVec3, f64)> = p.iter().map(|&q| (q, 0.05)).collect();
+    let sphere_tree =
+        Octree::build(DVec3::splat(-1.6), DVec3::splat(1.6), &targets, 1 << 20).unwrap();
+    let hole = |i, j, k| in_range(i, 1, 3) && in_range(j, 1, 3) && in_range(k, 1, 3);
+    let m = hex_box(4, |i, j, k| !hole(i, j, k));
+    let s = shells(&m).unwrap();
+    let box_targets: Vec<(DVec3, f64)> = m.points.iter().map(|&q| (q, 0.03)).collect();
+    let box_tree = Octree::build(DVec3::ZERO, DVec3::ONE, &box_targets, 1 << 20).unwrap();
+    let cases = [
+        (&p, t.clone(), &sphere_tree, Inside::Negative),
+        (&m.points, s[1].triangles(), &box_tree, Inside::Negative),
+        (&m.points, s[0].triangles(), &box_tree, Inside::Positive),
+    ];
+    for b in backends() {
+        let cp = b.closest_primitive().unwrap();
+        for (pts, tris, tree, inside) in &cases {
+            let want = signed_distance_3d(pts, tris, tree.nodes(), *inside, &*cp).unwrap();
+            let got = signed_distance_on_octree(pts, tris, tree, *inside, &*cp).unwrap();
+            assert!(tree.node_count() > 1000 && want.iter().any(|&d| d < 0.0));
+            for (n, (a, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(a.to_bits(), w.to_bits(), "{b:?} node {n}: {a} vs {w}");
+            }
+        }
+    }
 }
 
 #[test]

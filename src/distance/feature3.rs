@@ -149,10 +149,10 @@ impl crate::component3::Component3 {
         let tree = crate::auxgrid::octree::Octree::build(lo, hi, &targets, opts.max_leaves)
             .map_err(|e| bad(format!("auxiliary octree along the feature: {e}")))?;
         let cp = backend.closest_primitive()?;
-        let outer_distance = crate::distance::signed3::signed_distance_3d(
+        let outer_distance = crate::distance::signed3::signed_distance_on_octree(
             points,
             &self.outer.triangles,
-            tree.nodes(),
+            &tree,
             Inside::Positive,
             &*cp,
         )

@@ -12,6 +12,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use super::Inside;
+use crate::auxgrid::octree::Octree;
 use crate::error::KernelError;
 use crate::kernels::native::bvh::TriangleTree;
 use crate::kernels::{Closest, ClosestPrimitiveBuilder, KernelResult};
@@ -288,6 +289,92 @@ pub fn signed_distance_3d(
         })
         .collect::<KernelResult<_>>()?;
     Ok(chunks.concat())
+}
+
+/// [`signed_distance_3d`] at the nodes of `tree`, with the same result, and fewer inside
+/// tests: a node whose distance exceeds the diagonal of a leaf it is a corner of has no
+/// surface within that reach, so the segment to every other node of the leaf (all within
+/// the diagonal) crosses none, and they lie on its side. Only nodes no such corner vouches
+/// for are cast a ray. Every node is some leaf's corner.
+pub fn signed_distance_on_octree(
+    points: &[DVec3],
+    triangles: &[[u32; 3]],
+    tree: &Octree,
+    inside: Inside,
+    cp: &dyn ClosestPrimitiveBuilder,
+) -> KernelResult<Vec<f64>> {
+    let queries = tree.nodes();
+    if triangles.is_empty() {
+        return Ok(vec![f64::INFINITY; queries.len()]);
+    }
+    let index = cp.triangles_3d(points, triangles)?;
+    let test = InsideTest::new(points, triangles).map_err(KernelError::InvalidInput)?;
+    let chunks: Vec<Vec<f64>> = queries
+        .par_chunks(BATCH)
+        .map(|q| -> KernelResult<Vec<f64>> {
+            let mut out = vec![
+                Closest {
+                    point: DVec3::ZERO,
+                    primitive: 0,
+                    distance: 0.0,
+                };
+                q.len()
+            ];
+            index.closest(q, &mut out)?;
+            Ok(out.iter().map(|c| c.distance).collect())
+        })
+        .collect::<KernelResult<_>>()?;
+    let mut d = chunks.concat();
+    // Which node's sign each node takes (itself: cast a ray), decided in leaf order; a
+    // node's source is decided before it.
+    const UNSET: u32 = u32::MAX;
+    let mut from = vec![UNSET; d.len()];
+    let mut order: Vec<u32> = Vec::with_capacity(d.len());
+    for l in 0..tree.leaf_count() {
+        let leaf = tree.leaf(l);
+        // Far beyond the closest-point round-off (a few ulps of the distance).
+        let reach = leaf.size * 3f64.sqrt() * (1.0 + 1e-9);
+        let far = |n: u32| d[n as usize] > reach;
+        let source = leaf
+            .corners
+            .iter()
+            .copied()
+            .find(|&n| from[n as usize] != UNSET && far(n))
+            .or_else(|| leaf.corners.iter().copied().find(|&n| far(n)));
+        if let Some(s) = source {
+            if from[s as usize] == UNSET {
+                // A far corner nobody vouches for casts its own ray.
+                from[s as usize] = s;
+                order.push(s);
+            }
+        }
+        for &n in &leaf.corners {
+            if from[n as usize] == UNSET {
+                from[n as usize] = source.unwrap_or(n);
+                order.push(n);
+            }
+        }
+    }
+    let cast: Vec<u32> = order
+        .iter()
+        .copied()
+        .filter(|&n| from[n as usize] == n)
+        .collect();
+    let pts: Vec<DVec3> = cast.iter().map(|&n| queries[n as usize]).collect();
+    let mut inner = vec![false; d.len()];
+    for (&n, got) in cast.iter().zip(test.contains_many(&pts)) {
+        inner[n as usize] = got;
+    }
+    for &n in &order {
+        let s = from[n as usize];
+        inner[n as usize] = inner[s as usize];
+    }
+    for (v, &i) in d.iter_mut().zip(&inner) {
+        if *v != 0.0 && i == (inside == Inside::Negative) {
+            *v = -*v;
+        }
+    }
+    Ok(d)
 }
 
 #[cfg(test)]

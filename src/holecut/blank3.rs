@@ -59,6 +59,7 @@ use rayon::prelude::*;
 use crate::geometry::space::closest_on_triangle;
 use crate::geometry::{FastMap, FastSet};
 use crate::holecut::{Blanked, ComponentCut, Reason, Removal};
+use crate::mesh::facesort::sort_by_lead;
 use crate::mesh::shells::{add_face_volume, outer_shell};
 use crate::mesh::Mesh;
 
@@ -196,7 +197,7 @@ impl<'a> Topo3<'a> {
             }
         }
         // Face matching by sorting (key: sorted vertices, padded), slot as tie-break.
-        let mut keys: Vec<([u32; 4], u32)> = (0..nslots as u32)
+        let keys: Vec<([u32; 4], u32)> = (0..nslots as u32)
             .into_par_iter()
             .map(|s| {
                 let c = slot_cell[s as usize] as usize;
@@ -207,7 +208,7 @@ impl<'a> Topo3<'a> {
                 (k, s)
             })
             .collect();
-        keys.par_sort_unstable();
+        let keys = sort_by_lead(&[keys], mesh.points.len(), |k| k.0[0]);
         let mut across = vec![NONE; nslots];
         let mut i = 0;
         while i < keys.len() {

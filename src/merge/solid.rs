@@ -182,8 +182,12 @@ pub(super) fn merge_placed3(
             msg: format!("blanking: {msg}"),
         };
         // One face topology per mesh for the shared walls, the blanking and the fill.
-        let mut tb = Topo3::new(&result, true, "background").map_err(pair_err)?;
-        let mut to = Topo3::new(&ov_mesh, false, "overset").map_err(pair_err)?;
+        // Side by side: each build has serial passes (the face sweep, the vertex stars).
+        let (tb, to) = rayon::join(
+            || Topo3::new(&result, true, "background"),
+            || Topo3::new(&ov_mesh, false, "overset"),
+        );
+        let (mut tb, mut to) = (tb.map_err(pair_err)?, to.map_err(pair_err)?);
         let found = find_shared3(&tb, &to, &names, &origin, k, opts)?;
         // The background winning changes nothing upstream (as in 2D): the overset's shared
         // faces stay fringe, D keeps the fringe margin from them, its cells on the wall are

@@ -8,6 +8,7 @@
 
 use glam::{DVec2, DVec3};
 
+pub(crate) mod facesort;
 pub mod polysplit;
 pub mod polysplit3;
 pub mod shells;

@@ -58,6 +58,7 @@ use std::f64::consts::TAU;
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 
+use super::facesort::sort_by_lead;
 use super::{solid_signed_volume, tet_signed_volume, CellKind, Mesh, NO_MARKER};
 
 mod spatial;
@@ -230,12 +231,12 @@ pub(crate) fn validate_with_faces(mesh: &Mesh) -> (ValidationReport, Option<Vec<
     duplicate_points(mesh, &point_ok, tol, &mut findings);
 
     if mesh.dim == 2 {
-        let topo = topology(mesh, &cell_ok, key2, &mut findings);
+        let topo = topology(mesh, &cell_ok, key2, lead2, &mut findings);
         finish(mesh, &topo, &point_ok, tol, &mut findings, &mut report);
         loops_2d(mesh, &topo, &mut findings, &mut report);
         crossing_boundary(mesh, &report.loops, tol, &mut findings);
     } else {
-        let topo = topology(mesh, &cell_ok, key3, &mut findings);
+        let topo = topology(mesh, &cell_ok, key3, lead3, &mut findings);
         finish(mesh, &topo, &point_ok, tol, &mut findings, &mut report);
         non_conformal_3d(mesh, &topo, &mut findings);
         // With every cell usable and no finding, every face key is in one or two cells,
@@ -265,7 +266,7 @@ pub(crate) fn boundary_loops_2d(mesh: &Mesh) -> ValidationReport {
         .into_par_iter()
         .map(|i| structure_problem(mesh, i).is_none())
         .collect();
-    let topo = topology(mesh, &cell_ok, key2, &mut findings);
+    let topo = topology(mesh, &cell_ok, key2, lead2, &mut findings);
     report.regions = topo.regions;
     report.boundary_facets = topo.bnd.len();
     loops_2d(mesh, &topo, &mut findings, &mut report);
@@ -772,6 +773,16 @@ fn key2(v: &[u32]) -> (u64, bool) {
     ((a.min(b) as u64) << 32 | a.max(b) as u64, a < b)
 }
 
+/// The smallest vertex of an edge key (the order's leading part, see [`sort_by_lead`]).
+fn lead2(k: &u64) -> u32 {
+    (k >> 32) as u32
+}
+
+/// The smallest vertex of a face key.
+fn lead3(k: &[u32; 4]) -> u32 {
+    k[0]
+}
+
 /// Face key: sorted ids padded with `u32::MAX`. `fwd`: with the face rotated to start at its
 /// smallest id, the next id is smaller than the previous one; opposite traversals of a
 /// face always differ in `fwd`.
@@ -860,26 +871,34 @@ fn topology<K: Copy + Ord + Send + Sync>(
     mesh: &Mesh,
     cell_ok: &[bool],
     keyfn: fn(&[u32]) -> (K, bool),
+    lead: fn(&K) -> u32,
     findings: &mut Vec<Finding>,
 ) -> Topo<K> {
     let n = mesh.cells.len();
     let fname = facet_name(mesh.dim);
-    let mut recs: Vec<Rec<K>> = (0..n)
+    // Built in fixed blocks of cells (an unindexed flat_map collects through a list of
+    // pieces, slower than the sort that follows).
+    let blocks: Vec<Vec<Rec<K>>> = (0..n.div_ceil(CELLS_PER_BLOCK))
         .into_par_iter()
-        .filter(|&i| cell_ok[i])
-        .flat_map_iter(|i| {
-            (0..facet_count(mesh, i)).map(move |l| {
-                let (v, len) = facet_nodes(mesh, i, l);
-                let (key, fwd) = keyfn(&v[..len]);
-                Rec {
-                    key,
-                    cell: i as u32,
-                    lf: (l as u32) << 1 | fwd as u32,
-                }
-            })
+        .map(|b| {
+            let cells = b * CELLS_PER_BLOCK..((b + 1) * CELLS_PER_BLOCK).min(n);
+            let mut out = Vec::with_capacity(cells.len() * 4);
+            for i in cells.filter(|&i| cell_ok[i]) {
+                out.extend((0..facet_count(mesh, i)).map(|l| {
+                    let (v, len) = facet_nodes(mesh, i, l);
+                    let (key, fwd) = keyfn(&v[..len]);
+                    Rec {
+                        key,
+                        cell: i as u32,
+                        lf: (l as u32) << 1 | fwd as u32,
+                    }
+                }));
+            }
+            out
         })
         .collect();
-    recs.par_sort_unstable();
+    let recs = sort_by_lead(&blocks, mesh.points.len(), |r| lead(&r.key));
+    drop(blocks);
 
     let mut dsu = Dsu::new(n);
     let mut bnd = Vec::new();
@@ -1564,6 +1583,10 @@ impl Ord for OrdF64 {
 
 /// How many crossing pairs are reported one by one (all are counted in the last message).
 const MAX_CROSSINGS: usize = 20;
+
+/// Cells per parallel task when the facet records are built (fixed: the record order does
+/// not depend on the thread count).
+const CELLS_PER_BLOCK: usize = 1 << 14;
 
 /// Distance from `p` to the segment [a, b].
 fn segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {

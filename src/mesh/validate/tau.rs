@@ -53,17 +53,13 @@ pub fn tau_worst_sub_tet(kind: CellKind, nodes: &[u32], points: &[DVec3]) -> Opt
         let f = face.iter().map(|&k| p(k)).sum::<DVec3>() / face.len() as f64;
         for k in 0..face.len() {
             let (la, lb) = (face[k], face[(k + 1) % face.len()]);
-            let (a, b) = (p(la), p(lb));
-            let m = 0.5 * (a + b);
-            for v in [
-                tet_signed_volume(DVec3::ZERO, f, a, m),
-                tet_signed_volume(DVec3::ZERO, f, m, b),
-            ] {
-                sum_abs += v.abs();
-                count += 1;
-                if v < worst.0 {
-                    worst = (v, fi, (la, lb));
-                }
+            // (C, F, a, M) and (C, F, M, b) have the same volume, half of (C, F, a, b): the
+            // determinant is linear in M = (a + b) / 2 and vanishes on a repeated vertex.
+            let v = 0.5 * tet_signed_volume(DVec3::ZERO, f, p(la), p(lb));
+            sum_abs += 2.0 * v.abs();
+            count += 2;
+            if v < worst.0 {
+                worst = (v, fi, (la, lb));
             }
         }
     }
