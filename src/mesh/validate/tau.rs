@@ -12,7 +12,9 @@
 //! Faces are taken from [`CellKind::faces`], outward for a positive cell, so (a, b, F) turns
 //! counter-clockwise seen from outside and (C, a, M, F) ≡ (C, F, a, M) is positive when C is
 //! on the inner side. The sub-tetrahedra of one cell sum to its volume with every face
-//! triangulated through F.
+//! triangulated through F. A tetrahedron is an affine image of the regular one, whose 24
+//! sub-tetrahedra are equal, so its check is its volume's sign: taken as such (the most
+//! common cell, and 24 determinants saved per cell).
 
 use glam::DVec3;
 
@@ -39,6 +41,17 @@ pub struct TauSubTet {
 /// The smallest sub-tetrahedron of a solid cell, `None` for a kind without faces (2D kinds)
 /// or a vertex count that does not fit the kind.
 pub fn tau_worst_sub_tet(kind: CellKind, nodes: &[u32], points: &[DVec3]) -> Option<TauSubTet> {
+    worst_sub_tet(kind, nodes, points, true)
+}
+
+/// [`tau_worst_sub_tet`]; `shortcut`: a tetrahedron by its volume alone (the tests compare
+/// it with the full construction).
+fn worst_sub_tet(
+    kind: CellKind,
+    nodes: &[u32],
+    points: &[DVec3],
+    shortcut: bool,
+) -> Option<TauSubTet> {
     let faces = kind.faces();
     if faces.is_empty() || kind.vertex_count() != Some(nodes.len()) {
         return None;
@@ -46,6 +59,18 @@ pub fn tau_worst_sub_tet(kind: CellKind, nodes: &[u32], points: &[DVec3]) -> Opt
     let c = nodes.iter().map(|&n| points[n as usize]).sum::<DVec3>() / nodes.len() as f64;
     // Relative to C: the volumes are small differences of large coordinates otherwise.
     let p = |k: usize| points[nodes[k] as usize] - c;
+    if shortcut && kind == CellKind::Tetra {
+        // An affine image of the regular tetrahedron, whose 24 sub-tetrahedra are equal: each
+        // is 1/24 of the cell, so the check is the sign of the volume (reported on face 0).
+        let v = tet_signed_volume(p(0), p(1), p(2), p(3)) / 24.0;
+        return Some(TauSubTet {
+            volume: v,
+            relative: if v != 0.0 { v / v.abs() } else { 0.0 },
+            face: 0,
+            edge: (faces[0][0], faces[0][1]),
+            count: 24,
+        });
+    }
     let mut worst = (f64::INFINITY, 0usize, (0usize, 0usize));
     let mut sum_abs = 0.0;
     let mut count = 0usize;
@@ -124,4 +149,55 @@ pub(super) fn check(mesh: &Mesh, i: usize) -> Option<Finding> {
             t.count
         ),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The tetrahedron shortcut agrees with the 24 sub-tetrahedra built one by one: the same
+    /// volume to round-off and the same verdict, on seeded random tetrahedra of both
+    /// orientations, flat ones and slivers, far from the origin too.
+    #[test]
+    fn tetrahedron_shortcut_equals_the_full_construction() {
+        let mut rng = ChaCha8Rng::seed_from_u64(24);
+        for i in 0..20_000 {
+            let o = DVec3::splat([0.0, 1e3, -7e5][i % 3]);
+            let mut p: Vec<DVec3> = (0..4)
+                .map(|_| o + DVec3::new(rng.gen(), rng.gen(), rng.gen()))
+                .collect();
+            if i % 7 == 0 {
+                // Nearly flat: the fourth point close to the plane of the others.
+                let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize();
+                let off = n * n.dot(p[3] - p[0]) * (1.0 - 1e-9);
+                p[3] -= off;
+            }
+            let nodes = [0u32, 1, 2, 3];
+            let fast = worst_sub_tet(CellKind::Tetra, &nodes, &p, true).unwrap();
+            let full = worst_sub_tet(CellKind::Tetra, &nodes, &p, false).unwrap();
+            let scale = 1e-12 * (1.0 + o.abs().max_element()).powi(2);
+            assert!(
+                (fast.volume - full.volume).abs() <= scale,
+                "{i}: {} vs {}",
+                fast.volume,
+                full.volume
+            );
+            if full.volume.abs() > scale {
+                assert_eq!(
+                    fast.volume > 0.0,
+                    full.volume > 0.0,
+                    "{i}: {fast:?} {full:?}"
+                );
+                // Round-off spreads the 24 one by one around their common value.
+                let spread = scale / full.volume.abs();
+                assert!(
+                    (fast.relative - full.relative).abs() <= 1e-6 + 100.0 * spread,
+                    "{i}: {fast:?} {full:?}"
+                );
+            }
+            assert_eq!(fast.count, full.count);
+        }
+    }
 }
