@@ -888,12 +888,16 @@ fn gap_sweep(
     };
     let mut grid: FastMap<[i64; 3], Vec<u32>> = FastMap::default();
     let mut big: Vec<u32> = Vec::new();
+    // Per bucketed face, its first bucket: a query meets a face in every bucket of both
+    // ranges and takes it only in the first of them, so candidates come without repeats.
+    let mut first = vec![[i64::MIN; 3]; faces.len()];
     for (k, f) in faces.iter().enumerate() {
         let (a, b) = (ijk(f.lo), ijk(f.hi));
         if span(a, b) > BIG {
             big.push(k as u32);
             continue;
         }
+        first[k] = a;
         for x in a[0]..=b[0] {
             for y in a[1]..=b[1] {
                 for z in a[2]..=b[2] {
@@ -937,9 +941,15 @@ fn gap_sweep(
                     for x in a[0]..=b[0] {
                         for y in a[1]..=b[1] {
                             for z in a[2]..=b[2] {
-                                if let Some(v) = grid.get(&[x, y, z]) {
-                                    cand.extend_from_slice(v);
-                                }
+                                let Some(v) = grid.get(&[x, y, z]) else {
+                                    continue;
+                                };
+                                cand.extend(v.iter().copied().filter(|&k| {
+                                    let f = first[k as usize];
+                                    f[0].max(a[0]) == x
+                                        && f[1].max(a[1]) == y
+                                        && f[2].max(a[2]) == z
+                                }));
                             }
                         }
                     }
@@ -947,8 +957,8 @@ fn gap_sweep(
                 if cand.is_empty() {
                     continue;
                 }
+                // In face order, as the owners of a wall cell's conflicts are listed.
                 cand.sort_unstable();
-                cand.dedup();
                 ctris.clear();
                 let kind = bg.cells.kind(c);
                 for k in 0..kind.faces().len() {
