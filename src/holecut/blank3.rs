@@ -1670,30 +1670,7 @@ fn still_one_piece(t: &Topo3, cut: &ComponentCut, one: Option<usize>) -> bool {
 /// and whether what it keeps is one face-connected piece.
 fn isolated_sweep(t: &Topo3, cut: &mut ComponentCut) -> (bool, bool) {
     let n = t.mesh.cells.len();
-    let mut comp = vec![NONE; n];
-    let mut comps: Vec<(usize, bool)> = Vec::new(); // (size, anchored)
-    let mut stack = Vec::new();
-    for start in 0..n {
-        if !cut.keep[start] || comp[start] != NONE {
-            continue;
-        }
-        let id = comps.len() as u32;
-        let (mut size, mut anchored) = (0usize, false);
-        comp[start] = id;
-        stack.push(start);
-        while let Some(c) = stack.pop() {
-            size += 1;
-            anchored |= t.wall_cell[c] || (t.background && t.outer_cell[c]);
-            for s in t.slots(c) {
-                let o = t.across[s];
-                if o & VIRT == 0 && cut.keep[o as usize] && comp[o as usize] == NONE {
-                    comp[o as usize] = id;
-                    stack.push(o as usize);
-                }
-            }
-        }
-        comps.push((size, anchored));
-    }
+    let (comp, comps) = kept_pieces(t, &cut.keep);
     if comps.len() <= 1 {
         return (false, comps.len() == 1);
     }
@@ -1715,6 +1692,79 @@ fn isolated_sweep(t: &Topo3, cut: &mut ComponentCut) -> (bool, bool) {
         }
     }
     (changed, main.iter().filter(|&&m| m).count() == 1)
+}
+
+/// The face-connected pieces of the kept cells: per cell its piece (`NONE` when not kept),
+/// per piece (size, anchored: it holds a wall cell, or an outer cell of the background).
+/// Pieces are numbered by their smallest cell, the order a sweep in cell order meets them.
+///
+/// A lock-free union–find over the kept faces, in parallel: every link points a root to a
+/// smaller one, so whatever the interleaving each piece ends with its smallest cell as the
+/// root, and the result is that of the serial search.
+fn kept_pieces(t: &Topo3, keep: &[bool]) -> (Vec<u32>, Vec<(usize, bool)>) {
+    use std::sync::atomic::{AtomicU32, Ordering};
+    let n = t.mesh.cells.len();
+    let parent: Vec<AtomicU32> = (0..n as u32).map(AtomicU32::new).collect();
+    let find = |mut x: u32| -> u32 {
+        loop {
+            let p = parent[x as usize].load(Ordering::Acquire);
+            if p == x {
+                return x;
+            }
+            let g = parent[p as usize].load(Ordering::Acquire);
+            // Path halving; a lost race only leaves a longer path.
+            let _ =
+                parent[x as usize].compare_exchange_weak(p, g, Ordering::AcqRel, Ordering::Relaxed);
+            x = g;
+        }
+    };
+    (0..n).into_par_iter().with_min_len(4096).for_each(|c| {
+        if !keep[c] {
+            return;
+        }
+        for s in t.slots(c) {
+            let o = t.across[s];
+            if o & VIRT != 0 || (o as usize) < c || !keep[o as usize] {
+                continue;
+            }
+            let (mut a, mut b) = (find(c as u32), find(o));
+            while a != b {
+                let (hi, lo) = if a > b { (a, b) } else { (b, a) };
+                match parent[hi as usize].compare_exchange(
+                    hi,
+                    lo,
+                    Ordering::AcqRel,
+                    Ordering::Acquire,
+                ) {
+                    Ok(_) => break,
+                    Err(_) => (a, b) = (find(hi), find(lo)),
+                }
+            }
+        }
+    });
+    let root: Vec<u32> = (0..n as u32)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|c| if keep[c as usize] { find(c) } else { NONE })
+        .collect();
+    let mut comp = vec![NONE; n];
+    let mut comps: Vec<(usize, bool)> = Vec::new();
+    for c in 0..n {
+        let r = root[c];
+        if r == NONE {
+            continue;
+        }
+        if r as usize == c {
+            comp[c] = comps.len() as u32;
+            comps.push((0, false));
+        } else {
+            comp[c] = comp[r as usize];
+        }
+        let piece = &mut comps[comp[c] as usize];
+        piece.0 += 1;
+        piece.1 |= t.wall_cell[c] || (t.background && t.outer_cell[c]);
+    }
+    (comp, comps)
 }
 
 #[cfg(test)]
@@ -1779,6 +1829,66 @@ mod tests {
             // The local check may only say one piece when there is one.
             assert!(!local || single, "{removed:?}");
             assert_eq!(local, one, "{removed:?}");
+        }
+    }
+
+    /// The parallel union–find numbers the kept pieces exactly as a depth-first search in
+    /// cell order does: seeded random removals (sparse to dense, so one piece to hundreds),
+    /// on 1 and 2 threads.
+    #[test]
+    fn kept_pieces_equal_a_serial_search() {
+        let n = 12;
+        let (m, cut0) = block(n);
+        let t = Topo3::new(&m, true, "block").unwrap();
+        let serial = |keep: &[bool]| {
+            let mut comp = vec![NONE; keep.len()];
+            let mut comps: Vec<(usize, bool)> = Vec::new();
+            for start in 0..keep.len() {
+                if !keep[start] || comp[start] != NONE {
+                    continue;
+                }
+                let id = comps.len() as u32;
+                comp[start] = id;
+                let (mut stack, mut size, mut anchored) = (vec![start], 0, false);
+                while let Some(c) = stack.pop() {
+                    size += 1;
+                    anchored |= t.wall_cell[c] || (t.background && t.outer_cell[c]);
+                    for s in t.slots(c) {
+                        let o = t.across[s];
+                        if o & VIRT == 0 && keep[o as usize] && comp[o as usize] == NONE {
+                            comp[o as usize] = id;
+                            stack.push(o as usize);
+                        }
+                    }
+                }
+                comps.push((size, anchored));
+            }
+            (comp, comps)
+        };
+        let mut x: u64 = 12345;
+        for density in [0.0, 0.1, 0.3, 0.5, 0.7, 0.9] {
+            let keep: Vec<bool> = cut0
+                .keep
+                .iter()
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    (x % 1000) as f64 >= density * 1000.0
+                })
+                .collect();
+            let want = serial(&keep);
+            for threads in [1, 2] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let got = pool.install(|| kept_pieces(&t, &keep));
+                assert_eq!(got, want, "density {density}, {threads} threads");
+            }
+            if density == 0.7 {
+                assert!(want.1.len() > 20, "{} pieces", want.1.len());
+            }
         }
     }
 
