@@ -12,6 +12,8 @@
 //! ([`Placed3`]), and only the blanking and the gap fill see its moved mesh
 //! ([`transform_mesh3`]).
 
+use std::sync::Arc;
+
 use glam::{DMat3, DVec3};
 use serde::{Deserialize, Serialize};
 
@@ -63,6 +65,10 @@ pub struct Component3 {
     pub outer_distance: Vec<f64>,
     /// How many refinement targets came from the medial surface.
     pub medial_targets: usize,
+    /// The face matching of the prepare's validation (per face slot the cell across it,
+    /// see `mesh::validate::MatchedFaces`), for the step's face topology; connectivity
+    /// only, so it holds wherever the component is moved. None when read from the cache.
+    pub face_across: Option<Arc<Vec<u32>>>,
 }
 
 impl Component3 {
@@ -70,6 +76,15 @@ impl Component3 {
     /// mesh (the first `validate` finding: an inverted cell, a non-manifold face, ...), an
     /// open or non-manifold boundary shell.
     pub fn boundaries(mesh: Mesh, name: &str) -> Result<(Mesh, Surface, Vec<Surface>)> {
+        Self::boundaries_and_faces(mesh, name).map(|(m, o, w, _)| (m, o, w))
+    }
+
+    /// [`Component3::boundaries`] and the face matching the validation made.
+    #[allow(clippy::type_complexity)]
+    fn boundaries_and_faces(
+        mesh: Mesh,
+        name: &str,
+    ) -> Result<(Mesh, Surface, Vec<Surface>, Option<Vec<u32>>)> {
         let bad = |msg: String| Error::Component {
             component: name.to_string(),
             msg,
@@ -96,7 +111,7 @@ impl Component3 {
         }
         // Validation matched the faces already; a clean report comes with its boundary.
         let found = match &faces {
-            Some(f) => shells_of_faces(&mesh, f),
+            Some(f) => shells_of_faces(&mesh, &f.boundary),
             None => shells(&mesh),
         }
         .map_err(|e| bad(format!("boundary: {e}")))?;
@@ -111,7 +126,7 @@ impl Component3 {
             }
         }
         let outer = outer.ok_or_else(|| bad("has no outer boundary shell".into()))?;
-        Ok((mesh, outer, walls))
+        Ok((mesh, outer, walls, faces.map(|f| f.across)))
     }
 
     /// Shells, pierce points, octree and distances (items 1–4 of thesis §2.1, in 3D).
@@ -121,7 +136,7 @@ impl Component3 {
         opts: &GridOptions,
         backend: Backend,
     ) -> Result<Component3> {
-        let (mesh, outer, walls) = Self::boundaries(mesh, name)?;
+        let (mesh, outer, walls, across) = Self::boundaries_and_faces(mesh, name)?;
         let bad = |msg: String| Error::Component {
             component: name.to_string(),
             msg,
@@ -202,6 +217,7 @@ impl Component3 {
             distance,
             outer_distance,
             medial_targets: medial_count,
+            face_across: across.map(Arc::new),
         })
     }
 
@@ -327,6 +343,7 @@ impl Component3 {
             distance: data.distance,
             outer_distance: data.outer_distance,
             medial_targets: data.medial_targets,
+            face_across: None,
         })
     }
 

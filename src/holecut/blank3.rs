@@ -147,6 +147,55 @@ fn check_mesh(m: &Mesh, what: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// The cell across each face slot of `mesh` (`NONE` on the boundary), by sorting the faces'
+/// vertex keys; a face in more than two cells is an error naming `what`.
+fn match_faces(
+    mesh: &Mesh,
+    face_off: &[u32],
+    slot_cell: &[u32],
+    what: &str,
+) -> Result<Vec<u32>, String> {
+    // Face matching by sorting (key: sorted vertices, padded), slot as tie-break.
+    let keys: Vec<([u32; 4], u32)> = (0..slot_cell.len() as u32)
+        .into_par_iter()
+        .map(|s| {
+            let c = slot_cell[s as usize] as usize;
+            let f = face_of(mesh, c, (s - face_off[c]) as usize);
+            let mut k = [NONE; 4];
+            k[..f.len()].copy_from_slice(f.as_slice());
+            k[..f.len()].sort_unstable();
+            (k, s)
+        })
+        .collect();
+    let keys = sort_by_lead(&[keys], mesh.points.len(), |k| k.0[0]);
+    let mut across = vec![NONE; slot_cell.len()];
+    let mut i = 0;
+    while i < keys.len() {
+        let mut j = i + 1;
+        while j < keys.len() && keys[j].0 == keys[i].0 {
+            j += 1;
+        }
+        match j - i {
+            1 => {}
+            2 => {
+                let (a, b) = (keys[i].1, keys[i + 1].1);
+                across[a as usize] = slot_cell[b as usize];
+                across[b as usize] = slot_cell[a as usize];
+            }
+            _ => {
+                let cells: Vec<u32> = keys[i..j].iter().map(|k| slot_cell[k.1 as usize]).collect();
+                return Err(format!(
+                    "{what}: face {:?} is shared by {} cells {cells:?} (non-manifold)",
+                    &keys[i].0,
+                    j - i
+                ));
+            }
+        }
+        i = j;
+    }
+    Ok(across)
+}
+
 /// Union-find root with path halving.
 fn find(p: &mut [u32], mut x: u32) -> u32 {
     while p[x as usize] != x {
@@ -181,6 +230,18 @@ impl<'a> Topo3<'a> {
     /// it in errors. `background`: the exterior beyond its outer shell belongs to its region
     /// (the far field stays a boundary), as opposed to an overset's fringe.
     pub fn new(mesh: &'a Mesh, background: bool, what: &str) -> Result<Self, String> {
+        Self::with_faces(mesh, None, background, what)
+    }
+
+    /// [`Topo3::new`] reusing a face matching of the same connectivity (`across`: per face
+    /// slot the cell across it, `u32::MAX` on the boundary: what the prepare's validation
+    /// matched, `mesh::validate::MatchedFaces`); one of another length is not used.
+    pub fn with_faces(
+        mesh: &'a Mesh,
+        across: Option<&[u32]>,
+        background: bool,
+        what: &str,
+    ) -> Result<Self, String> {
         check_mesh(mesh, what)?;
         let n = mesh.cells.len();
         let mut face_off = Vec::with_capacity(n + 1);
@@ -196,46 +257,10 @@ impl<'a> Topo3<'a> {
                 slot_cell[s as usize] = i as u32;
             }
         }
-        // Face matching by sorting (key: sorted vertices, padded), slot as tie-break.
-        let keys: Vec<([u32; 4], u32)> = (0..nslots as u32)
-            .into_par_iter()
-            .map(|s| {
-                let c = slot_cell[s as usize] as usize;
-                let f = face_of(mesh, c, (s - face_off[c]) as usize);
-                let mut k = [NONE; 4];
-                k[..f.len()].copy_from_slice(f.as_slice());
-                k[..f.len()].sort_unstable();
-                (k, s)
-            })
-            .collect();
-        let keys = sort_by_lead(&[keys], mesh.points.len(), |k| k.0[0]);
-        let mut across = vec![NONE; nslots];
-        let mut i = 0;
-        while i < keys.len() {
-            let mut j = i + 1;
-            while j < keys.len() && keys[j].0 == keys[i].0 {
-                j += 1;
-            }
-            match j - i {
-                1 => {}
-                2 => {
-                    let (a, b) = (keys[i].1, keys[i + 1].1);
-                    across[a as usize] = slot_cell[b as usize];
-                    across[b as usize] = slot_cell[a as usize];
-                }
-                _ => {
-                    let cells: Vec<u32> =
-                        keys[i..j].iter().map(|k| slot_cell[k.1 as usize]).collect();
-                    return Err(format!(
-                        "{what}: face {:?} is shared by {} cells {cells:?} (non-manifold)",
-                        &keys[i].0,
-                        j - i
-                    ));
-                }
-            }
-            i = j;
-        }
-        drop(keys);
+        let mut across = match across {
+            Some(a) if a.len() == nslots => a.to_vec(),
+            _ => match_faces(mesh, &face_off, &slot_cell, what)?,
+        };
         // Shells: boundary faces joined through shared edges.
         let bslots: Vec<u32> = (0..nslots as u32)
             .filter(|&s| across[s as usize] == NONE)
@@ -1829,6 +1854,34 @@ mod tests {
             // The local check may only say one piece when there is one.
             assert!(!local || single, "{removed:?}");
             assert_eq!(local, one, "{removed:?}");
+        }
+    }
+
+    /// The validation's face matching gives the topology its own matching gives, on a block
+    /// with a cavity (two shells); one of another length is ignored.
+    #[test]
+    fn the_validations_face_matching_gives_the_same_topology() {
+        let (full, _) = block(5);
+        // A cavity: the centre cell goes, so the block has a wall shell.
+        let mut m = Mesh::new(3);
+        m.points = full.points.clone();
+        for (i, (kind, nodes)) in full.cells.iter().enumerate() {
+            if i != 62 {
+                m.push_cell(kind, nodes, crate::mesh::NO_MARKER);
+            }
+        }
+        let (report, faces) = crate::mesh::validate::validate_with_faces(&m);
+        assert!(report.findings.is_empty(), "{:?}", report.findings);
+        let across = faces.unwrap().across;
+        for background in [true, false] {
+            let own = Topo3::new(&m, background, "block").unwrap();
+            let reused = Topo3::with_faces(&m, Some(&across), background, "block").unwrap();
+            let short = Topo3::with_faces(&m, Some(&across[1..]), background, "block").unwrap();
+            assert_eq!(own.across, reused.across);
+            assert_eq!(own.across, short.across);
+            assert_eq!(own.wall_cell, reused.wall_cell);
+            assert_eq!(own.outer_cell, reused.outer_cell);
+            assert!(own.wall_cell.iter().any(|&w| w));
         }
     }
 

@@ -183,9 +183,19 @@ pub(super) fn merge_placed3(
         };
         // One face topology per mesh for the shared walls, the blanking and the fill.
         // Side by side: each build has serial passes (the face sweep, the vertex stars).
+        // The prepares' face matchings hold for the components' meshes wherever they are
+        // placed; a later step's background is the merge so far.
+        fn faces(c: &Component3) -> Option<&[u32]> {
+            c.face_across.as_deref().map(Vec::as_slice)
+        }
+        let bg_faces = if k == 1 {
+            faces(placed[0].component)
+        } else {
+            None
+        };
         let (tb, to) = rayon::join(
-            || Topo3::new(&result, true, "background"),
-            || Topo3::new(&ov_mesh, false, "overset"),
+            || Topo3::with_faces(&result, bg_faces, true, "background"),
+            || Topo3::with_faces(&ov_mesh, faces(ov.component), false, "overset"),
         );
         let (mut tb, mut to) = (tb.map_err(pair_err)?, to.map_err(pair_err)?);
         let found = find_shared3(&tb, &to, &names, &origin, k, opts)?;
@@ -958,7 +968,7 @@ fn output_report(m: &MergedMany3) -> OutputReport3 {
     let volume = mesh.total_measure();
     // A clean report comes with the boundary faces: no second face matching.
     let enclosed = match &faces {
-        Some(f) => crate::mesh::shells::shells_of_faces(mesh, f),
+        Some(f) => crate::mesh::shells::shells_of_faces(mesh, &f.boundary),
         None => crate::mesh::shells::shells(mesh),
     }
     .map(|s| s.iter().map(|s| s.volume).sum::<f64>())

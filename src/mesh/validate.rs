@@ -192,11 +192,21 @@ pub fn validate(mesh: &Mesh) -> ValidationReport {
     validate_with_faces(mesh).0
 }
 
-/// [`validate`], and for a 3D mesh without findings its boundary faces as (cell, local face)
-/// in face-key order: the faces of exactly one cell, which is what
-/// [`shells_of_faces`](super::shells::shells_of_faces) needs, so the shells need not match
-/// the faces a second time.
-pub(crate) fn validate_with_faces(mesh: &Mesh) -> (ValidationReport, Option<Vec<(u32, u32)>>) {
+/// The faces [`validate_with_faces`] matched on a 3D mesh without findings, so later
+/// stages need not match them again.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct MatchedFaces {
+    /// The boundary faces as (cell, local face) in face-key order: the faces of exactly
+    /// one cell, which is what [`shells_of_faces`](super::shells::shells_of_faces) needs.
+    pub boundary: Vec<(u32, u32)>,
+    /// Per face slot (the cells' faces numbered in cell order, each cell's in
+    /// [`CellKind::faces`] order) the cell across it, `u32::MAX` on the boundary: the
+    /// hole cutting's face topology (`holecut::blank3::Topo3`).
+    pub across: Vec<u32>,
+}
+
+/// [`validate`], and for a 3D mesh without findings its matched faces.
+pub(crate) fn validate_with_faces(mesh: &Mesh) -> (ValidationReport, Option<MatchedFaces>) {
     if let Some(report) = inconsistent(mesh) {
         return (report, None);
     }
@@ -242,7 +252,10 @@ pub(crate) fn validate_with_faces(mesh: &Mesh) -> (ValidationReport, Option<Vec<
         // With every cell usable and no finding, every face key is in one or two cells,
         // so the boundary facets are exactly the faces of one cell.
         if findings.is_empty() && cell_ok.iter().all(|&ok| ok) {
-            faces = Some(topo.bnd.iter().map(|f| (f.cell, f.local as u32)).collect());
+            faces = Some(MatchedFaces {
+                boundary: topo.bnd.iter().map(|f| (f.cell, f.local as u32)).collect(),
+                across: topo.across,
+            });
         }
     }
     findings.sort_by_key(|f| f.kind);
@@ -850,6 +863,8 @@ struct Topo<K> {
     regions: usize,
     /// Per boundary element: index into `bnd` when it matches a boundary facet.
     elem_facet: Vec<Option<usize>>,
+    /// 3D: per face slot the cell across it (`u32::MAX`: none); empty in 2D.
+    across: Vec<u32>,
 }
 
 fn facet_name(dim: usize) -> &'static str {
@@ -900,6 +915,18 @@ fn topology<K: Copy + Ord + Send + Sync>(
     let recs = sort_by_lead(&blocks, mesh.points.len(), |r| lead(&r.key));
     drop(blocks);
 
+    // 3D: the cell across each face slot (see MatchedFaces), for the hole cutting.
+    let (face_off, mut across) = if mesh.dim == 3 {
+        let mut off = Vec::with_capacity(n + 1);
+        off.push(0u32);
+        for i in 0..n {
+            off.push(off[i] + facet_count(mesh, i) as u32);
+        }
+        let slots = off[n] as usize;
+        (off, vec![u32::MAX; slots])
+    } else {
+        (Vec::new(), Vec::new())
+    };
     let mut dsu = Dsu::new(n);
     let mut bnd = Vec::new();
     let mut bkeys = Vec::new();
@@ -933,6 +960,10 @@ fn topology<K: Copy + Ord + Send + Sync>(
             2 => {
                 let (a, b) = (g[0].cell as usize, g[1].cell as usize);
                 dsu.union(a as u32, b as u32);
+                if !across.is_empty() {
+                    across[face_off[a] as usize + g[0].local()] = b as u32;
+                    across[face_off[b] as usize + g[1].local()] = a as u32;
+                }
                 // Built only for a finding: one allocation per interior face adds up.
                 let pts = |v0: &[u32]| -> Vec<usize> { v0.iter().map(|&x| x as usize).collect() };
                 if g[0].fwd() == g[1].fwd() {
@@ -1064,6 +1095,7 @@ fn topology<K: Copy + Ord + Send + Sync>(
         region,
         regions,
         elem_facet,
+        across,
     }
 }
 
