@@ -292,10 +292,10 @@ pub fn signed_distance_3d(
 }
 
 /// [`signed_distance_3d`] at the nodes of `tree`, with the same result, and fewer inside
-/// tests: a node whose distance exceeds the diagonal of a leaf it is a corner of has no
-/// surface within that reach, so the segment to every other node of the leaf (all within
-/// the diagonal) crosses none, and they lie on its side. Only nodes no such corner vouches
-/// for are cast a ray. Every node is some leaf's corner.
+/// tests: a surface point x on the segment between nodes p and q would make
+/// d(p) + d(q) ≤ |p − x| + |x − q| = |p − q|, so two corners of a leaf whose distances add
+/// up to more than their separation have no surface between them and lie on one side.
+/// Classes of such pairs get one ray each; every node is some leaf's corner.
 pub fn signed_distance_on_octree(
     points: &[DVec3],
     triangles: &[[u32; 3]],
@@ -325,49 +325,42 @@ pub fn signed_distance_on_octree(
         })
         .collect::<KernelResult<_>>()?;
     let mut d = chunks.concat();
-    // Which node's sign each node takes (itself: cast a ray), decided in leaf order; a
-    // node's source is decided before it.
-    const UNSET: u32 = u32::MAX;
-    let mut from = vec![UNSET; d.len()];
-    let mut order: Vec<u32> = Vec::with_capacity(d.len());
-    for l in 0..tree.leaf_count() {
-        let leaf = tree.leaf(l);
-        // Far beyond the closest-point round-off (a few ulps of the distance).
-        let reach = leaf.size * 3f64.sqrt() * (1.0 + 1e-9);
-        let far = |n: u32| d[n as usize] > reach;
-        let source = leaf
-            .corners
-            .iter()
-            .copied()
-            .find(|&n| from[n as usize] != UNSET && far(n))
-            .or_else(|| leaf.corners.iter().copied().find(|&n| far(n)));
-        if let Some(s) = source {
-            if from[s as usize] == UNSET {
-                // A far corner nobody vouches for casts its own ray.
-                from[s as usize] = s;
-                order.push(s);
-            }
+    // Nodes on one side for sure, joined: two corners of a leaf whose distances add up to
+    // more than the length between them (by a margin far beyond the closest-point
+    // round-off). One ray per class, from its smallest node.
+    let mut parent: Vec<u32> = (0..d.len() as u32).collect();
+    fn root(parent: &mut [u32], mut x: u32) -> u32 {
+        while parent[x as usize] != x {
+            parent[x as usize] = parent[parent[x as usize] as usize];
+            x = parent[x as usize];
         }
-        for &n in &leaf.corners {
-            if from[n as usize] == UNSET {
-                from[n as usize] = source.unwrap_or(n);
-                order.push(n);
+        x
+    }
+    for l in 0..tree.leaf_count() {
+        let c = tree.leaf(l).corners;
+        for a in 0..8 {
+            for b in a + 1..8 {
+                let (p, q) = (c[a] as usize, c[b] as usize);
+                let reach = (queries[p] - queries[q]).length() * (1.0 + 1e-9);
+                if d[p] + d[q] > reach {
+                    let (rp, rq) = (root(&mut parent, c[a]), root(&mut parent, c[b]));
+                    parent[rp.max(rq) as usize] = rp.min(rq);
+                }
             }
         }
     }
-    let cast: Vec<u32> = order
-        .iter()
-        .copied()
-        .filter(|&n| from[n as usize] == n)
+    let roots: Vec<u32> = (0..d.len() as u32).map(|n| root(&mut parent, n)).collect();
+    // A node on the surface (distance 0) stays 0 whatever its side, and is in no class.
+    let cast: Vec<u32> = (0..d.len() as u32)
+        .filter(|&n| roots[n as usize] == n && d[n as usize] != 0.0)
         .collect();
     let pts: Vec<DVec3> = cast.iter().map(|&n| queries[n as usize]).collect();
     let mut inner = vec![false; d.len()];
     for (&n, got) in cast.iter().zip(test.contains_many(&pts)) {
         inner[n as usize] = got;
     }
-    for &n in &order {
-        let s = from[n as usize];
-        inner[n as usize] = inner[s as usize];
+    for n in 0..d.len() {
+        inner[n] = inner[roots[n] as usize];
     }
     for (v, &i) in d.iter_mut().zip(&inner) {
         if *v != 0.0 && i == (inside == Inside::Negative) {
