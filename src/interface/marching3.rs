@@ -424,6 +424,14 @@ impl Region3 {
 
     /// True when the interpolant is positive at `p`; false outside the root.
     pub fn contains(&self, p: DVec3) -> bool {
+        let Some(l) = self.tree.locate(p) else {
+            return false;
+        };
+        // Every node of the leaf on one side: so is the interpolant, which the leaf's tets
+        // build from those values and their means (most queries are far from D's boundary).
+        if let Some(s) = uniform_sign(&self.tree, &self.field, l) {
+            return s;
+        }
         self.value(p).is_some_and(|v| v > 0.0)
     }
 
@@ -531,6 +539,24 @@ mod tests {
             }
         }
         targets
+    }
+
+    /// The uniform-leaf shortcut of `contains` says what the interpolant says: seeded
+    /// points over a graded tree, a sphere's φ crossing level changes.
+    #[test]
+    fn contains_agrees_with_the_interpolant() {
+        let tree = one_sided_tree(0.6, 0.05, 0.2);
+        let phi: Vec<f64> = tree.nodes().iter().map(|p| 0.6 - p.length()).collect();
+        let region = Region3::new(&tree, &phi);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut inside = 0;
+        for _ in 0..50_000 {
+            let p = DVec3::new(rng.gen(), rng.gen(), rng.gen()) * 2.2 - DVec3::splat(1.1);
+            let want = region.value(p).is_some_and(|v| v > 0.0);
+            assert_eq!(region.contains(p), want, "{p}");
+            inside += usize::from(want);
+        }
+        assert!(inside > 1000);
     }
 
     /// Watertight and consistently oriented: each directed edge exactly once and its
