@@ -6,8 +6,11 @@ mod common;
 
 use common::hex_grid::{hex_grid, hex_nodes};
 use glam::{DMat3, DVec3};
-use overmend::gapfill::fill3::{merge_pair3, Fill3Options, Merged3};
+use overmend::gapfill::fill3::{
+    assemble3, fill_gap3, merge_pair3, refill_gap3, Fill3Options, Merged3,
+};
 use overmend::gapfill::{CellSource, ORIGIN_FILL};
+use overmend::holecut::blank3::Topo3;
 use overmend::kernels::tetgen::TetGen;
 use overmend::kernels::{Backend, Facet, Plc, PlcTetrahedralizer};
 use overmend::mesh::validate::tau::tau_min_volume;
@@ -270,6 +273,85 @@ fn sphere_shell_gap_between_two_blocky_hex_surfaces() {
     // Every hull face is a quad of a kept cell here: no wall or far field was removed.
     assert_eq!(r.stats.hull_boundary_faces, 0);
     assert_eq!(r.stats.hull_faces, r.stats.hull_quads);
+}
+
+/// After kept cells gave way (twice, as the clean-up does between fills), the refill keeps the
+/// previous fill away from them and meshes only a cavity around the change; the result is as
+/// valid as a full fill (conformal, TAU, volume identity), as good, and the same on one
+/// thread; with no change there is no cavity and the refill falls back to the full fill.
+#[test]
+fn refill_after_cells_give_way_is_local_and_conformal() {
+    let bg = background();
+    let ov = overset(false);
+    let mut bk = keep_by(&bg, |p| p.length() > 0.62);
+    let ok = keep_by(&ov, |p| p.length() < 0.4);
+    let tb = Topo3::new(&bg, true, "background").unwrap();
+    let to = Topo3::new(&ov, false, "overset").unwrap();
+    let opts = Fill3Options::default();
+    let mut gap = fill_gap3(&tb, &bk, &to, &ok, &opts, Backend::Cgal, None).unwrap();
+    let first_tets = gap.stats.tetrahedra;
+    // Kept background cells next to the gap give way, in two corners one after the other.
+    for corner in [DVec3::new(1.0, 0.3, 0.2), DVec3::new(-0.2, -1.0, 0.6)] {
+        let dir = corner.normalize();
+        let near = keep_by(&bg, |p| (p - 0.7 * dir).length() < 0.3);
+        let mut gave = 0;
+        for (k, n) in bk.iter_mut().zip(&near) {
+            if *k && *n {
+                *k = false;
+                gave += 1;
+            }
+        }
+        assert!(gave > 0 && gave < 40, "{gave} cells give way");
+        let full = fill_gap3(&tb, &bk, &to, &ok, &opts, Backend::Cgal, None).unwrap();
+        let refill = || refill_gap3(&gap, &tb, &bk, &to, &ok, &opts, Backend::Cgal, None).unwrap();
+        // The same refill on one thread.
+        let single = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(refill);
+        gap = refill();
+        let (s, f) = (&gap.stats, &full.stats);
+        println!(
+            "{gave} cells gave way: local refill {} of {} tetrahedra meshed anew, min dihedral \
+             {:.2}° ({} slivers); full refill {} tetrahedra, {:.2}° ({} slivers)",
+            s.refilled_tetrahedra,
+            s.tetrahedra,
+            s.min_dihedral_deg,
+            s.slivers,
+            f.tetrahedra,
+            f.min_dihedral_deg,
+            f.slivers
+        );
+        assert_eq!((s.local_refills, s.local_refill_fallbacks), (1, 0));
+        assert!(
+            s.refilled_tetrahedra > 0 && 3 * s.refilled_tetrahedra < first_tets,
+            "the cavity is local: {} of {first_tets}",
+            s.refilled_tetrahedra
+        );
+        assert_eq!(s.pyramids, f.pyramids);
+        assert!(s.min_dihedral_deg >= f.min_dihedral_deg.min(opts.sliver_target_deg) - 1e-9);
+        assert!(s.slivers <= f.slivers.max(1));
+        let r = assemble3(&tb, &bk, &to, &ok, gap.clone(), None);
+        check_merged(&r, &bk, &ok, 8.0, 0.0);
+        let one = assemble3(&tb, &bk, &to, &ok, single, None);
+        assert!(
+            one.mesh == r.mesh,
+            "1 thread and the pool refill differently"
+        );
+    }
+    // Nothing gave way: no cavity, so the refill falls back to the full fill.
+    let again = refill_gap3(&gap, &tb, &bk, &to, &ok, &opts, Backend::Cgal, None).unwrap();
+    let full = fill_gap3(&tb, &bk, &to, &ok, &opts, Backend::Cgal, None).unwrap();
+    assert_eq!(
+        (
+            again.stats.local_refills,
+            again.stats.local_refill_fallbacks
+        ),
+        (0, 1)
+    );
+    assert_eq!(again.stats.tetrahedra, full.stats.tetrahedra);
+    assert_eq!(again.stats.min_dihedral_deg, full.stats.min_dihedral_deg);
 }
 
 #[test]

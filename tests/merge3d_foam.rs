@@ -138,7 +138,7 @@ fn boat_and_propeller_merges_from_polymesh_folders() {
     let clock = std::time::Instant::now();
     let (mesh, rep) = merge_and_check(&inputs, "OpenFOAM boatAndPropeller");
     // Fill slivers: 4.5° (propeller step) before the smoothing of Steiner points and apexes
-    // and the edge splits (12.1° after).
+    // and the edge splits (12.1° after; 12.4° since the rudder step refills locally).
     let dih = fill_min_dihedral(&rep);
     assert!(
         dih >= 12.0,
@@ -149,6 +149,21 @@ fn boat_and_propeller_merges_from_polymesh_folders() {
         clock.elapsed().as_secs_f64(),
         mesh.cells.len()
     );
+    // The rudder step's clean-up gives way once: its refill is local (only a cavity around
+    // the cells that gave way meshed anew), and every refill is counted as local or not.
+    let fill = |k: usize, key: &str| rep["steps"][k]["fill"][key].as_u64().unwrap();
+    for k in 0..3 {
+        assert_eq!(
+            fill(k, "local_refills") + fill(k, "local_refill_fallbacks"),
+            fill(k, "fill_rounds") - 1,
+            "step {k}"
+        );
+    }
+    assert!(
+        fill(2, "local_refills") >= 1,
+        "the rudder step refills locally"
+    );
+    assert!(fill(2, "refilled_tetrahedra") * 4 < fill(2, "tetrahedra"));
     let comps: Vec<&str> = rep["components"]
         .as_array()
         .unwrap()

@@ -34,10 +34,15 @@
 //! [`Fill3Options::sliver_target_deg`] is diagnosed ([`Sliver3`]: the hull configuration that
 //! forces it and the kept cells shaping it), as is any concave pyramid, so the driver's
 //! clean-up can give way there (`merge::solid`).
+//!
+//! **Refill.** After the clean-up gave way, [`refill_gap3`] keeps the previous fill away from
+//! the change and meshes only a cavity around it (`local`), falling back to a full fill when
+//! that fails.
 
 use std::collections::HashMap;
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::gapfill::{fill_marker, merge_markers, CellSource, ORIGIN_FILL};
@@ -46,6 +51,8 @@ use crate::kernels::{Backend, Facet, Plc, RegionSeed};
 use crate::mesh::validate::tau::tau_worst_sub_tet;
 use crate::mesh::{solid_signed_volume, CellKind, Field, Mesh, NO_MARKER};
 use crate::quality::solid_dihedral_range;
+
+mod local;
 
 type FastMap<K, V> = HashMap<K, V, foldhash::fast::FixedState>;
 
@@ -138,13 +145,21 @@ pub struct Fill3Stats {
     pub slivers_thin_hull_triangle: usize,
     pub slivers_interior: usize,
     /// Steiner points and apexes moved by the sliver smoothing ([`smooth_free_points`]), and
-    /// interior edges of slivers split by a new point ([`split_sliver_edges`]).
+    /// interior edges of slivers split by a new point ([`split_sliver_edges`]); for a local
+    /// refill, those of its cavity.
     pub smoothed_points: usize,
     pub split_edges: usize,
     /// Kept cells the driver's clean-up removed for fill quality (slivers and concave
     /// pyramids forced by the hull), and the fills it took (1: the first fill was good).
     pub removed_for_quality: usize,
     pub fill_rounds: usize,
+    /// Of the refills, those made locally (only a cavity around the hull's change meshed
+    /// anew, [`refill_gap3`]) and those that fell back to a full fill.
+    pub local_refills: usize,
+    pub local_refill_fallbacks: usize,
+    /// Tetrahedra the local refill that made this fill meshed anew (its cavity's; 0 for a
+    /// full fill).
+    pub refilled_tetrahedra: usize,
     /// Thesis's alternative, measured on every kept hexahedron with a hull quad: the
     /// hexahedron split into six pyramids around its centre (mean of its vertices).
     pub thesis_hexahedra: usize,
@@ -255,6 +270,7 @@ fn edge_key(a: u32, b: u32) -> (u32, u32) {
 
 /// One face of the hull, nodes in the combined numbering (background points, then overset
 /// points offset by the background's count), normal into the gap.
+#[derive(Debug, Clone, PartialEq)]
 struct HullFace {
     nodes: Vec<u32>,
     /// The kept cell it bounds: (0 background / 1 overset, cell), or `None` for a wall /
@@ -332,11 +348,29 @@ pub struct GapFill3 {
     global: Vec<u32>,
     pyramids: Vec<[u32; 5]>,
     tets: Vec<[u32; 4]>,
+    /// What a local refill ([`refill_gap3`]) reuses: the hull the fill was made on, the hull
+    /// face under each pyramid, each pyramid's apex height and how it was lowered.
+    hull: Vec<HullFace>,
+    quads: Vec<usize>,
+    heights: Vec<f64>,
+    records: Vec<PyramidRecord>,
+    /// The tetrahedra under the sliver target, which a refill meshes anew too.
+    sliver_tets: Vec<u32>,
     /// Statistics so far: everything but the neighbour volume ratios and the TAU failures,
     /// which [`assemble3`] adds from the merged mesh.
     pub stats: Fill3Stats,
     /// As [`Merged3::slivers`].
     pub slivers: Vec<Sliver3>,
+}
+
+/// How one pyramid's height was found, kept with the pyramid so that a refill that keeps it
+/// still counts it in the statistics.
+#[derive(Debug, Clone, Copy, Default)]
+struct PyramidRecord {
+    /// It failed the TAU check at the requested height.
+    tau_failed_requested: bool,
+    /// Lowering steps for the TAU check, a gap angle, an apex's proximity.
+    lowered: [u32; 3],
 }
 
 /// The gap between the kept cells of two 3D meshes filled: hull, pyramids on the hull's
@@ -352,10 +386,148 @@ pub fn fill_gap3(
     backend: Backend,
     shared: Option<&SharedFill3>,
 ) -> Result<GapFill3> {
-    let dropped = |k: usize, j: usize| shared.is_some_and(|s| s.drop[k].contains(&j));
-    let (background, overset) = (tb.mesh(), to.mesh());
-    let meshes = [background, overset];
+    let topo = [tb, to];
     let keeps = [bg_keep, ov_keep];
+    let (hull, boundary_faces) = build_hull(topo, keeps, opts, shared)?;
+    let meshes = [tb.mesh(), to.mesh()];
+    let h = HullPlc::new(&hull, combined_coord(meshes));
+    let mut stats = initial_stats(&hull, boundary_faces, opts);
+    let (nh, nq) = (h.nh(), h.quads.len());
+
+    // Hull adjustment: pyramids on quads, all erected at the requested height and lowered.
+    let mut heights: Vec<f64> = h
+        .quad_geom
+        .iter()
+        .map(|g| opts.pyramid_height * g.2)
+        .collect();
+    let mut records = vec![PyramidRecord::default(); nq];
+    let mut all_pts = h.pts.clone();
+    all_pts.resize(nh + nq, DVec3::ZERO);
+    lower_pyramids(
+        &h,
+        &mut heights,
+        &vec![true; nq],
+        &mut all_pts,
+        &[],
+        opts,
+        &mut records,
+    )?;
+    thesis_split_measure(&hull, &meshes, &mut stats);
+
+    // PLC.
+    let sizes = plc_sizes(&all_pts, &h.tri_edges, opts.grading);
+    // Connected components of the hull triangles: one hole and one gap seed each.
+    let comp = components(&h.tris, &h.tri_edges);
+    let ncomp = comp.iter().copied().max().map_or(0, |c| c + 1);
+    let mut holes = Vec::new();
+    let mut regions = Vec::new();
+    let mut hole_done = vec![false; ncomp];
+    let mut seed_done = vec![false; ncomp];
+    for (t, tri) in h.tris.iter().enumerate() {
+        let c = comp[t];
+        if !seed_done[c] {
+            seed_done[c] = true;
+            regions.push(gap_seed(&all_pts, tri));
+        }
+        if !hole_done[c] {
+            if let Some((k, cell)) = hull[h.tri_face[t] as usize].kept {
+                hole_done[c] = true;
+                let m = meshes[k];
+                let nodes = m.cells.nodes(cell as usize);
+                holes.push(
+                    nodes.iter().map(|&v| m.points[v as usize]).sum::<DVec3>() / nodes.len() as f64,
+                );
+            }
+        }
+    }
+    let plc = Plc {
+        points: all_pts.clone(),
+        facets: h
+            .tris
+            .iter()
+            .enumerate()
+            .map(|(t, tri)| Facet {
+                polygons: vec![tri.to_vec()],
+                holes: vec![],
+                marker: t as i32 + 1,
+            })
+            .collect(),
+        holes,
+        regions,
+        point_sizes: sizes,
+    };
+    let (out_points, mut fill_tets) = tetrahedralize_gap(&plc, opts, backend)?;
+    check_fill_boundary(&fill_tets, &h.tris, &out_points)?;
+    let pyramids: Vec<[u32; 5]> = (0..nq).map(|k| h.pyramid_nodes(k)).collect();
+    let mut fill_pts = out_points;
+    let free: Vec<bool> = (0..fill_pts.len()).map(|v| v >= nh).collect();
+    stats.smoothed_points = smooth_free_points(
+        &mut fill_pts,
+        &fill_tets,
+        &pyramids,
+        nh,
+        &free,
+        opts.sliver_target_deg + SMOOTH_MARGIN_DEG,
+    );
+    stats.split_edges = split_sliver_edges(
+        &mut fill_pts,
+        &mut fill_tets,
+        &|e| h.tri_edges.contains_key(&e),
+        opts.sliver_target_deg,
+    );
+    Ok(finish_fill(
+        h, hull, fill_pts, fill_tets, heights, records, opts, stats,
+    ))
+}
+
+/// A refill of the gap after the clean-up gave way (cells removed since `prev` was made
+/// with the same meshes, options and backend): local where it can be (module `local`: only a
+/// cavity around the hull's change is meshed anew, the rest of `prev` is kept), else, when
+/// the local refill fails, a full [`fill_gap3`]. `stats.local_refills` is 1 for a local
+/// refill, `stats.local_refill_fallbacks` 1 for a full one.
+#[allow(clippy::too_many_arguments)]
+pub fn refill_gap3(
+    prev: &GapFill3,
+    tb: &Topo3,
+    bg_keep: &[bool],
+    to: &Topo3,
+    ov_keep: &[bool],
+    opts: &Fill3Options,
+    backend: Backend,
+    shared: Option<&SharedFill3>,
+) -> Result<GapFill3> {
+    match local::refill(prev, [tb, to], [bg_keep, ov_keep], opts, backend, shared) {
+        Ok(gap) => Ok(gap),
+        Err(_) => {
+            let mut gap = fill_gap3(tb, bg_keep, to, ov_keep, opts, backend, shared)?;
+            gap.stats.local_refill_fallbacks = 1;
+            Ok(gap)
+        }
+    }
+}
+
+/// Coordinates in the combined numbering (background points, then overset points).
+fn combined_coord<'a>(meshes: [&'a Mesh; 2]) -> impl Fn(u32) -> DVec3 + 'a {
+    let nb = meshes[0].points.len() as u32;
+    move |g: u32| {
+        if g < nb {
+            meshes[0].points[g as usize]
+        } else {
+            meshes[1].points[(g - nb) as usize]
+        }
+    }
+}
+
+/// Checks the fill's input and collects the hull (module doc); returns it with the number
+/// of its faces that are walls / far field of removed cells.
+fn build_hull(
+    topo: [&Topo3; 2],
+    keeps: [&[bool]; 2],
+    opts: &Fill3Options,
+    shared: Option<&SharedFill3>,
+) -> Result<(Vec<HullFace>, usize)> {
+    let dropped = |k: usize, j: usize| shared.is_some_and(|s| s.drop[k].contains(&j));
+    let meshes = [topo[0].mesh(), topo[1].mesh()];
     let names = ["background", "overset"];
     for k in 0..2 {
         if meshes[k].dim != 3 {
@@ -379,23 +551,17 @@ pub fn fill_gap3(
             opts.pyramid_height
         )));
     }
-    let topo = [tb, to];
-    let nb = background.points.len() as u32;
-    let offs = [0u32, nb];
-    let coord = |g: u32| -> DVec3 {
-        if g < nb {
-            background.points[g as usize]
-        } else {
-            overset.points[(g - nb) as usize]
-        }
-    };
-
-    // 1. Hull.
+    let offs = [0u32, meshes[0].points.len() as u32];
     let mut hull: Vec<HullFace> = Vec::new();
     let mut boundary_faces = 0;
-    for k in 0..2 {
+    // The cells' faces looked at in parallel, in chunks joined in cell order.
+    const CHUNK: usize = 8192;
+    let chunk = |k: usize, c: usize| -> (Vec<HullFace>, usize) {
         let (m, t, keep) = (meshes[k], &topo[k], keeps[k]);
-        for (i, (kind, nodes)) in m.cells.iter().enumerate() {
+        let mut hull = Vec::new();
+        let mut boundary_faces = 0;
+        for i in c * CHUNK..m.cells.len().min((c + 1) * CHUNK) {
+            let (kind, nodes) = (m.cells.kind(i), m.cells.nodes(i));
             for (lf, face) in kind.faces().iter().enumerate() {
                 let j = t.face_slot(i, lf);
                 let other = t.across_cell(j);
@@ -422,6 +588,17 @@ pub fn fill_gap3(
                 }
             }
         }
+        (hull, boundary_faces)
+    };
+    for k in 0..2 {
+        let chunks: Vec<(Vec<HullFace>, usize)> = (0..meshes[k].cells.len().div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| chunk(k, c))
+            .collect();
+        for (h, b) in chunks {
+            hull.extend(h);
+            boundary_faces += b;
+        }
     }
     if let Some(s) = shared {
         for z in &s.zipper {
@@ -437,7 +614,11 @@ pub fn fill_gap3(
             "3D fill: the kept cells leave no gap (the hull is empty)".into(),
         ));
     }
-    let mut stats = Fill3Stats {
+    Ok((hull, boundary_faces))
+}
+
+fn initial_stats(hull: &[HullFace], boundary_faces: usize, opts: &Fill3Options) -> Fill3Stats {
+    Fill3Stats {
         hull_faces: hull.len(),
         hull_quads: hull.iter().filter(|f| f.nodes.len() == 4).count(),
         hull_boundary_faces: boundary_faces,
@@ -447,57 +628,66 @@ pub fn fill_gap3(
         thesis_worst_tau_ratio: f64::INFINITY,
         pyramid_worst_tau_ratio: f64::INFINITY,
         ..Default::default()
-    };
+    }
+}
 
-    // PLC numbering: hull points first, then apexes.
-    let mut local: FastMap<u32, u32> = FastMap::default();
-    let mut global: Vec<u32> = Vec::new();
-    let mut pts: Vec<DVec3> = Vec::new();
-    let hull_local: Vec<Vec<u32>> = hull
-        .iter()
-        .map(|f| {
-            f.nodes
-                .iter()
-                .map(|&g| {
-                    *local.entry(g).or_insert_with(|| {
-                        global.push(g);
-                        pts.push(coord(g));
-                        (global.len() - 1) as u32
+/// The hull in PLC numbering: hull points first (`global` maps them to the combined
+/// numbering), then apex `nh + k` of the pyramid on hull face `quads[k]`; the hull
+/// triangles after the adjustment, each with its pyramid (or `u32::MAX`) and hull face, and
+/// the triangles at each edge.
+struct HullPlc {
+    global: Vec<u32>,
+    local: FastMap<u32, u32>,
+    pts: Vec<DVec3>,
+    hull_local: Vec<Vec<u32>>,
+    quads: Vec<usize>,
+    /// Per quad: centre, unit normal into the gap, size (√area).
+    quad_geom: Vec<(DVec3, DVec3, f64)>,
+    tris: Vec<[u32; 3]>,
+    tri_pyramid: Vec<u32>,
+    tri_face: Vec<u32>,
+    tri_edges: FastMap<(u32, u32), Vec<u32>>,
+    /// Median quad size: the proximity grid's cell.
+    cell_size: f64,
+}
+
+impl HullPlc {
+    fn new(hull: &[HullFace], coord: impl Fn(u32) -> DVec3) -> Self {
+        let mut local: FastMap<u32, u32> = FastMap::default();
+        let mut global: Vec<u32> = Vec::new();
+        let mut pts: Vec<DVec3> = Vec::new();
+        let hull_local: Vec<Vec<u32>> = hull
+            .iter()
+            .map(|f| {
+                f.nodes
+                    .iter()
+                    .map(|&g| {
+                        *local.entry(g).or_insert_with(|| {
+                            global.push(g);
+                            pts.push(coord(g));
+                            (global.len() - 1) as u32
+                        })
                     })
-                })
-                .collect()
-        })
-        .collect();
-    let nh = pts.len();
-
-    // 2. Hull adjustment: pyramids on quads.
-    let quads: Vec<usize> = (0..hull.len())
-        .filter(|&f| hull[f].nodes.len() == 4)
-        .collect();
-    let quad_geom: Vec<(DVec3, DVec3, f64)> = quads
-        .iter()
-        .map(|&f| {
-            let q = &hull_local[f];
-            let p = |k: usize| pts[q[k] as usize];
-            let n = (p(2) - p(0)).cross(p(3) - p(1));
-            let centre = (p(0) + p(1) + p(2) + p(3)) / 4.0;
-            (centre, n.normalize_or_zero(), (0.5 * n.length()).sqrt())
-        })
-        .collect();
-    let mut height: Vec<f64> = quad_geom
-        .iter()
-        .map(|g| opts.pyramid_height * g.2)
-        .collect();
-    let apex_of = |k: usize, h: f64| quad_geom[k].0 + quad_geom[k].1 * h;
-    let pyramid_nodes = |k: usize| -> [u32; 5] {
-        let q = &hull_local[quads[k]];
-        [q[0], q[1], q[2], q[3], (nh + k) as u32]
-    };
-    // Hull triangles after adjustment, with their owner: pyramid k or hull face f.
-    let mut tris: Vec<[u32; 3]> = Vec::new();
-    let mut tri_pyramid: Vec<u32> = Vec::new();
-    let mut tri_face: Vec<u32> = Vec::new();
-    {
+                    .collect()
+            })
+            .collect();
+        let nh = pts.len();
+        let quads: Vec<usize> = (0..hull.len())
+            .filter(|&f| hull[f].nodes.len() == 4)
+            .collect();
+        let quad_geom: Vec<(DVec3, DVec3, f64)> = quads
+            .iter()
+            .map(|&f| {
+                let q = &hull_local[f];
+                let p = |k: usize| pts[q[k] as usize];
+                let n = (p(2) - p(0)).cross(p(3) - p(1));
+                let centre = (p(0) + p(1) + p(2) + p(3)) / 4.0;
+                (centre, n.normalize_or_zero(), (0.5 * n.length()).sqrt())
+            })
+            .collect();
+        let mut tris: Vec<[u32; 3]> = Vec::new();
+        let mut tri_pyramid: Vec<u32> = Vec::new();
+        let mut tri_face: Vec<u32> = Vec::new();
         let mut qk = 0;
         for (f, q) in hull_local.iter().enumerate() {
             if q.len() == 3 {
@@ -514,68 +704,119 @@ pub fn fill_gap3(
                 qk += 1;
             }
         }
-    }
-    let mut tri_edges: FastMap<(u32, u32), Vec<u32>> = FastMap::default();
-    for (t, tri) in tris.iter().enumerate() {
-        for i in 0..3 {
-            tri_edges
-                .entry(edge_key(tri[i], tri[(i + 1) % 3]))
-                .or_default()
-                .push(t as u32);
+        let mut tri_edges: FastMap<(u32, u32), Vec<u32>> = FastMap::default();
+        for (t, tri) in tris.iter().enumerate() {
+            for i in 0..3 {
+                tri_edges
+                    .entry(edge_key(tri[i], tri[(i + 1) % 3]))
+                    .or_default()
+                    .push(t as u32);
+            }
+        }
+        let cell_size = {
+            let mut s: Vec<f64> = quad_geom.iter().map(|g| g.2).collect();
+            s.sort_by(f64::total_cmp);
+            s.get(s.len() / 2).copied().unwrap_or(1.0).max(1e-300)
+        };
+        HullPlc {
+            global,
+            local,
+            pts,
+            hull_local,
+            quads,
+            quad_geom,
+            tris,
+            tri_pyramid,
+            tri_face,
+            tri_edges,
+            cell_size,
         }
     }
-    let cell_size = {
-        let mut s: Vec<f64> = quad_geom.iter().map(|g| g.2).collect();
-        s.sort_by(f64::total_cmp);
-        s.get(s.len() / 2).copied().unwrap_or(1.0).max(1e-300)
-    };
+
+    fn nh(&self) -> usize {
+        self.pts.len()
+    }
+
+    fn apex(&self, k: usize, h: f64) -> DVec3 {
+        self.quad_geom[k].0 + self.quad_geom[k].1 * h
+    }
+
+    fn pyramid_nodes(&self, k: usize) -> [u32; 5] {
+        let q = &self.hull_local[self.quads[k]];
+        [q[0], q[1], q[2], q[3], (self.nh() + k) as u32]
+    }
+}
+
+/// Finds the pyramid heights (module doc): each `free` pyramid, from the height `heights`
+/// holds (the requested one), is lowered (× 0.85 a round, down to 1/20 of the request) while
+/// it fails the TAU check, makes a gap angle below [`MIN_GAP_ANGLE_DEG`] with a neighbouring
+/// hull triangle, or its apex comes closer than its height to another hull point, apex or
+/// `obstacles` point (a kept fill's points, for a local refill); the other pyramids keep
+/// their apexes. `all_pts` holds the hull points and the apexes (the kept ones set) and gets
+/// the free apexes.
+fn lower_pyramids(
+    h: &HullPlc,
+    heights: &mut [f64],
+    free: &[bool],
+    all_pts: &mut Vec<DVec3>,
+    obstacles: &[DVec3],
+    opts: &Fill3Options,
+    records: &mut [PyramidRecord],
+) -> Result<()> {
+    let (nh, nq) = (h.nh(), h.quads.len());
+    let is_free = |p: u32| p != u32::MAX && free[p as usize];
     let min_gap = MIN_GAP_ANGLE_DEG.to_radians();
-    let mut all_pts = pts.clone();
-    all_pts.extend((0..quads.len()).map(|k| apex_of(k, height[k])));
-    for k in 0..quads.len() {
-        let py = pyramid_nodes(k);
-        if tau_min_volume(CellKind::Pyramid, &py, &all_pts) <= 0.0 {
-            stats.pyramid_tau_failures_requested += 1;
+    let set_apexes = |all_pts: &mut Vec<DVec3>, heights: &[f64]| {
+        for k in (0..nq).filter(|&k| free[k]) {
+            all_pts[nh + k] = h.apex(k, heights[k]);
         }
+    };
+    set_apexes(all_pts, heights);
+    for k in (0..nq).filter(|&k| free[k]) {
+        let py = h.pyramid_nodes(k);
+        records[k].tau_failed_requested = tau_min_volume(CellKind::Pyramid, &py, all_pts) <= 0.0;
     }
+    let mut grid_pts: Vec<DVec3> = Vec::with_capacity(nh + nq + obstacles.len());
     for round in 0.. {
-        all_pts.truncate(nh);
-        all_pts.extend((0..quads.len()).map(|k| apex_of(k, height[k])));
-        let mut bad = vec![false; quads.len()];
-        for (k, b) in bad.iter_mut().enumerate() {
-            let py = pyramid_nodes(k);
-            if tau_min_volume(CellKind::Pyramid, &py, &all_pts) <= 0.0 {
-                *b = true;
-                stats.lowered_for_tau += 1;
+        set_apexes(all_pts, heights);
+        let mut bad = vec![false; nq];
+        for k in (0..nq).filter(|&k| free[k]) {
+            let py = h.pyramid_nodes(k);
+            if tau_min_volume(CellKind::Pyramid, &py, all_pts) <= 0.0 {
+                bad[k] = true;
+                records[k].lowered[0] += 1;
             }
         }
         // Gap angle at each hull edge between two triangles, one at least of a pyramid.
-        for (&(a, b), ts) in &tri_edges {
+        for (&(a, b), ts) in &h.tri_edges {
             if ts.len() != 2 {
                 continue;
             }
             let (t1, t2) = (ts[0] as usize, ts[1] as usize);
-            let (p1, p2) = (tri_pyramid[t1], tri_pyramid[t2]);
-            if p1 == u32::MAX && p2 == u32::MAX || p1 == p2 {
+            let (p1, p2) = (h.tri_pyramid[t1], h.tri_pyramid[t2]);
+            if p1 == u32::MAX && p2 == u32::MAX || p1 == p2 || !(is_free(p1) || is_free(p2)) {
                 continue;
             }
-            if gap_angle(&all_pts, tris[t1], tris[t2], a, b) < min_gap {
+            if gap_angle(all_pts, h.tris[t1], h.tris[t2], a, b) < min_gap {
                 for p in [p1, p2] {
-                    if p != u32::MAX {
+                    if is_free(p) {
                         bad[p as usize] = true;
-                        stats.lowered_for_gap_angle += 1;
+                        records[p as usize].lowered[1] += 1;
                     }
                 }
             }
         }
-        // Apex against every other hull point and apex.
-        let grid = PointGrid::new(&all_pts, cell_size);
-        for k in 0..quads.len() {
+        // Apex against every other hull point, apex and obstacle.
+        grid_pts.clear();
+        grid_pts.extend_from_slice(all_pts);
+        grid_pts.extend_from_slice(obstacles);
+        let grid = PointGrid::new(&grid_pts, h.cell_size);
+        for k in (0..nq).filter(|&k| free[k]) {
             let apex = all_pts[nh + k];
-            let own = pyramid_nodes(k);
-            if grid.any_within(&all_pts, apex, height[k] * 0.999, &own) {
+            let own = h.pyramid_nodes(k);
+            if grid.any_within(&grid_pts, apex, heights[k] * 0.999, &own) {
                 bad[k] = true;
-                stats.lowered_for_proximity += 1;
+                records[k].lowered[2] += 1;
             }
         }
         if !bad.iter().any(|&b| b) {
@@ -585,28 +826,30 @@ pub fn fill_gap3(
             if !b {
                 continue;
             }
-            let floor = 0.05 * opts.pyramid_height * quad_geom[k].2;
-            if height[k] <= floor * 1.000001 || round > 60 {
-                let c = quad_geom[k].0;
+            let floor = 0.05 * opts.pyramid_height * h.quad_geom[k].2;
+            if heights[k] <= floor * 1.000001 || round > 60 {
+                let c = h.quad_geom[k].0;
                 return Err(Error::Unsupported(format!(
                     "3D fill: no valid pyramid fits on the hull quad centred at ({}, {}, {}) \
                      (hull face {}): the gap is too narrow or folds there",
-                    c.x, c.y, c.z, quads[k]
+                    c.x, c.y, c.z, h.quads[k]
                 )));
             }
-            height[k] = (height[k] * 0.85).max(floor);
+            heights[k] = (heights[k] * 0.85).max(floor);
         }
     }
-    thesis_split_measure(&hull, &meshes, &mut stats);
+    Ok(())
+}
 
-    // 3. PLC.
-    let np = all_pts.len();
-    let mut sizes = vec![0.0f64; np];
-    let mut counts = vec![0usize; np];
-    let mut edges: Vec<(u32, u32)> = tri_edges.keys().copied().collect();
+/// TetGen's point sizes (`m`) on the hull points and apexes: the mean length of each point's
+/// hull edges, limited to grow by at most `grading` × the distance along the edges.
+fn plc_sizes(pts: &[DVec3], edge_map: &FastMap<(u32, u32), Vec<u32>>, grading: f64) -> Vec<f64> {
+    let mut edges: Vec<(u32, u32)> = edge_map.keys().copied().collect();
     edges.sort_unstable();
+    let mut sizes = vec![0.0f64; pts.len()];
+    let mut counts = vec![0usize; pts.len()];
     for &(a, b) in &edges {
-        let l = (all_pts[a as usize] - all_pts[b as usize]).length();
+        let l = (pts[a as usize] - pts[b as usize]).length();
         for v in [a, b] {
             sizes[v as usize] += l;
             counts[v as usize] += 1;
@@ -615,11 +858,17 @@ pub fn fill_gap3(
     for (s, &c) in sizes.iter_mut().zip(&counts) {
         *s /= c.max(1) as f64;
     }
-    let g = opts.grading.max(0.0);
+    grade_sizes(&mut sizes, pts, &edges, grading);
+    sizes
+}
+
+/// Limits `sizes` to grow by at most `grading` × the distance along `edges`.
+fn grade_sizes(sizes: &mut [f64], pts: &[DVec3], edges: &[(u32, u32)], grading: f64) {
+    let g = grading.max(0.0);
     for _ in 0..100 {
         let mut changed = false;
-        for &(a, b) in &edges {
-            let l = (all_pts[a as usize] - all_pts[b as usize]).length();
+        for &(a, b) in edges {
+            let l = (pts[a as usize] - pts[b as usize]).length();
             let (a, b) = (a as usize, b as usize);
             if sizes[a] > sizes[b] + g * l {
                 sizes[a] = sizes[b] + g * l;
@@ -633,117 +882,103 @@ pub fn fill_gap3(
             break;
         }
     }
-    // Connected components of the hull triangles: one hole and one gap seed each.
-    let comp = components(&tris, &tri_edges);
-    let ncomp = comp.iter().copied().max().map_or(0, |c| c + 1);
-    let mut holes = Vec::new();
-    let mut regions = Vec::new();
-    let mut hole_done = vec![false; ncomp];
-    let mut seed_done = vec![false; ncomp];
-    for (t, tri) in tris.iter().enumerate() {
-        let c = comp[t];
-        if !seed_done[c] {
-            seed_done[c] = true;
-            let [a, b, d] = tri.map(|v| all_pts[v as usize]);
-            let n = (b - a).cross(d - a);
-            let size = (0.5 * n.length()).sqrt();
-            regions.push(RegionSeed {
-                point: (a + b + d) / 3.0 + n.normalize_or_zero() * (1e-3 * size),
-                attribute: 1.0,
-                max_volume: 0.0,
-            });
-        }
-        if !hole_done[c] {
-            if let Some((k, cell)) = hull[tri_face[t] as usize].kept {
-                hole_done[c] = true;
-                let m = meshes[k];
-                let nodes = m.cells.nodes(cell as usize);
-                holes.push(
-                    nodes.iter().map(|&v| m.points[v as usize]).sum::<DVec3>() / nodes.len() as f64,
-                );
-            }
-        }
+}
+
+/// A region seed just off triangle `tri` on its normal's side (the gap's).
+fn gap_seed(pts: &[DVec3], tri: &[u32; 3]) -> RegionSeed {
+    let [a, b, d] = tri.map(|v| pts[v as usize]);
+    let n = (b - a).cross(d - a);
+    let size = (0.5 * n.length()).sqrt();
+    RegionSeed {
+        point: (a + b + d) / 3.0 + n.normalize_or_zero() * (1e-3 * size),
+        attribute: 1.0,
+        max_volume: 0.0,
     }
-    let plc = Plc {
-        points: all_pts.clone(),
-        facets: tris
-            .iter()
-            .enumerate()
-            .map(|(t, tri)| Facet {
-                polygons: vec![tri.to_vec()],
-                holes: vec![],
-                marker: t as i32 + 1,
-            })
-            .collect(),
-        holes,
-        regions,
-        point_sizes: sizes,
-    };
+}
+
+/// TetGen on the gap's PLC with the fill's switches: its points and the tetrahedra of the
+/// gap region (attribute 1).
+fn tetrahedralize_gap(
+    plc: &Plc,
+    opts: &Fill3Options,
+    backend: Backend,
+) -> Result<(Vec<DVec3>, Vec<[u32; 4]>)> {
     let switches = format!("pq{}/{}Ym", opts.radius_edge, opts.min_dihedral_deg);
     let tg = backend.plc_tetrahedralizer()?;
     let out = tg
-        .tetrahedralize(&plc, &switches)
+        .tetrahedralize(plc, &switches)
         .map_err(|e| Error::from(e).in_stage("gap", "3D fill tetrahedralization (TetGen)"))?;
-    let mut fill_tets: Vec<[u32; 4]> = out
+    let tets: Vec<[u32; 4]> = out
         .tetrahedra
         .iter()
         .zip(&out.attributes)
         .filter(|(_, &a)| a == 1.0)
         .map(|(t, _)| *t)
         .collect();
-    check_fill_boundary(&fill_tets, &tris, &out.points)?;
-    let pyramids: Vec<[u32; 5]> = (0..quads.len()).map(pyramid_nodes).collect();
-    let mut fill_pts = out.points.clone();
-    stats.smoothed_points = smooth_free_points(
-        &mut fill_pts,
-        &fill_tets,
-        &pyramids,
-        nh,
-        opts.sliver_target_deg + SMOOTH_MARGIN_DEG,
-    );
-    stats.split_edges = split_sliver_edges(
-        &mut fill_pts,
-        &mut fill_tets,
-        &tri_edges,
-        opts.sliver_target_deg,
-    );
-    stats.pyramids = quads.len();
+    Ok((out.points, tets))
+}
+
+/// The fill's statistics over all its cells, its slivers and concave pyramids.
+#[allow(clippy::too_many_arguments)]
+fn finish_fill(
+    h: HullPlc,
+    hull: Vec<HullFace>,
+    fill_pts: Vec<DVec3>,
+    fill_tets: Vec<[u32; 4]>,
+    heights: Vec<f64>,
+    records: Vec<PyramidRecord>,
+    opts: &Fill3Options,
+    mut stats: Fill3Stats,
+) -> GapFill3 {
+    let (nh, nq) = (h.nh(), h.quads.len());
+    let pyramids: Vec<[u32; 5]> = (0..nq).map(|k| h.pyramid_nodes(k)).collect();
+    stats.pyramids = nq;
+    for r in &records {
+        stats.pyramid_tau_failures_requested += usize::from(r.tau_failed_requested);
+        stats.lowered_for_tau += r.lowered[0] as usize;
+        stats.lowered_for_gap_angle += r.lowered[1] as usize;
+        stats.lowered_for_proximity += r.lowered[2] as usize;
+    }
     let mut concave = Vec::new();
-    for k in 0..quads.len() {
-        let frac = height[k] / quad_geom[k].2;
+    for (k, py) in pyramids.iter().enumerate() {
+        let frac = heights[k] / h.quad_geom[k].2;
         if frac < opts.pyramid_height * (1.0 - 1e-12) {
             stats.pyramids_lowered += 1;
         }
         stats.min_pyramid_height = stats.min_pyramid_height.min(frac);
-        let py = pyramid_nodes(k);
-        let tau = tau_min_volume(CellKind::Pyramid, &py, &fill_pts);
-        let vol = solid_signed_volume(CellKind::Pyramid, &py, &fill_pts);
-        let (_, max_dihedral) = solid_dihedral_range(CellKind::Pyramid, &py, &fill_pts);
+        let tau = tau_min_volume(CellKind::Pyramid, py, &fill_pts);
+        let vol = solid_signed_volume(CellKind::Pyramid, py, &fill_pts);
+        let (_, max_dihedral) = solid_dihedral_range(CellKind::Pyramid, py, &fill_pts);
         stats.max_pyramid_dihedral_deg = stats.max_pyramid_dihedral_deg.max(max_dihedral);
         if max_dihedral > 180.0 {
             stats.pyramids_concave += 1;
-            concave.push((fill_pts[nh + k], (max_dihedral, hull[quads[k]].kept)));
+            concave.push((fill_pts[nh + k], (max_dihedral, hull[h.quads[k]].kept)));
         }
         if tau <= 0.0 {
             stats.pyramid_tau_failures += 1;
         }
         stats.pyramid_worst_tau_ratio = stats.pyramid_worst_tau_ratio.min(tau / vol.abs());
     }
-    if quads.is_empty() {
+    if nq == 0 {
         stats.min_pyramid_height = 0.0;
         stats.pyramid_worst_tau_ratio = 0.0;
     }
+    let ranges: Vec<(f64, f64)> = fill_tets
+        .par_iter()
+        .map(|t| tet_dihedral_range(t.map(|v| fill_pts[v as usize])))
+        .collect();
     let mut slivers = diagnose_slivers(
         &SliverInput {
             tets: &fill_tets,
+            ranges: &ranges,
             points: &fill_pts,
-            tris: &tris,
-            tri_face: &tri_face,
+            tris: &h.tris,
+            tri_face: &h.tri_face,
             hull: &hull,
-            hull_local: &hull_local,
-            quads: &quads,
+            hull_local: &h.hull_local,
+            quads: &h.quads,
             nh,
-            np: all_pts.len(),
+            np: nh + nq,
         },
         opts.sliver_target_deg,
         &mut stats,
@@ -757,22 +992,27 @@ pub fn fill_gap3(
             around: cell.into_iter().collect(),
         });
     }
-
-    for t in &fill_tets {
-        let (lo, hi) = tet_dihedral_range(t.map(|v| fill_pts[v as usize]));
+    for &(lo, hi) in &ranges {
         stats.min_dihedral_deg = stats.min_dihedral_deg.min(lo);
         stats.max_dihedral_deg = stats.max_dihedral_deg.max(hi);
     }
     stats.tetrahedra = fill_tets.len();
-    stats.steiner_points = fill_pts.len() - all_pts.len();
-    Ok(GapFill3 {
+    stats.steiner_points = fill_pts.len() - (nh + nq);
+    GapFill3 {
         points: fill_pts,
-        global,
+        global: h.global,
         pyramids,
         tets: fill_tets,
+        hull,
+        quads: h.quads,
+        heights,
+        records,
+        sliver_tets: (0..ranges.len() as u32)
+            .filter(|&t| ranges[t as usize].0 < opts.sliver_target_deg)
+            .collect(),
         stats,
         slivers,
-    })
+    }
 }
 
 /// The merged mesh of the kept cells (the keep flags and shared wall [`fill_gap3`] was
@@ -799,6 +1039,7 @@ pub fn assemble3(
         tets: fill_tets,
         mut stats,
         slivers,
+        ..
     } = gap;
     let nh = global.len();
     // Combined numbering: background, overset, apexes, Steiner points.
@@ -814,14 +1055,20 @@ pub fn assemble3(
     let total = (nb + no) as usize + fill_pts.len() - nh;
     let mut new_index = vec![u32::MAX; total];
     let mut points: Vec<DVec3> = Vec::new();
-    let mut map = |g: u32, p: DVec3, points: &mut Vec<DVec3>| -> u32 {
+    // The point is read only when first met: most of a kept cell's vertices were met before.
+    fn first_met(
+        new_index: &mut [u32],
+        g: u32,
+        p: impl FnOnce() -> DVec3,
+        points: &mut Vec<DVec3>,
+    ) -> u32 {
         let slot = &mut new_index[g as usize];
         if *slot == u32::MAX {
             *slot = points.len() as u32;
-            points.push(p);
+            points.push(p());
         }
         *slot
-    };
+    }
 
     let mut mesh = Mesh::new(3);
     mesh.markers = background.markers.clone();
@@ -835,8 +1082,20 @@ pub fn assemble3(
     };
     let fluid = fill_marker(&mut mesh, meshes);
 
-    let mut origin = Vec::new();
-    let mut sources = Vec::new();
+    // Sized up front: the kept cells are most of the mesh, and growing a few million-entry
+    // arrays by doubling costs as much as filling them.
+    let ncells = keeps
+        .iter()
+        .map(|k| k.iter().filter(|&&x| x).count())
+        .sum::<usize>()
+        + pyramids.len()
+        + fill_tets.len();
+    let nnodes = meshes.iter().map(|m| m.cells.nodes_len()).sum::<usize>();
+    mesh.cells = crate::mesh::Cells::with_capacity(ncells, nnodes);
+    mesh.cell_marker.reserve(ncells);
+    points.reserve(total);
+    let mut origin = Vec::with_capacity(ncells);
+    let mut sources = Vec::with_capacity(ncells);
     let mut buf = Vec::new();
     for k in 0..2 {
         let m = meshes[k];
@@ -845,11 +1104,14 @@ pub fn assemble3(
                 continue;
             }
             buf.clear();
-            buf.extend(
-                nodes
-                    .iter()
-                    .map(|&v| map(v + offs[k], m.points[v as usize], &mut points)),
-            );
+            buf.extend(nodes.iter().map(|&v| {
+                first_met(
+                    &mut new_index,
+                    v + offs[k],
+                    || m.points[v as usize],
+                    &mut points,
+                )
+            }));
             mesh.push_cell(kind, &buf, remap(m.cell_marker[i], k));
             origin.push(k as f64);
             sources.push(if k == 0 {
@@ -861,14 +1123,14 @@ pub fn assemble3(
     }
     let mut fill_id = 0u32;
     for p in &pyramids {
-        let py = p.map(|v| map(plc_global(v), plc_coord(v), &mut points));
+        let py = p.map(|v| first_met(&mut new_index, plc_global(v), || plc_coord(v), &mut points));
         mesh.push_cell(CellKind::Pyramid, &py, fluid);
         origin.push(ORIGIN_FILL);
         sources.push(CellSource::Fill(fill_id));
         fill_id += 1;
     }
     for t in &fill_tets {
-        let tet = t.map(|v| map(plc_global(v), plc_coord(v), &mut points));
+        let tet = t.map(|v| first_met(&mut new_index, plc_global(v), || plc_coord(v), &mut points));
         mesh.push_cell(CellKind::Tetra, &tet, fluid);
         origin.push(ORIGIN_FILL);
         sources.push(CellSource::Fill(fill_id));
@@ -896,7 +1158,14 @@ pub fn assemble3(
                     .map_or(NO_MARKER, |&mk| remap(mk, k));
                 let out_nodes: Vec<u32> = f
                     .iter()
-                    .map(|&v| map(v + offs[k], m.points[v as usize], &mut points))
+                    .map(|&v| {
+                        first_met(
+                            &mut new_index,
+                            v + offs[k],
+                            || m.points[v as usize],
+                            &mut points,
+                        )
+                    })
                     .collect();
                 let kind = if f.len() == 3 {
                     CellKind::Triangle
@@ -919,7 +1188,7 @@ pub fn assemble3(
             // Boundary faces run out of the domain, hull faces into the gap.
             let out_nodes: Vec<u32> = [z[0], z[2], z[1]]
                 .iter()
-                .map(|&g| map(g, coord(g), &mut points))
+                .map(|&g| first_met(&mut new_index, g, || coord(g), &mut points))
                 .collect();
             mesh.push_boundary(CellKind::Triangle, &out_nodes, s.marker);
         }
@@ -949,29 +1218,32 @@ const SMOOTH_MARGIN_DEG: f64 = 3.0;
 /// pyramid nearly flat or concave.
 const PYRAMID_MAX_DIHEDRAL_DEG: f64 = 150.0;
 
-/// Sliver removal by moving the fill's free points (TetGen's Steiner points, index ≥ `nh`,
-/// and the pyramid apexes) without changing the connectivity, as mesh optimizers do
-/// (Freitag & Ollivier-Gooch): TetGen's `q/<dihedral>` bounds the radius-edge ratio only,
-/// and its own optimization cannot flip or move the hull triangles `Y` keeps, so slivers
-/// with a Steiner vertex survive next to the hull. Each free vertex of a tetrahedron under
-/// `target` degrees is moved by a compass search (the six axis directions, steps from half
-/// its star's mean edge length down to 1/64 of it) to the position that maximizes the
+/// Sliver removal by moving the fill's free points (`free`: TetGen's Steiner points and the
+/// pyramid apexes, apex of pyramid k at `nh + k`) without changing the connectivity, as mesh
+/// optimizers do (Freitag & Ollivier-Gooch): TetGen's `q/<dihedral>` bounds the radius-edge
+/// ratio only, and its own optimization cannot flip or move the hull triangles `Y` keeps, so
+/// slivers with a Steiner vertex survive next to the hull. Each free vertex of a tetrahedron
+/// under `target` degrees is moved by a compass search (the six axis directions, steps from
+/// half its star's mean edge length down to 1/64 of it) to the position that maximizes the
 /// smallest dihedral angle of its star, keeping every tetrahedron of the star positive, every
 /// pyramid on it passing the TAU check and convex (largest dihedral under 180°). A hull
 /// point never moves, so the fill stays conformal with the kept cells; the boundary is fixed
-/// and every cell stays positive, so the fill still tiles the gap. Sequential in vertex
-/// order: deterministic. Returns how many points moved.
+/// and every cell stays positive, so the fill still tiles the gap. `tets` must hold every
+/// tetrahedron at a free point. Sequential in vertex order: deterministic (only the first
+/// judging of the tetrahedra runs in parallel). Returns how many points moved.
 fn smooth_free_points(
     pts: &mut [DVec3],
     tets: &[[u32; 4]],
     pyramids: &[[u32; 5]],
     nh: usize,
+    free: &[bool],
     target: f64,
 ) -> usize {
+    let is_free = |v: u32| free.get(v as usize).copied().unwrap_or(false);
     let mut star_t: Vec<Vec<u32>> = vec![Vec::new(); pts.len()];
     for (i, t) in tets.iter().enumerate() {
         for &v in t {
-            if v as usize >= nh {
+            if is_free(v) {
                 star_t[v as usize].push(i as u32);
             }
         }
@@ -982,17 +1254,23 @@ fn smooth_free_points(
     };
     // A cell may shrink to a third of its volume as TetGen made it, no further: the smoothing
     // must not buy angles with the neighbour volume ratio.
-    let tet_floor: Vec<f64> = tets.iter().map(|t| tet_vol(pts, t) / 3.0).collect();
-    let pyr_floor: Vec<f64> = pyramids
-        .iter()
-        .map(|py| solid_signed_volume(CellKind::Pyramid, py, pts) / 3.0)
-        .collect();
-    let pyr_dihedral: Vec<f64> = pyramids
+    let tet_floor: Vec<f64> = tets.par_iter().map(|t| tet_vol(pts, t) / 3.0).collect();
+    // Only the pyramids on a free apex are judged.
+    let apex_pyramid = |v: usize| -> Option<usize> {
+        let k = v.checked_sub(nh)?;
+        pyramids.get(k).filter(|py| py[4] as usize == v).map(|_| k)
+    };
+    let pyr_limits: Vec<(f64, f64)> = pyramids
         .iter()
         .map(|py| {
-            solid_dihedral_range(CellKind::Pyramid, py, pts)
+            if !is_free(py[4]) {
+                return (0.0, 0.0);
+            }
+            let floor = solid_signed_volume(CellKind::Pyramid, py, pts) / 3.0;
+            let dihedral = solid_dihedral_range(CellKind::Pyramid, py, pts)
                 .1
-                .max(PYRAMID_MAX_DIHEDRAL_DEG)
+                .max(PYRAMID_MAX_DIHEDRAL_DEG);
+            (floor, dihedral)
         })
         .collect();
     let tet_q = |p: &[DVec3], i: usize| -> f64 {
@@ -1003,21 +1281,23 @@ fn smooth_free_points(
         tet_dihedral_range(t.map(|v| p[v as usize])).0
     };
     // Quality of v's star with v at its current place: the smallest tetrahedron dihedral
-    // angle, or -1 when a cell is inverted or a pyramid fails.
-    let star_q = |p: &[DVec3], v: usize| -> f64 {
+    // angle, or -1 when a cell is inverted or a pyramid fails. Judging stops at the first
+    // tetrahedron at or under `bar` (the search only takes a place whose star beats it),
+    // its first tetrahedron being the worst at v's last place.
+    let star_q = |p: &[DVec3], star: &[u32], v: usize, bar: f64| -> f64 {
         let mut q = 180.0f64;
-        for &t in &star_t[v] {
+        for &t in star {
             q = q.min(tet_q(p, t as usize));
-            if q < 0.0 {
+            if q <= bar {
                 return q;
             }
         }
-        let k = v - nh;
-        if pyramids.get(k).is_some_and(|py| py[4] as usize == v) {
+        if let Some(k) = apex_pyramid(v) {
             let py = &pyramids[k];
+            let (floor, dihedral) = pyr_limits[k];
             if tau_min_volume(CellKind::Pyramid, py, p) <= 0.0
-                || solid_signed_volume(CellKind::Pyramid, py, p) < pyr_floor[k]
-                || solid_dihedral_range(CellKind::Pyramid, py, p).1 > pyr_dihedral[k]
+                || solid_signed_volume(CellKind::Pyramid, py, p) < floor
+                || solid_dihedral_range(CellKind::Pyramid, py, p).1 > dihedral
             {
                 return -1.0;
             }
@@ -1025,12 +1305,22 @@ fn smooth_free_points(
         q
     };
     let mut moved = vec![false; pts.len()];
+    // Each tetrahedron's quality, judged again only when a vertex of it moved.
+    let mut quality: Vec<f64> = (0..tets.len())
+        .into_par_iter()
+        .map(|i| tet_q(pts, i))
+        .collect();
+    let mut stale: Vec<u32> = Vec::new();
     for _sweep in 0..4 {
+        for &t in &stale {
+            quality[t as usize] = tet_q(pts, t as usize);
+        }
+        stale.clear();
         let mut todo: Vec<u32> = tets
             .iter()
-            .enumerate()
-            .filter(|&(i, _)| tet_q(pts, i) < target)
-            .flat_map(|(_, t)| t.iter().copied().filter(|&v| v as usize >= nh))
+            .zip(&quality)
+            .filter(|&(_, &q)| q < target)
+            .flat_map(|(t, _)| t.iter().copied().filter(|&v| is_free(v)))
             .collect();
         todo.sort_unstable();
         todo.dedup();
@@ -1040,12 +1330,20 @@ fn smooth_free_points(
         let mut any = false;
         for &v in &todo {
             let v = v as usize;
-            let best = star_q(pts, v);
+            let star = &star_t[v];
+            // The worst tetrahedron judged first: it is the one most moves fail on.
+            let mut order = star.clone();
+            if let Some(w) = (0..order.len()).min_by(|&a, &b| {
+                tet_q(pts, order[a] as usize).total_cmp(&tet_q(pts, order[b] as usize))
+            }) {
+                order.swap(0, w);
+            }
+            let best = star_q(pts, &order, v, f64::NEG_INFINITY);
             if best >= target + 10.0 || best < 0.0 {
                 continue;
             }
             let (mut len, mut n) = (0.0, 0usize);
-            for &t in &star_t[v] {
+            for &t in star {
                 for &w in &tets[t as usize] {
                     if w as usize != v {
                         len += (pts[w as usize] - pts[v]).length();
@@ -1055,10 +1353,13 @@ fn smooth_free_points(
             }
             let step = 0.5 * len / n.max(1) as f64;
             let start = pts[v];
-            compass_search(pts, v, step, step / 64.0, best, |p| star_q(p, v));
+            compass_search(pts, v, step, step / 64.0, best, |p, bar| {
+                star_q(p, &order, v, bar)
+            });
             if pts[v] != start {
                 moved[v] = true;
                 any = true;
+                stale.extend_from_slice(&order);
             }
         }
         if !any {
@@ -1070,14 +1371,15 @@ fn smooth_free_points(
 
 /// Compass search: moves `pts[v]` by ±`step` along x, y and z while a move raises
 /// `quality` (by more than 1e-9 over `best`, its value now), halving the step when none does,
-/// down to `floor`. Returns the quality reached.
+/// down to `floor`. `quality(points, bar)` may stop judging once it knows its value is at
+/// or under `bar`. Returns the quality reached.
 fn compass_search(
     pts: &mut [DVec3],
     v: usize,
     mut step: f64,
     floor: f64,
     mut best: f64,
-    quality: impl Fn(&[DVec3]) -> f64,
+    quality: impl Fn(&[DVec3], f64) -> f64,
 ) -> f64 {
     while step >= floor {
         let here = pts[v];
@@ -1091,7 +1393,7 @@ fn compass_search(
             -DVec3::Z,
         ] {
             pts[v] = here + d * step;
-            let q = quality(pts);
+            let q = quality(pts, best + 1e-9);
             if q > best + 1e-9 {
                 best = q;
                 found = Some(pts[v]);
@@ -1107,8 +1409,9 @@ fn compass_search(
 
 /// Sliver removal where the smoothing has nothing to move (a tetrahedron on four hull
 /// points, flat across a shallow fold of the hull): the sliver's interior edge with the
-/// largest dihedral angle (the diagonal it is flat across; hull edges are never split, so the
-/// hull triangles stay whole) gets a new point at its midpoint, every tetrahedron around the
+/// largest dihedral angle (the diagonal it is flat across; a `fixed_edge`, the hull's, and for
+/// a local refill the kept fill's, is never split, so the hull triangles and the kept
+/// tetrahedra stay whole) gets a new point at its midpoint, every tetrahedron around the
 /// edge is split in two, and the point is moved by a compass search to the place that
 /// maximizes the smallest dihedral angle of its star. Kept only when that beats the ring's
 /// smallest angle before; otherwise undone. Sequential, in tetrahedron order. Returns the
@@ -1116,7 +1419,7 @@ fn compass_search(
 fn split_sliver_edges(
     pts: &mut Vec<DVec3>,
     tets: &mut Vec<[u32; 4]>,
-    hull_edges: &FastMap<(u32, u32), Vec<u32>>,
+    fixed_edge: &dyn Fn((u32, u32)) -> bool,
     target: f64,
 ) -> usize {
     let q = |p: &[DVec3], t: &[u32; 4]| -> f64 {
@@ -1126,8 +1429,17 @@ fn split_sliver_edges(
         }
         tet_dihedral_range(c).0
     };
-    let ring_q =
-        |p: &[DVec3], ring: &[[u32; 4]]| ring.iter().map(|t| q(p, t)).fold(180.0, f64::min);
+    // The ring's smallest angle; judging stops at the first tetrahedron at or under `bar`.
+    let ring_q = |p: &[DVec3], ring: &[[u32; 4]], bar: f64| {
+        let mut lo = 180.0f64;
+        for t in ring {
+            lo = lo.min(q(p, t));
+            if lo <= bar {
+                break;
+            }
+        }
+        lo
+    };
     const EDGES: [(usize, usize, usize, usize); 6] = [
         (0, 1, 2, 3),
         (0, 2, 1, 3),
@@ -1143,13 +1455,12 @@ fn split_sliver_edges(
     if bad.is_empty() {
         return 0;
     }
-    let mut at_edge: FastMap<(u32, u32), Vec<u32>> = FastMap::default();
+    // The tetrahedra at each point, in the order they came: those at an edge are those at
+    // one end holding the other.
+    let mut star: Vec<Vec<u32>> = vec![Vec::new(); pts.len()];
     for (i, t) in tets.iter().enumerate() {
-        for &(a, b, _, _) in &EDGES {
-            at_edge
-                .entry(edge_key(t[a], t[b]))
-                .or_default()
-                .push(i as u32);
+        for &v in t {
+            star[v as usize].push(i as u32);
         }
     }
     for i in bad {
@@ -1168,15 +1479,19 @@ fn split_sliver_edges(
                 let y = p(d) - p(a) - e * (p(d) - p(a)).dot(e);
                 (x.angle_between(y), edge_key(t[a], t[b]))
             })
-            .filter(|(_, e)| !hull_edges.contains_key(e))
+            .filter(|&(_, e)| !fixed_edge(e))
             .max_by(|x, y| x.0.total_cmp(&y.0).then(y.1.cmp(&x.1)))
             .map(|(_, e)| e)
         else {
             continue;
         };
-        let around: Vec<u32> = at_edge.get(&(u, v)).cloned().unwrap_or_default();
+        let around: Vec<u32> = star[u as usize]
+            .iter()
+            .copied()
+            .filter(|&k| tets[k as usize].contains(&v))
+            .collect();
         let old: Vec<[u32; 4]> = around.iter().map(|&k| tets[k as usize]).collect();
-        let old_q = ring_q(pts, &old);
+        let old_q = ring_q(pts, &old, f64::NEG_INFINITY);
         let m = pts.len() as u32;
         pts.push((pts[u as usize] + pts[v as usize]) / 2.0);
         // Each tetrahedron (u, v, a, b) becomes (m, v, a, b) and (u, m, a, b): same
@@ -1196,30 +1511,32 @@ fn split_sliver_edges(
             ring.push(y);
         }
         let len = (pts[u as usize] - pts[v as usize]).length();
-        let start_q = ring_q(pts, &ring);
-        let best = compass_search(pts, m as usize, 0.25 * len, len / 256.0, start_q, |p| {
-            ring_q(p, &ring)
-        });
+        let start_q = ring_q(pts, &ring, f64::NEG_INFINITY);
+        let best = compass_search(
+            pts,
+            m as usize,
+            0.25 * len,
+            len / 256.0,
+            start_q,
+            |p, bar| ring_q(p, &ring, bar),
+        );
         if best <= old_q + 1e-9 {
             pts.pop();
             continue;
         }
         // Commit: the first halves replace the old tetrahedra, the second halves are appended.
-        at_edge.remove(&(u, v));
+        star.push(Vec::new());
         for (j, &k) in around.iter().enumerate() {
             let (x, y) = (ring[2 * j], ring[2 * j + 1]);
-            let old_t = tets[k as usize];
-            for &(a, b, _, _) in &EDGES {
-                if let Some(l) = at_edge.get_mut(&edge_key(old_t[a], old_t[b])) {
-                    l.retain(|&z| z != k);
-                }
+            for &w in &tets[k as usize] {
+                star[w as usize].retain(|&z| z != k);
             }
             tets[k as usize] = x;
             let n = tets.len() as u32;
             tets.push(y);
             for (id, tt) in [(k, x), (n, y)] {
-                for &(a, b, _, _) in &EDGES {
-                    at_edge.entry(edge_key(tt[a], tt[b])).or_default().push(id);
+                for &w in &tt {
+                    star[w as usize].push(id);
                 }
             }
         }
@@ -1230,7 +1547,9 @@ fn split_sliver_edges(
 
 /// Smallest and largest dihedral angle (degrees) of a tetrahedron.
 fn tet_dihedral_range(p: [DVec3; 4]) -> (f64, f64) {
-    let (mut lo, mut hi) = (180.0f64, 0.0f64);
+    // The cosines as `angle_between` computes them, compared, and the arc cosine taken of the
+    // two extremes only (it decreases): the hot loops of the smoothing judge a star this way.
+    let (mut cmax, mut cmin) = (f64::NEG_INFINITY, f64::INFINITY);
     for (a, b, c, d) in [
         (0, 1, 2, 3),
         (0, 2, 1, 3),
@@ -1242,17 +1561,24 @@ fn tet_dihedral_range(p: [DVec3; 4]) -> (f64, f64) {
         let e = (p[b] - p[a]).normalize_or_zero();
         let u = p[c] - p[a] - e * (p[c] - p[a]).dot(e);
         let v = p[d] - p[a] - e * (p[d] - p[a]).dot(e);
-        let ang = u.angle_between(v).to_degrees();
-        lo = lo.min(ang);
-        hi = hi.max(ang);
+        let cos = (u.dot(v) / (u.length_squared() * v.length_squared()).sqrt()).clamp(-1.0, 1.0);
+        if !cos.is_nan() {
+            cmax = cmax.max(cos);
+            cmin = cmin.min(cos);
+        }
     }
-    (lo, hi)
+    if cmax == f64::NEG_INFINITY {
+        return (180.0, 0.0);
+    }
+    (cmax.acos().to_degrees(), cmin.acos().to_degrees())
 }
 
 /// What [`diagnose_slivers`] looks at, in PLC numbering: hull points `< nh`, apexes
 /// `nh..np` (apex `nh + k` on hull quad `quads[k]`), Steiner points from `np`.
 struct SliverInput<'a> {
     tets: &'a [[u32; 4]],
+    /// Per tetrahedron: its smallest and largest dihedral angle.
+    ranges: &'a [(f64, f64)],
     points: &'a [DVec3],
     tris: &'a [[u32; 3]],
     tri_face: &'a [u32],
@@ -1350,12 +1676,11 @@ fn diagnose_slivers(inp: &SliverInput, target: f64, stats: &mut Fill3Stats) -> V
             .min()
     };
     let mut found = Vec::new();
-    for tet in inp.tets {
-        let p = tet.map(|v| inp.points[v as usize]);
-        let (lo, _) = tet_dihedral_range(p);
+    for (tet, &(lo, _)) in inp.tets.iter().zip(inp.ranges) {
         if lo >= target {
             continue;
         }
+        let p = tet.map(|v| inp.points[v as usize]);
         let [a, b, c, d] = *tet;
         let mut on_hull: Vec<(u32, u32)> = Vec::new();
         for (f, opp) in [
@@ -1591,16 +1916,26 @@ fn quality_stats(mesh: &Mesh, sources: &[CellSource], stats: &mut Fill3Stats) {
             }
         }
     }
+    // The cells at the fill, found (and the fill cells TAU-checked) in parallel, then
+    // taken in cell order.
+    let near: Vec<u32> = (0..mesh.cells.len())
+        .into_par_iter()
+        .with_min_len(4096)
+        .filter(|&i| is_fill(i) || mesh.cells.nodes(i).iter().any(|&v| on_fill[v as usize]))
+        .map(|i| i as u32)
+        .collect();
+    stats.tau_failures += near
+        .par_iter()
+        .filter(|&&i| {
+            let i = i as usize;
+            is_fill(i) && tau_min_volume(mesh.cells.kind(i), mesh.cells.nodes(i), pts) <= 0.0
+        })
+        .count();
     let mut faces: FastMap<FaceKey, (u32, u32)> = FastMap::default();
     let mut vol: FastMap<u32, f64> = FastMap::default();
-    for (i, (kind, nodes)) in mesh.cells.iter().enumerate() {
-        let fill = is_fill(i);
-        if !fill && !nodes.iter().any(|&v| on_fill[v as usize]) {
-            continue;
-        }
-        if fill && tau_min_volume(kind, nodes, pts) <= 0.0 {
-            stats.tau_failures += 1;
-        }
+    for &i in &near {
+        let i = i as usize;
+        let (kind, nodes) = (mesh.cells.kind(i), mesh.cells.nodes(i));
         let mut touched = false;
         for face in kind.faces() {
             if !face.iter().all(|&k| on_fill[nodes[k] as usize]) {

@@ -13,7 +13,7 @@ pub use super::session3::Session3;
 use super::{MergeOptions, PrepareInfo, Progress};
 use crate::component3::{transform_mesh3, Component3, Motion3, Placed3, Rigid3};
 use crate::gapfill::fill3::{
-    assemble3, fill_gap3, Fill3Options, Fill3Stats, GapFill3, Sliver3, SliverCause,
+    assemble3, fill_gap3, refill_gap3, Fill3Options, Fill3Stats, GapFill3, Sliver3, SliverCause,
 };
 use crate::gapfill::{CellSource, ORIGIN_FILL};
 use crate::holecut::blank3::{
@@ -253,23 +253,25 @@ pub(super) fn merge_placed3(
             }
             Ok(Some(z))
         };
-        let fill = |b: &Blanked| {
+        let fill = |b: &Blanked, prev: Option<&GapFill3>| {
             let z = zip_of(b)?;
-            fill_gap3(
-                &tb,
+            let (bk, ok, z) = (
                 &b.background.keep,
-                &to,
                 &b.overset.keep,
-                &volume.fill,
-                backend,
                 z.as_ref().map(|z| &z.fill),
-            )
+            );
+            match prev {
+                None => fill_gap3(&tb, bk, &to, ok, &volume.fill, backend, z),
+                Some(p) => refill_gap3(p, &tb, bk, &to, ok, &volume.fill, backend, z),
+            }
         };
-        let mut gap = fill(&blanked).map_err(|e| e.in_stage(&names[k], "gap fill (TetGen)"))?;
-        let (quality_removed, rounds) =
-            give_way_for_fill(&tb, &to, &mut blanked, memo, &mut gap, volume, &fill);
-        gap.stats.removed_for_quality = quality_removed;
-        gap.stats.fill_rounds = rounds;
+        let mut gap =
+            fill(&blanked, None).map_err(|e| e.in_stage(&names[k], "gap fill (TetGen)"))?;
+        let gave = give_way_for_fill(&tb, &to, &mut blanked, memo, &mut gap, volume, &fill);
+        gap.stats.removed_for_quality = gave.removed;
+        gap.stats.fill_rounds = gave.rounds;
+        gap.stats.local_refills = gave.local;
+        gap.stats.local_refill_fallbacks = gave.fallbacks;
         let zipped = zip_of(&blanked)?;
         let merged = assemble3(
             &tb,
@@ -470,14 +472,25 @@ fn overset_layer_kept(to: &Topo3, b: &Blanked) -> usize {
         .count()
 }
 
+/// What [`give_way_for_fill`] did.
+struct GaveWay {
+    /// Cells removed for fill quality in the kept blanking (notches included).
+    removed: usize,
+    /// Fills made, and of the refills those made locally and those that fell back to a
+    /// full fill ([`refill_gap3`]).
+    rounds: usize,
+    local: usize,
+    fallbacks: usize,
+}
+
 /// The clean-up gives way where the hull forces fill slivers or concave pyramids (as in 2D,
 /// the coarser side steps back until the gap can be filled well): the cells
-/// [`quality_removals`] picks are removed, the clean-up is swept again and the gap refilled,
-/// at most [`MAX_FILL_ROUNDS`] fills. The best fill (fewest concave pyramids, then the
-/// largest smallest dihedral angle) is kept, with its blanking; a clean-up that fails or
-/// would cost a boundary-layer cell of the overset (the sweeps remove cells around those
-/// that gave way), or a refill that fails, ends the search. Returns the cells removed for
-/// fill quality in the kept blanking (notches included) and the fills made.
+/// [`quality_removals`] picks are removed, the clean-up is swept again and the gap refilled
+/// (locally around what changed since the last fill, [`refill_gap3`]), at most
+/// [`MAX_FILL_ROUNDS`] fills. The best fill (fewest concave pyramids, then the largest
+/// smallest dihedral angle) is kept, with its blanking; a clean-up that fails or would cost a
+/// boundary-layer cell of the overset (the sweeps remove cells around those that gave way),
+/// or a refill that fails, ends the search.
 fn give_way_for_fill(
     tb: &Topo3,
     to: &Topo3,
@@ -485,16 +498,17 @@ fn give_way_for_fill(
     mut memo: CleanupMemo,
     merged: &mut GapFill3,
     volume: &VolumeOptions,
-    fill: &dyn Fn(&Blanked) -> Result<GapFill3>,
-) -> (usize, usize) {
+    fill: &dyn Fn(&Blanked, Option<&GapFill3>) -> Result<GapFill3>,
+) -> GaveWay {
     let score = |m: &GapFill3| (m.stats.pyramids_concave, -m.stats.min_dihedral_deg);
     let layer = overset_layer_kept(to, blanked);
     let mut trial = blanked.clone();
-    let mut slivers = merged.slivers.clone();
-    let mut rounds = 1;
+    // The last fill, made on `trial` before its latest removals: what a refill starts from.
+    let mut last = merged.clone();
+    let (mut rounds, mut local, mut fallbacks) = (1, 0, 0);
     let mut stale = 0;
     while rounds < MAX_FILL_ROUNDS {
-        let pick = quality_removals(tb, to, &slivers);
+        let pick = quality_removals(tb, to, &last.slivers);
         if pick.is_empty() {
             break;
         }
@@ -504,24 +518,33 @@ fn give_way_for_fill(
             _ => break,
         }
         rounds += 1;
-        let Ok(m) = fill(&trial) else { break };
-        slivers = m.slivers.clone();
+        let Ok(m) = fill(&trial, Some(&last)) else {
+            break;
+        };
+        local += m.stats.local_refills;
+        fallbacks += m.stats.local_refill_fallbacks;
         if score(&m) < score(merged) {
-            *merged = m;
+            *merged = m.clone();
             *blanked = trial.clone();
             stale = 0;
         } else {
             stale += 1;
-            if stale >= MAX_STALE_FILLS {
-                break;
-            }
+        }
+        last = m;
+        if stale >= MAX_STALE_FILLS {
+            break;
         }
     }
     let removed = [Reason::FillQuality, Reason::Notch]
         .iter()
         .map(|&r| blanked.background.removed_by(r) + blanked.overset.removed_by(r))
         .sum();
-    (removed, rounds)
+    GaveWay {
+        removed,
+        rounds,
+        local,
+        fallbacks,
+    }
 }
 
 fn parts_name(names: &[String]) -> String {
@@ -834,10 +857,12 @@ impl MergeReport3 {
             let _ = writeln!(
                 s,
                 "  step {}: fill quality: {} cells removed by the clean-up for it (notches and \
-                 slivers), {} fill(s), {} points smoothed; {} tetrahedra under {:.0}°",
+                 slivers), {} fill(s) ({} refilled locally), {} points smoothed; {} tetrahedra \
+                 under {:.0}°",
                 st.overset,
                 f.removed_for_quality,
                 f.fill_rounds,
+                f.local_refills,
                 f.smoothed_points,
                 f.slivers,
                 f.sliver_target_deg

@@ -163,6 +163,11 @@ impl Cells {
         self.kinds.len()
     }
 
+    /// Vertex slots over all cells.
+    pub fn nodes_len(&self) -> usize {
+        self.nodes.len()
+    }
+
     pub fn is_empty(&self) -> bool {
         self.kinds.is_empty()
     }
