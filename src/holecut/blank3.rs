@@ -1230,30 +1230,30 @@ fn segment_segment_distance(p1: DVec3, q1: DVec3, p2: DVec3, q2: DVec3) -> f64 {
     ((p1 + d1 * s) - (p2 + d2 * t)).length()
 }
 
-fn segment_triangle_distance(p: DVec3, q: DVec3, t: &[DVec3; 3]) -> f64 {
-    if segment_hits_triangle(p, q, t) {
-        return 0.0;
-    }
-    let mut d = (closest_on_triangle(p, t[0], t[1], t[2]) - p)
-        .length()
-        .min((closest_on_triangle(q, t[0], t[1], t[2]) - q).length());
-    for k in 0..3 {
-        d = d.min(segment_segment_distance(p, q, t[k], t[(k + 1) % 3]));
-    }
-    d
-}
-
-/// Distance between two closed triangles (0 when they meet).
+/// Distance between two closed triangles (0 when they meet): an edge of one through the
+/// other, else the least of the vertex–triangle and edge–edge distances (the terms of the
+/// six edge–triangle distances, each taken once).
 pub(crate) fn tri_tri_distance(a: &[DVec3; 3], b: &[DVec3; 3]) -> f64 {
-    let mut d = f64::INFINITY;
     for k in 0..3 {
-        d = d.min(segment_triangle_distance(a[k], a[(k + 1) % 3], b));
-        if d == 0.0 {
+        if segment_hits_triangle(a[k], a[(k + 1) % 3], b)
+            || segment_hits_triangle(b[k], b[(k + 1) % 3], a)
+        {
             return 0.0;
         }
-        d = d.min(segment_triangle_distance(b[k], b[(k + 1) % 3], a));
-        if d == 0.0 {
-            return 0.0;
+    }
+    let mut d = f64::INFINITY;
+    for k in 0..3 {
+        d = d.min((closest_on_triangle(a[k], b[0], b[1], b[2]) - a[k]).length());
+        d = d.min((closest_on_triangle(b[k], a[0], a[1], a[2]) - b[k]).length());
+    }
+    for k in 0..3 {
+        for m in 0..3 {
+            d = d.min(segment_segment_distance(
+                a[k],
+                a[(k + 1) % 3],
+                b[m],
+                b[(m + 1) % 3],
+            ));
         }
     }
     d
