@@ -258,8 +258,30 @@ pub fn signed_distance_3d(
     if triangles.is_empty() {
         return Ok(vec![f64::INFINITY; queries.len()]);
     }
-    let index = cp.triangles_3d(points, triangles)?;
+    let mut d = unsigned_distances(points, triangles, queries, cp)?;
     let test = InsideTest::new(points, triangles).map_err(KernelError::InvalidInput)?;
+    queries
+        .par_chunks(BATCH)
+        .zip(d.par_chunks_mut(BATCH))
+        .for_each(|(q, d)| {
+            for (&p, d) in q.iter().zip(d) {
+                if *d != 0.0 && test.contains(p) == (inside == Inside::Negative) {
+                    *d = -*d;
+                }
+            }
+        });
+    Ok(d)
+}
+
+/// The distances from `queries` to the triangles by the closest-primitive kernel, in fixed
+/// batches over the thread pool.
+fn unsigned_distances(
+    points: &[DVec3],
+    triangles: &[[u32; 3]],
+    queries: &[DVec3],
+    cp: &dyn ClosestPrimitiveBuilder,
+) -> KernelResult<Vec<f64>> {
+    let index = cp.triangles_3d(points, triangles)?;
     let chunks: Vec<Vec<f64>> = queries
         .par_chunks(BATCH)
         .map(|q| -> KernelResult<Vec<f64>> {
@@ -272,20 +294,7 @@ pub fn signed_distance_3d(
                 q.len()
             ];
             index.closest(q, &mut out)?;
-            Ok(q.iter()
-                .zip(&out)
-                .map(|(&p, c)| {
-                    let d = c.distance;
-                    if d == 0.0 {
-                        return 0.0;
-                    }
-                    if test.contains(p) == (inside == Inside::Negative) {
-                        -d
-                    } else {
-                        d
-                    }
-                })
-                .collect())
+            Ok(out.iter().map(|c| c.distance).collect())
         })
         .collect::<KernelResult<_>>()?;
     Ok(chunks.concat())
@@ -307,24 +316,8 @@ pub fn signed_distance_on_octree(
     if triangles.is_empty() {
         return Ok(vec![f64::INFINITY; queries.len()]);
     }
-    let index = cp.triangles_3d(points, triangles)?;
+    let mut d = unsigned_distances(points, triangles, queries, cp)?;
     let test = InsideTest::new(points, triangles).map_err(KernelError::InvalidInput)?;
-    let chunks: Vec<Vec<f64>> = queries
-        .par_chunks(BATCH)
-        .map(|q| -> KernelResult<Vec<f64>> {
-            let mut out = vec![
-                Closest {
-                    point: DVec3::ZERO,
-                    primitive: 0,
-                    distance: 0.0,
-                };
-                q.len()
-            ];
-            index.closest(q, &mut out)?;
-            Ok(out.iter().map(|c| c.distance).collect())
-        })
-        .collect::<KernelResult<_>>()?;
-    let mut d = chunks.concat();
     // Nodes on one side for sure, joined: two corners of a leaf whose distances add up to
     // more than the length between them (by a margin far beyond the closest-point
     // round-off). One ray per class, from its smallest node.

@@ -268,6 +268,19 @@ fn edge_key(a: u32, b: u32) -> (u32, u32) {
     (a.min(b), a.max(b))
 }
 
+/// PLC facets of hull triangles, each its own facet, marked by its index + 1 (TetGen's
+/// markers start at 1).
+fn triangle_facets(tris: &[[u32; 3]]) -> Vec<Facet> {
+    tris.iter()
+        .enumerate()
+        .map(|(t, tri)| Facet {
+            polygons: vec![tri.to_vec()],
+            holes: vec![],
+            marker: t as i32 + 1,
+        })
+        .collect()
+}
+
 /// One face of the hull, nodes in the combined numbering (background points, then overset
 /// points offset by the background's count), normal into the gap.
 #[derive(Debug, Clone, PartialEq)]
@@ -442,16 +455,7 @@ pub fn fill_gap3(
     }
     let plc = Plc {
         points: all_pts.clone(),
-        facets: h
-            .tris
-            .iter()
-            .enumerate()
-            .map(|(t, tri)| Facet {
-                polygons: vec![tri.to_vec()],
-                holes: vec![],
-                marker: t as i32 + 1,
-            })
-            .collect(),
+        facets: triangle_facets(&h.tris),
         holes,
         regions,
         point_sizes: sizes,

@@ -317,15 +317,7 @@ pub(super) fn refill(
         .collect();
     let plc = Plc {
         points: plc_pts,
-        facets: plc_tris
-            .iter()
-            .enumerate()
-            .map(|(t, tri)| Facet {
-                polygons: vec![tri.to_vec()],
-                holes: vec![],
-                marker: t as i32 + 1,
-            })
-            .collect(),
+        facets: triangle_facets(&plc_tris),
         holes: Vec::new(),
         regions,
         point_sizes: sizes,
