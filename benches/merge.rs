@@ -41,6 +41,10 @@ struct Run {
     stages: BTreeMap<String, f64>,
     /// Peak resident set of the child, KiB.
     hwm_kb: u64,
+    /// Over the steps: input nodes (background + overset) and seconds of the blanking by D
+    /// with its clean-up sweeps.
+    blank_nodes: usize,
+    blank_seconds: f64,
 }
 
 fn stages(m: &MergedMany) -> BTreeMap<String, f64> {
@@ -105,6 +109,12 @@ fn child(dir: &Path, kernel: &str, out: &Path) {
         write,
         stages: stages(&m),
         hwm_kb: vm_hwm_kb(),
+        blank_nodes: m
+            .steps
+            .iter()
+            .map(|s| s.background.points.len() + s.overset.points.len())
+            .sum(),
+        blank_seconds: m.steps.iter().map(|s| s.outcome.blank_seconds).sum(),
     };
     println!("RESULT {}", serde_json::to_string(&run).expect("json"));
 }
@@ -278,6 +288,16 @@ fn main() {
         });
         row("merge / I/O floor (goal <= 3)", &|r| {
             format!("{:.2}", r.merge / floor_of(r))
+        });
+        row("blanking (s; by D + clean-up, all steps)", &|r| {
+            format!("{:.3}", r.blank_seconds)
+        });
+        // TIOGA (Exawind's overset connectivity) blanks about 1e6 nodes per second per core.
+        row("blanking, input nodes / s / thread (TIOGA ~1e6)", &|r| {
+            format!(
+                "{:.2e}",
+                r.blank_nodes as f64 / r.blank_seconds.max(1e-12) / r.threads as f64
+            )
         });
         row("peak RSS (MiB)", &|r| {
             format!("{:.0}", r.hwm_kb as f64 / 1024.0)

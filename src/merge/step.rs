@@ -229,6 +229,9 @@ pub struct MergeOutcome {
     /// Fill triangles still under the guaranteed angle
     /// ([`FillOptions::guaranteed_angle_deg`]), worst first, with their causes.
     pub fill_slivers: Vec<FillSliver>,
+    /// Seconds of the blanking by D and its clean-up sweeps (before any give-way round):
+    /// what an overset connectivity library's blanking rate is compared with.
+    pub blank_seconds: f64,
 }
 
 /// Blanking, clean-up, hull, fill and assembly for one background and one overset mesh.
@@ -337,7 +340,9 @@ pub(crate) fn merge_pair_validated(
         to.share_walls(ov, &s.overset_edges, true);
         tb.share_walls(bg, &s.background_edges, false);
     }
+    let clock = std::time::Instant::now();
     let mut blanked = blank_topo(bg, ov, &tb, &to, d, &opts.cleanup);
+    let blank_seconds = clock.elapsed().as_secs_f64();
     if blanked.overset.kept() == 0 {
         return Err(Error::InvalidMesh(
             "overset: no cell lies inside the hole-cutting region D (do the components \
@@ -439,5 +444,6 @@ pub(crate) fn merge_pair_validated(
         shared_wall,
         shared_wall_lines,
         fill_slivers,
+        blank_seconds,
     })
 }
