@@ -1042,11 +1042,14 @@ fn topology<K: Copy + Ord + Send + Sync>(
     for e in 0..mesh.boundary.len() {
         let kind = mesh.boundary.kind(e);
         let nodes = mesh.boundary.nodes(e);
-        let marker = match mesh.boundary_marker[e] {
-            NO_MARKER => String::new(),
-            m => format!(" (marker '{}')", mesh.markers[m as usize].name),
+        // Only for a finding: a string per element adds up on large boundaries.
+        let desc = || {
+            let marker = match mesh.boundary_marker[e] {
+                NO_MARKER => String::new(),
+                m => format!(" (marker '{}')", mesh.markers[m as usize].name),
+            };
+            format!("boundary element {e}{marker}, a {}", describe(kind, nodes))
         };
-        let desc = format!("boundary element {e}{marker}, a {}", describe(kind, nodes));
         let problem = element_problem(kind, nodes, bdim).or_else(|| {
             (mesh.dim == 3 && kind == CellKind::Polygon)
                 .then(|| "is a polygon, but the faces of 3D cells are triangles or quads".into())
@@ -1056,7 +1059,7 @@ fn topology<K: Copy + Ord + Send + Sync>(
                 kind,
                 vec![],
                 nodes.iter().map(|&x| x as usize).collect(),
-                format!("{desc}, {msg}"),
+                format!("{}, {msg}", desc()),
             );
             f.boundary = vec![e];
             f
