@@ -190,7 +190,10 @@ pub fn shells(mesh: &Mesh) -> Result<Vec<Shell>, String> {
 /// findings, in any order: the same shells and errors as [`shells`], without matching the
 /// faces again.
 pub(crate) fn shells_of_faces(mesh: &Mesh, faces: &[(u32, u32)]) -> Result<Vec<Shell>, String> {
-    check_cells(mesh)?;
+    // The validation that found the faces checked the arrays and every cell already.
+    if mesh.dim != 3 || mesh.cells.len() > MAX_CELLS {
+        check_cells(mesh)?;
+    }
     let mut bfaces: Vec<BFace> = faces
         .iter()
         .map(|&(cell, local)| BFace { cell, local })
