@@ -72,16 +72,12 @@ pub struct Component3 {
 }
 
 impl Component3 {
-    /// Checks the mesh and finds its shells. Errors name the component: not 3D, an invalid
-    /// mesh (the first `validate` finding: an inverted cell, a non-manifold face, ...), an
-    /// open or non-manifold boundary shell.
-    pub fn boundaries(mesh: Mesh, name: &str) -> Result<(Mesh, Surface, Vec<Surface>)> {
-        Self::boundaries_and_faces(mesh, name).map(|(m, o, w, _)| (m, o, w))
-    }
-
-    /// [`Component3::boundaries`] and the face matching the validation made.
+    /// Checks the mesh and finds its shells (outer, walls), with the face matching the
+    /// validation made. Errors name the component: not 3D, an invalid mesh (the first
+    /// `validate` finding: an inverted cell, a non-manifold face, ...), an open or
+    /// non-manifold boundary shell.
     #[allow(clippy::type_complexity)]
-    fn boundaries_and_faces(
+    fn boundaries(
         mesh: Mesh,
         name: &str,
     ) -> Result<(Mesh, Surface, Vec<Surface>, Option<Vec<u32>>)> {
@@ -99,7 +95,7 @@ impl Component3 {
         if mesh.cells.is_empty() {
             return Err(bad("has no cells".into()));
         }
-        let (report, faces) = validate_with_faces(&mesh);
+        let (report, faces) = validate_with_faces(&mesh, true);
         if let Some(f) = report.of_kind(FindingKind::Inverted).next() {
             return Err(bad(format!("has an inverted cell: {}", f.message)));
         }
@@ -136,7 +132,7 @@ impl Component3 {
         opts: &GridOptions,
         backend: Backend,
     ) -> Result<Component3> {
-        let (mesh, outer, walls, across) = Self::boundaries_and_faces(mesh, name)?;
+        let (mesh, outer, walls, across) = Self::boundaries(mesh, name)?;
         let bad = |msg: String| Error::Component {
             component: name.to_string(),
             msg,
@@ -219,6 +215,11 @@ impl Component3 {
             medial_targets: medial_count,
             face_across: across.map(Arc::new),
         })
+    }
+
+    /// The prepare's face matching ([`Component3::face_across`]) as a slice.
+    pub fn face_matching(&self) -> Option<&[u32]> {
+        self.face_across.as_deref().map(Vec::as_slice)
     }
 
     pub fn has_walls(&self) -> bool {

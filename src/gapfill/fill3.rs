@@ -268,6 +268,19 @@ fn edge_key(a: u32, b: u32) -> (u32, u32) {
     (a.min(b), a.max(b))
 }
 
+/// The triangles at each edge (sorted vertex pair) of `tris`, in triangle order.
+fn edge_triangles(tris: &[[u32; 3]]) -> FastMap<(u32, u32), Vec<u32>> {
+    let mut out: FastMap<(u32, u32), Vec<u32>> = FastMap::default();
+    for (t, tri) in tris.iter().enumerate() {
+        for i in 0..3 {
+            out.entry(edge_key(tri[i], tri[(i + 1) % 3]))
+                .or_default()
+                .push(t as u32);
+        }
+    }
+    out
+}
+
 /// PLC facets of hull triangles, each its own facet, marked by its index + 1 (TetGen's
 /// markers start at 1).
 fn triangle_facets(tris: &[[u32; 3]]) -> Vec<Facet> {
@@ -708,15 +721,7 @@ impl HullPlc {
                 qk += 1;
             }
         }
-        let mut tri_edges: FastMap<(u32, u32), Vec<u32>> = FastMap::default();
-        for (t, tri) in tris.iter().enumerate() {
-            for i in 0..3 {
-                tri_edges
-                    .entry(edge_key(tri[i], tri[(i + 1) % 3]))
-                    .or_default()
-                    .push(t as u32);
-            }
-        }
+        let tri_edges = edge_triangles(&tris);
         let cell_size = {
             let mut s: Vec<f64> = quad_geom.iter().map(|g| g.2).collect();
             s.sort_by(f64::total_cmp);

@@ -1870,7 +1870,7 @@ mod tests {
                 m.push_cell(kind, nodes, crate::mesh::NO_MARKER);
             }
         }
-        let (report, faces) = crate::mesh::validate::validate_with_faces(&m);
+        let (report, faces) = crate::mesh::validate::validate_with_faces(&m, true);
         assert!(report.findings.is_empty(), "{:?}", report.findings);
         let across = faces.unwrap().across;
         for background in [true, false] {

@@ -408,6 +408,11 @@ impl Region3 {
     /// root.
     pub fn value(&self, p: DVec3) -> Option<f64> {
         let l = self.tree.locate(p)?;
+        Some(self.value_in_leaf(l, p))
+    }
+
+    /// [`Region3::value`] at `p` in leaf `l` (the leaf holding it).
+    fn value_in_leaf(&self, l: usize, p: DVec3) -> f64 {
         let leaf = self.tree.leaf(l);
         let c = leaf.lo + DVec3::splat(0.5 * leaf.size);
         let face = face_of_offset(p - c);
@@ -419,7 +424,7 @@ impl Region3 {
                 best = (m, (0..4).map(|i| lam[i] * t[i].f).sum());
             }
         });
-        Some(best.1)
+        best.1
     }
 
     /// True when the interpolant is positive at `p`; false outside the root.
@@ -429,10 +434,10 @@ impl Region3 {
         };
         // Every node of the leaf on one side: so is the interpolant, which the leaf's tets
         // build from those values and their means (most queries are far from D's boundary).
-        if let Some(s) = uniform_sign(&self.tree, &self.field, l) {
-            return s;
+        match uniform_sign(&self.tree, &self.field, l) {
+            Some(s) => s,
+            None => self.value_in_leaf(l, p) > 0.0,
         }
-        self.value(p).is_some_and(|v| v > 0.0)
     }
 
     /// Volume of {φ > 0}, exact for the piecewise-linear field (summed per tet).

@@ -185,17 +185,14 @@ pub(super) fn merge_placed3(
         // Side by side: each build has serial passes (the face sweep, the vertex stars).
         // The prepares' face matchings hold for the components' meshes wherever they are
         // placed; a later step's background is the merge so far.
-        fn faces(c: &Component3) -> Option<&[u32]> {
-            c.face_across.as_deref().map(Vec::as_slice)
-        }
         let bg_faces = if k == 1 {
-            faces(placed[0].component)
+            placed[0].component.face_matching()
         } else {
             None
         };
         let (tb, to) = rayon::join(
             || Topo3::with_faces(&result, bg_faces, true, "background"),
-            || Topo3::with_faces(&ov_mesh, faces(ov.component), false, "overset"),
+            || Topo3::with_faces(&ov_mesh, ov.component.face_matching(), false, "overset"),
         );
         let (mut tb, mut to) = (tb.map_err(pair_err)?, to.map_err(pair_err)?);
         let found = find_shared3(&tb, &to, &names, &origin, k, opts)?;
@@ -989,7 +986,7 @@ fn output_report(m: &MergedMany3) -> OutputReport3 {
             by_origin[slot].1 += 1;
         }
     }
-    let (report, faces) = crate::mesh::validate::validate_with_faces(mesh);
+    let (report, faces) = crate::mesh::validate::validate_with_faces(mesh, false);
     let volume = mesh.total_measure();
     // A clean report comes with the boundary faces: no second face matching.
     let enclosed = match &faces {

@@ -189,7 +189,7 @@ impl ValidationReport {
 
 /// Checks every invariant and reports all findings (not only the first).
 pub fn validate(mesh: &Mesh) -> ValidationReport {
-    validate_with_faces(mesh).0
+    validate_with_faces(mesh, false).0
 }
 
 /// The faces [`validate_with_faces`] matched on a 3D mesh without findings, so later
@@ -201,12 +201,16 @@ pub(crate) struct MatchedFaces {
     pub boundary: Vec<(u32, u32)>,
     /// Per face slot (the cells' faces numbered in cell order, each cell's in
     /// [`CellKind::faces`] order) the cell across it, `u32::MAX` on the boundary: the
-    /// hole cutting's face topology (`holecut::blank3::Topo3`).
+    /// hole cutting's face topology (`holecut::blank3::Topo3`). Empty unless asked for.
     pub across: Vec<u32>,
 }
 
-/// [`validate`], and for a 3D mesh without findings its matched faces.
-pub(crate) fn validate_with_faces(mesh: &Mesh) -> (ValidationReport, Option<MatchedFaces>) {
+/// [`validate`], and for a 3D mesh without findings its matched faces (`across`: with the
+/// cell across every face slot, which only a prepare keeps).
+pub(crate) fn validate_with_faces(
+    mesh: &Mesh,
+    across: bool,
+) -> (ValidationReport, Option<MatchedFaces>) {
     if let Some(report) = inconsistent(mesh) {
         return (report, None);
     }
@@ -241,12 +245,12 @@ pub(crate) fn validate_with_faces(mesh: &Mesh) -> (ValidationReport, Option<Matc
     duplicate_points(mesh, &point_ok, tol, &mut findings);
 
     if mesh.dim == 2 {
-        let topo = topology(mesh, &cell_ok, key2, lead2, &mut findings);
+        let topo = topology(mesh, &cell_ok, key2, lead2, false, &mut findings);
         finish(mesh, &topo, &point_ok, tol, &mut findings, &mut report);
         loops_2d(mesh, &topo, &mut findings, &mut report);
         crossing_boundary(mesh, &report.loops, tol, &mut findings);
     } else {
-        let topo = topology(mesh, &cell_ok, key3, lead3, &mut findings);
+        let topo = topology(mesh, &cell_ok, key3, lead3, across, &mut findings);
         finish(mesh, &topo, &point_ok, tol, &mut findings, &mut report);
         non_conformal_3d(mesh, &topo, &mut findings);
         // With every cell usable and no finding, every face key is in one or two cells,
@@ -279,7 +283,7 @@ pub(crate) fn boundary_loops_2d(mesh: &Mesh) -> ValidationReport {
         .into_par_iter()
         .map(|i| structure_problem(mesh, i).is_none())
         .collect();
-    let topo = topology(mesh, &cell_ok, key2, lead2, &mut findings);
+    let topo = topology(mesh, &cell_ok, key2, lead2, false, &mut findings);
     report.regions = topo.regions;
     report.boundary_facets = topo.bnd.len();
     loops_2d(mesh, &topo, &mut findings, &mut report);
@@ -863,7 +867,7 @@ struct Topo<K> {
     regions: usize,
     /// Per boundary element: index into `bnd` when it matches a boundary facet.
     elem_facet: Vec<Option<usize>>,
-    /// 3D: per face slot the cell across it (`u32::MAX`: none); empty in 2D.
+    /// Per face slot the cell across it (`u32::MAX`: none) when asked; else empty.
     across: Vec<u32>,
 }
 
@@ -887,6 +891,7 @@ fn topology<K: Copy + Ord + Send + Sync>(
     cell_ok: &[bool],
     keyfn: fn(&[u32]) -> (K, bool),
     lead: fn(&K) -> u32,
+    match_across: bool,
     findings: &mut Vec<Finding>,
 ) -> Topo<K> {
     let n = mesh.cells.len();
@@ -915,8 +920,8 @@ fn topology<K: Copy + Ord + Send + Sync>(
     let recs = sort_by_lead(&blocks, mesh.points.len(), |r| lead(&r.key));
     drop(blocks);
 
-    // 3D: the cell across each face slot (see MatchedFaces), for the hole cutting.
-    let (face_off, mut across) = if mesh.dim == 3 {
+    // When asked (3D): the cell across each face slot (see MatchedFaces).
+    let (face_off, mut across) = if match_across {
         let mut off = Vec::with_capacity(n + 1);
         off.push(0u32);
         for i in 0..n {

@@ -267,15 +267,7 @@ pub(super) fn refill(
         .collect();
     let plc_pts: Vec<DVec3> = plc_idx.iter().map(|&v| fill_pts[v as usize]).collect();
     let hull_sizes = plc_sizes(&all_pts, &h.tri_edges, opts.grading);
-    let mut cav_edges: FastMap<(u32, u32), Vec<u32>> = FastMap::default();
-    for (t, tri) in plc_tris.iter().enumerate() {
-        for i in 0..3 {
-            cav_edges
-                .entry(edge_key(tri[i], tri[(i + 1) % 3]))
-                .or_default()
-                .push(t as u32);
-        }
-    }
+    let cav_edges = edge_triangles(&plc_tris);
     let mut edges: Vec<(u32, u32)> = cav_edges.keys().copied().collect();
     edges.sort_unstable();
     let mut sizes: Vec<f64> = plc_idx
