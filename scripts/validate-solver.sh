@@ -8,16 +8,21 @@
 #   scripts/validate-solver.sh [OUT_DIR]          (default: target/validate-solver)
 #
 # Environment:
-#   CASES="naca0012"        cases to run (naca0012 at three levels; 30p30n at level 0 only,
-#                           merged only: the bundled fixtures and case file)
-#   FIRST_HEIGHT_SCALE=1    30p30n: scales every element's first boundary-layer height,
-#   LAYERS_DELTA=0          and adds to its layer count (validate_solver.py p30n_geo)
-#   LEVELS="0 1 2"          refinement levels (0 = coarsest = the bundled fixtures; each level
-#                           divides every recipe length by sqrt(2))
+#   CASES="naca0012 30p30n sphere"
+#                           cases to run (30p30n: the bundled case file's four components,
+#                           scripts/validate_30p30n.py; sphere: the 3D fixtures, laminar;
+#                           Chimera is set up for naca0012 only)
+#   LEVELS="0 1 2"          refinement levels (0 = coarsest = the bundled fixtures' recipe;
+#                           each level divides every recipe length by sqrt(2))
 #   KINDS="single chimera merged"
 #   ITER=3000               iteration budget (simpleFoam also stops on residualControl 1e-5)
-#   SETTINGS=tutorial       solver settings: the airFoil2D tutorial's SIMPLE, or simplec
-#                           (overSimpleFoam diverges with simplec: see validate_solver.py)
+#   SETTINGS=               solver settings of every case: tutorial (the airFoil2D tutorial's
+#                           SIMPLE) or simplec; empty: each case's own (naca0012 tutorial,
+#                           30p30n simplec; overSimpleFoam diverges with simplec)
+#   PROBE_ITER=300          a case whose own settings are not the tutorial's also runs its
+#                           single and merged meshes of the first level with the tutorial's
+#                           SIMPLE for this many iterations (kinds single-tutorial,
+#                           merged-tutorial: evidence of where those settings fail); 0: none
 #   OVERMEND=...            the binary (default: target/release/overmend)
 #   NICE=19                 niceness of every mesher and solver process
 # The report says "partial" unless LEVELS has three levels and ITER >= 3000.
@@ -25,11 +30,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
 OUT=$(realpath -m "${1:-target/validate-solver}")
-CASES=${CASES:-naca0012}
+CASES=${CASES:-naca0012 30p30n sphere}
 LEVELS=${LEVELS:-0 1 2}
 KINDS=${KINDS:-single chimera merged}
 ITER=${ITER:-3000}
-export SETTINGS=${SETTINGS:-tutorial}
+export SETTINGS=${SETTINGS:-}
+PROBE_ITER=${PROBE_ITER:-300}
 OVERMEND=${OVERMEND:-$ROOT/target/release/overmend}
 NICE=${NICE:-19}
 # The system python (Debian's python3-matplotlib draws the plots), not one a version
@@ -54,14 +60,14 @@ run() { nice -n "$NICE" "$@"; }
 
 # Runs the solver in a case dir and records run.json (the report reads logs from there).
 solve() {
-    local dir=$1 case=$2 kind=$3 level=$4 app=$5
+    local dir=$1 case=$2 kind=$3 level=$4 app=$5 iter=${6:-$ITER} settings=${7:-$($PY settings "$2")}
     run checkMesh -case "$dir" >"$dir/log.checkMesh" 2>&1 || true
     local t0 t1
     t0=$(date +%s.%N)
     run "$app" -case "$dir" >"$dir/log.simpleFoam" 2>&1 || echo "  $app exited with $?" >&2
     t1=$(date +%s.%N)
-    printf '{"case": "%s", "kind": "%s", "level": %d, "iter": %d, "solver": "%s", "wall_time_s": %.2f}\n' \
-        "$case" "$kind" "$level" "$ITER" "$app" "$(echo "$t1 - $t0" | bc)" >"$dir/run.json"
+    printf '{"case": "%s", "kind": "%s", "level": %d, "iter": %d, "solver": "%s", "settings": "%s", "wall_time_s": %.2f}\n' \
+        "$case" "$kind" "$level" "$iter" "$app" "$settings" "$(echo "$t1 - $t0" | bc)" >"$dir/run.json"
     echo "  $kind L$level: $(grep -E '^\s+cells:' "$dir/log.checkMesh" | awk '{print $2}') cells," \
         "$(grep -cE '^Time = ' "$dir/log.simpleFoam") iterations," \
         "$(printf '%.0f' "$(echo "$t1 - $t0" | bc)") s" >&2
@@ -75,23 +81,31 @@ for case in $CASES; do
         rm -rf "$base"
         mkdir -p "$base/geo"
         echo "$case level $level" >&2
-        $PY geo "$case" "$level" "$base/geo" >&2
+        # 30p30n's recipe meshes its own .geo (gmsh 4.8.4 needs retries on its boundary
+        # layers) and writes single.msh; the shell meshes whatever is left.
+        run $PY geo "$case" "$level" "$base/geo" >&2
         for g in "$base"/geo/*.geo; do
-            run gmsh -2 -format msh22 "$g" -o "${g%.geo}.msh" >"${g%.geo}.log" 2>&1
+            [ -f "${g%.geo}.msh" ] || run gmsh -2 -format msh22 "$g" -o "${g%.geo}.msh" >"${g%.geo}.log" 2>&1
         done
-        for kind in $KINDS; do
+        probe=
+        if [ "$PROBE_ITER" -gt 0 ] && [ "$level" = "$(echo $LEVELS | cut -d' ' -f1)" ] \
+            && [ "$($PY settings "$case")" != tutorial ]; then
+            probe="single-tutorial merged-tutorial"
+        fi
+        for kind in $KINDS $probe; do
             dir="$base/$kind"
-            # 30p30n: four components by the bundled case file, no single-domain recipe, and
-            # no Chimera set-up for more than two zones.
-            if [ -f "$base/geo/case.toml" ] && [ "$kind" != merged ]; then
-                echo "  $case: no $kind recipe, skipped" >&2
+            # Chimera is set up for two 2D zones: not for 30p30n's four, nor in 3D.
+            if [ "$kind" = chimera ] && { [ -f "$base/geo/case.toml" ] || [ "$case" = sphere ]; }; then
+                echo "  $case: no Chimera set-up (two 2D zones only), skipped" >&2
                 continue
             fi
-            case $kind in
+            iter=$ITER settings=
+            if [[ $kind == *-tutorial ]]; then iter=$PROBE_ITER settings=tutorial; fi
+            case ${kind%-tutorial} in
             single)
                 run "$OVERMEND" convert "$base/geo/single.msh" "$dir/" >&2
-                $PY foamcase "$dir" "$ITER"
-                solve "$dir" "$case" "$kind" "$level" simpleFoam
+                SETTINGS=${settings:-$SETTINGS} $PY foamcase "$dir" "$iter" "$case"
+                solve "$dir" "$case" "$kind" "$level" simpleFoam "$iter" "$settings"
                 ;;
             merged)
                 if [ -f "$base/geo/case.toml" ]; then
@@ -100,8 +114,8 @@ for case in $CASES; do
                     run "$OVERMEND" merge "$base/geo/background.msh" "$base/geo/nearbody.msh" -o "$dir/" \
                         >"$base/merge.log" 2>&1
                 fi
-                $PY foamcase "$dir" "$ITER"
-                solve "$dir" "$case" "$kind" "$level" simpleFoam
+                SETTINGS=${settings:-$SETTINGS} $PY foamcase "$dir" "$iter" "$case"
+                solve "$dir" "$case" "$kind" "$level" simpleFoam "$iter" "$settings"
                 ;;
             chimera)
                 command -v overSimpleFoam >/dev/null || { echo "  no overSimpleFoam: chimera skipped" >&2; continue; }
@@ -112,7 +126,7 @@ for case in $CASES; do
                 $PY setspan "$base/bg" 0.1
                 $PY setspan "$dir" 0.1 overset
                 (cd "$dir" && run mergeMeshes -overwrite . "$base/bg" >log.mergeMeshes 2>&1)
-                $PY foamcase "$dir" "$ITER" chimera
+                $PY foamcase "$dir" "$ITER" "$case" chimera
                 run topoSet -case "$dir" >"$dir/log.topoSet" 2>&1
                 run setFields -case "$dir" >"$dir/log.setFields" 2>&1
                 solve "$dir" "$case" "$kind" "$level" overSimpleFoam
@@ -125,13 +139,13 @@ done
 
 nlev=$(wc -w <<<"$LEVELS")
 partial=true
-# Partial until every bundled 2D case runs (30p30n has level 0 only).
+# Partial until every bundled 2D case runs.
 [ "$nlev" -ge 3 ] && [ "$ITER" -ge 3000 ] && [[ " $CASES " == *" 30p30n "* ]] && [[ " $CASES " == *" naca0012 "* ]] && partial=false
 foam=$(grep -ho 'OPENFOAM=[0-9]*' "$OUT"/runs/*/*/*/log.simpleFoam 2>/dev/null | sort -u | xargs) || foam=OpenFOAM
 cat >"$OUT/run-info.json" <<EOF
 {"date": "$(date -u '+%Y-%m-%d %H:%M UTC')", "machine": "$(uname -srm), $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)",
  "load": "$START_LOAD", "partial": $partial, "settings": "$SETTINGS",
- "command": "CASES='$CASES' LEVELS='$LEVELS' KINDS='$KINDS' ITER=$ITER SETTINGS=$SETTINGS scripts/validate-solver.sh",
+ "command": "CASES='$CASES' LEVELS='$LEVELS' KINDS='$KINDS' ITER=$ITER SETTINGS='$SETTINGS' PROBE_ITER=$PROBE_ITER scripts/validate-solver.sh",
  "solver": "simpleFoam / overSimpleFoam, $foam"}
 EOF
 $PY report "$OUT/runs" "$OUT"

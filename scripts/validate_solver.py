@@ -2,9 +2,10 @@
 """Helper of scripts/validate-solver.sh: mesh recipes, OpenFOAM case files, and the report.
 
     validate_solver.py geo CASE LEVEL OUT_DIR      .geo files of one refinement level
-    validate_solver.py foamcase CASE_DIR ITER [chimera]
+    validate_solver.py foamcase CASE_DIR ITER CASE [chimera]
                                                    0/, constant/, system/ for simpleFoam
                                                    (or overSimpleFoam on two zones)
+    validate_solver.py settings CASE                 the solver settings of CASE ($SETTINGS or its own)
     validate_solver.py setspan CASE_DIR T [PATCH]  slab of span T; PATCH becomes type overset
     validate_solver.py report RUN_ROOT OUT_DIR     validation.json, VALIDATION.md, plots
 
@@ -20,19 +21,35 @@ import json
 import math
 import os
 import re
+import subprocess
 import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 R = math.sqrt(2.0)  # refinement ratio between levels (lengths)
 
-# Flow of the airFoil2D tutorial: |U| = 26 m/s at 8 degrees, nu = 1e-5, chord 1 (Re 2.6e6).
+# Flow of the airFoil2D tutorial: |U| = 26 m/s at 8 degrees; NACA0012 with its nu = 1e-5 on
+# chord 1 (Re 2.6e6); 30P30N at Re 1e6 on its stowed chord (issue 12), whose wall-resolved
+# layers (first cell y+ about 1) the tutorial's SIMPLE does not take on any mesh, single or
+# merged (validate_30p30n.py): its default settings are SIMPLEC. Forces: lRef = the chord,
+# moments about the quarter chord.
 ALPHA_DEG = 8.0
 U_INF = 26.0
-NU = 1.0e-5
-# Spalart-Allmaras free stream nuTilda = 3 nu (NASA TMR) instead of the tutorial's 0.14,
-# which is nut/nu = 14000 and swamps the boundary layer.
-NUTILDA_INF = 3.0 * NU
+FLOW = {
+    "naca0012": dict(chord=1.0, nu=1.0e-5, settings="tutorial"),
+    "30p30n": dict(chord=0.5588, nu=U_INF * 0.5588 / 1.0e6, settings="simplec"),
+    # 3D: the bundled sphere (diameter 1) in its box, laminar at Re 100 (steady and
+    # axisymmetric up to Re ~ 210; drag coefficient about 1.09 in free flow), reference area
+    # the sphere's cross-section.
+    "sphere": dict(chord=1.0, nu=U_INF * 1.0 / 100.0, settings="tutorial", laminar=True,
+                   area=math.pi / 4.0),
+}
+
+
+def nutilda_inf(nu):
+    """Spalart-Allmaras free stream nuTilda = 3 nu (NASA TMR) instead of the tutorial's 0.14,
+    which is nut/nu = 14000 and swamps the boundary layer."""
+    return 3.0 * nu
 
 
 # ---------------------------------------------------------------- meshes
@@ -80,43 +97,31 @@ def naca_single(mg, far_lc):
     return "// single-domain NACA0012 (validate_solver.py)\n" + "\n".join(out) + "\n"
 
 
-def p30n_geo(level, out_dir):
-    """The 30P30N case at level 0 only: the bundled fixtures' recipe (make_geo.py; its wall
-    points are the .dat's, and gmsh 4.8.4 segfaults on a boundary layer over walls split
-    finer) and the bundled case.toml (slat +4 degrees). No single-domain mesh: gmsh 4.8.4's
-    one boundary layer over the three walls folds cells at the trailing-edge fans (checkMesh:
-    non-orthogonality 180 degrees at the main and flap trailing edges). FIRST_HEIGHT_SCALE
-    multiplies every element's first boundary-layer height and LAYERS_DELTA is added to its
-    layer count. Issue 12: with the fixtures' wall-resolved layers (first cell y+ about 1)
-    the tutorial's SIMPLE diverges (FPE at iteration 28) in the components' own
-    boundary-layer cells, as it does on a single-domain NACA0012 mesh with a first height of
-    3e-5 chord; FIRST_HEIGHT_SCALE=10 LAYERS_DELTA=-6 converged in 3000 iterations, but
-    FIRST_HEIGHT_SCALE=3 LAYERS_DELTA=-3 diverged at 31 and FIRST_HEIGHT_SCALE=10
-    LAYERS_DELTA=-8 at 85: the tutorial's SIMPLE is marginal on these layers."""
-    if level != 0:
-        raise SystemExit("validate_solver.py: 30p30n has level 0 only (the .dat wall points)")
-    sys.path.insert(0, os.path.join(ROOT, "tests", "fixtures", "30p30n", "elements"))
-    import make_geo as mg
-    scale = float(os.environ.get("FIRST_HEIGHT_SCALE", "1"))
-    delta = int(os.environ.get("LAYERS_DELTA", "0"))
-    files = {"30p30n_background.geo": mg.background()}
-    for name, p in mg.ELEMENTS.items():
-        q = dict(p)
-        q["h1"] = p["h1"] * scale
-        q["layers"] = max(1, p["layers"] + delta)
-        files["30p30n_%s.geo" % name] = mg.nearbody(name, q)
-        print("30p30n %s: first height %.3g, %d layers" % (name, q["h1"], q["layers"]))
-    case = open(os.path.join(ROOT, "tests", "fixtures", "30p30n", "case.toml")).read()
-    files["case.toml"] = case.replace("elements/", "")
-    for name, text in files.items():
-        with open(os.path.join(out_dir, name), "w") as f:
-            f.write(text)
+def sphere_geo(level, out_dir):
+    """The 3D sphere case: the bundled fixtures' .geo (tests/fixtures/sphere) meshed by gmsh
+    -3 with every cell size divided by R**level (the prism layer's heights and count stay,
+    as in scripts/bench3d_meshes.sh): nearbody = sphere_overset (prism layer, fringe sphere),
+    background = box_tet (tetrahedral box, no holes), single = sphere_single (the same sphere,
+    prism layer and box as one domain)."""
+    src = os.path.join(ROOT, "tests", "fixtures", "sphere")
+    for name, geo_name in (("nearbody", "sphere_overset"), ("background", "box_tet"),
+                           ("single", "sphere_single")):
+        msh = os.path.join(out_dir, name + ".msh")
+        with open(os.path.join(out_dir, name + ".log"), "w") as log:
+            subprocess.run(["gmsh", "-3", "-format", "msh22", "-setnumber", "scale",
+                            "%.10g" % R ** level, os.path.join(src, geo_name + ".geo"),
+                            "-o", msh], stdout=log, stderr=subprocess.STDOUT, check=True)
+    print("sphere level %d: sizes divided by %.4g" % (level, R ** level))
 
 
 def geo(case, level, out_dir):
     os.makedirs(out_dir, exist_ok=True)
+    if case == "sphere":
+        return sphere_geo(level, out_dir)
     if case == "30p30n":
-        return p30n_geo(level, out_dir)
+        sys.path.insert(0, HERE)
+        import validate_30p30n
+        return validate_30p30n.geo(level, out_dir)
     if case != "naca0012":
         raise SystemExit("validate_solver.py: no recipe for case %r" % case)
     mg, far_lc = naca_module(level)
@@ -188,7 +193,10 @@ def setspan(case_dir, t, overset_patch=None):
         open(path, "w").write(text)
 
 
-def foamcase(case_dir, iters, chimera=False, settings="tutorial"):
+def foamcase(case_dir, iters, case, chimera=False, settings=None):
+    flow = FLOW[case]
+    settings = settings or flow["settings"]
+    nu, nt = flow["nu"], nutilda_inf(flow["nu"])
     a = math.radians(ALPHA_DEG)
     u = "(%.10g %.10g 0)" % (U_INF * math.cos(a), U_INF * math.sin(a))
     ps = patches(case_dir)
@@ -211,21 +219,24 @@ def foamcase(case_dir, iters, chimera=False, settings="tutorial"):
         "0/p": field("p", "volScalarField", "[0 2 -2 0 0 0 0]", "0", bcs(
             ["type freestreamPressure;", "freestreamValue uniform 0;", "value uniform 0;"],
             ["type zeroGradient;"])),
-        "0/nuTilda": field("nuTilda", "volScalarField", "[0 2 -1 0 0 0 0]", "%g" % NUTILDA_INF, bcs(
-            ["type freestream;", "freestreamValue uniform %g;" % NUTILDA_INF],
+        "0/nuTilda": field("nuTilda", "volScalarField", "[0 2 -1 0 0 0 0]", "%g" % nt, bcs(
+            ["type freestream;", "freestreamValue uniform %g;" % nt],
             ["type fixedValue;", "value uniform 0;"])),
         "0/nut": field("nut", "volScalarField", "[0 2 -1 0 0 0 0]", "0", bcs(
             ["type calculated;", "value uniform 0;"],
             ["type nutUSpaldingWallFunction;", "value uniform 0;"])),
         "constant/transportProperties": HEADER % ("dictionary", "transportProperties")
-        + "transportModel Newtonian;\nnu %g;\n" % NU,
+        + "transportModel Newtonian;\nnu %.8g;\n" % nu,
         "constant/turbulenceProperties": HEADER % ("dictionary", "turbulenceProperties")
-        + "simulationType RAS;\nRAS\n{\n    RASModel SpalartAllmaras;\n    turbulence on;\n"
-          "    printCoeffs on;\n}\n",
+        + ("simulationType laminar;\n" if flow.get("laminar") else
+           "simulationType RAS;\nRAS\n{\n    RASModel SpalartAllmaras;\n    turbulence on;\n"
+           "    printCoeffs on;\n}\n"),
         "system/controlDict": HEADER % ("dictionary", "controlDict") + CONTROL % dict(
             iters=iters, walls=" ".join(walls), lift="(%.10g %.10g 0)" % (-math.sin(a), math.cos(a)),
             drag="(%.10g %.10g 0)" % (math.cos(a), math.sin(a)), uinf=U_INF,
-            aref="%.10g" % span(case_dir)),
+            aref="%.10g" % (flow["area"] if "area" in flow else span(case_dir) * flow["chord"]),
+            lref="%.10g" % flow["chord"],
+            cofr="(%.10g 0 0)" % (0.25 * flow["chord"])),
         "system/fvSchemes": HEADER % ("dictionary", "fvSchemes") + SCHEMES,
         "system/fvSolution": HEADER % ("dictionary", "fvSolution") + SOLUTION[settings],
     }
@@ -323,10 +334,10 @@ functions
         rhoInf 1;
         liftDir %(lift)s;
         dragDir %(drag)s;
-        CofR (0.25 0 0);
+        CofR %(cofr)s;
         pitchAxis (0 0 1);
         magUInf %(uinf)g;
-        lRef 1;
+        lRef %(lref)s;
         Aref %(aref)s;
     }
 }
@@ -349,8 +360,11 @@ wallDist { method meshWave; }
 """
 
 # The airFoil2D tutorial's solvers and SIMPLE (p relaxed 0.3, U and nuTilda 0.7): the settings
-# a user starts from. SETTINGS=simplec selects SIMPLEC (consistent, p relTol 0.01), with which
-# issue 12 got the merged 30P30N to converge where the tutorial's SIMPLE diverged; but
+# a user starts from. SETTINGS=simplec selects SIMPLEC (consistent, p relTol 0.01, U and
+# nuTilda relaxed 0.8), with which the 30P30N meshes converge where the tutorial's SIMPLE
+# diverges. (On the 30P30N single mesh of level 0, 2000 iterations: U and nuTilda at 0.9 leave
+# CD oscillating by 0.38 % from one iteration to the next; 0.9 and 0.7, 0.17 %; 0.8 and 0.8,
+# 0.07 %, with CL steady to 1e-5.) But
 # overSimpleFoam (v1912) diverges with it from the second iteration on the NACA0012 Chimera
 # components, so a case that runs Chimera keeps the tutorial's SIMPLE.
 SOLUTION = {
@@ -385,7 +399,7 @@ SIMPLE
 }
 relaxationFactors
 {
-    equations { U 0.9; nuTilda 0.9; }
+    equations { U 0.8; nuTilda 0.8; }
 }
 """,
 }
@@ -474,6 +488,7 @@ def report(run_root, out_dir):
         d = os.path.dirname(meta_path)
         rec = dict(case=meta["case"], kind=meta["kind"], level=meta["level"],
                    wall_time_s=meta.get("wall_time_s"), iter_budget=meta.get("iter"),
+                   settings=meta.get("settings"),
                    checkmesh=checkmesh_verdict(os.path.join(d, "log.checkMesh")),
                    cells=checkmesh_cells(os.path.join(d, "log.checkMesh")))
         log = os.path.join(d, "log.simpleFoam")
@@ -504,7 +519,7 @@ def report(run_root, out_dir):
     with open(os.path.join(out_dir, "validation.json"), "w") as f:
         json.dump(slim, f, indent=1)
         f.write("\n")
-    plots = make_plots(records, out_dir)
+    plots = make_plots([r for r in records if not probe(r)], out_dir)
     write_md(records, out_dir, plots)
 
 
@@ -662,6 +677,12 @@ def fmt(x, spec="%.5f"):
     return "-" if x is None else spec % x
 
 
+def probe(record):
+    """A run with the tutorial's settings on a case whose own settings differ: evidence of
+    where those settings fail, not a result."""
+    return record["kind"].endswith("-tutorial")
+
+
 def write_md(records, out_dir, plots):
     meta = {}
     mp = os.path.join(out_dir, "run-info.json")
@@ -678,7 +699,7 @@ def write_md(records, out_dir, plots):
         missing = sorted({"naca0012", "30p30n"} - {r["case"] for r in records})
         if missing:
             why.append("case(s) not run: %s" % ", ".join(missing))
-        if any(not r["converged"] for r in records):
+        if any(not r["converged"] for r in records if not probe(r)):
             why.append("unconverged runs (their forces are not results)")
         out += ["**PARTIAL RUN: not the full validation of issue 12.** Reduced: %s."
                 % "; ".join(why or ["see the command"]), ""]
@@ -687,10 +708,17 @@ def write_md(records, out_dir, plots):
                                                           meta.get("load", "?")),
             "- command: `%s`" % meta.get("command", "?"),
             "- solver: %s" % meta.get("solver", "simpleFoam (OpenFOAM v1912)"),
-            "- flow: |U| %g m/s at %g deg, nu %g, chord 1 (Re %.3g), Spalart-Allmaras, "
-            "nutUSpaldingWallFunction; the airFoil2D tutorial's schemes; solver settings: %s "
-            "(Chimera: p by PBiCGStab, GAMG does not take the overset matrix)"
-            % (U_INF, ALPHA_DEG, NU, U_INF / NU, meta.get("settings", "tutorial")),
+            "- flow: |U| %g m/s at %g deg, Spalart-Allmaras, nutUSpaldingWallFunction; the "
+            "airFoil2D tutorial's schemes (Chimera: p by PBiCGStab, GAMG does not take the "
+            "overset matrix)" % (U_INF, ALPHA_DEG)]
+    for case in sorted({r["case"] for r in records}):
+        flow = FLOW[case]
+        sets = sorted({r.get("settings") or flow["settings"] for r in records
+                       if r["case"] == case and not probe(r)})
+        out.append("- %s: chord %g (lRef), nu %.6g (Re %.3g), solver settings: %s"
+                   % (case, flow["chord"], flow["nu"], U_INF * flow["chord"] / flow["nu"],
+                      ", ".join(sets)))
+    out += [
             "- CL, CD: mean over the last 10 % of iterations; band = max - min there",
             "- converged: simpleFoam's residualControl (1e-5) met, or every initial residual "
             "down 3 orders from its largest, or CL and CD bands under 0.1 %", ""]
@@ -713,7 +741,7 @@ def write_md(records, out_dir, plots):
     notes = []
     for case in sorted({r["case"] for r in records}):
         ext = {}
-        for kind in sorted({r["kind"] for r in records if r["case"] == case}):
+        for kind in sorted({r["kind"] for r in records if r["case"] == case and not probe(r)}):
             rs = sorted((r for r in records if r["case"] == case and r["kind"] == kind
                          and r["cl"] is not None), key=lambda r: r["level"])
             cl = richardson([r["cl"] for r in rs])
@@ -740,7 +768,7 @@ def write_md(records, out_dir, plots):
     for r in records:
         ref = [q for q in records if q["case"] == r["case"] and q["level"] == r["level"]
                and q["kind"] == "single" and q["cl"] is not None]
-        if r["kind"] != "single" and ref and r["cl"] is not None:
+        if r["kind"] != "single" and not probe(r) and ref and r["cl"] is not None:
             out.append("| %s | %d | %s | %+.2f | %+.2f |" % (
                 r["case"], r["level"], r["kind"], 100 * (r["cl"] / ref[0]["cl"] - 1),
                 100 * (r["cd"] / ref[0]["cd"] - 1)))
@@ -763,8 +791,10 @@ if __name__ == "__main__":
     if cmd == "geo":
         geo(sys.argv[2], int(sys.argv[3]), sys.argv[4])
     elif cmd == "foamcase":
-        foamcase(sys.argv[2], int(sys.argv[3]), "chimera" in sys.argv[4:],
-                 os.environ.get("SETTINGS", "tutorial"))
+        foamcase(sys.argv[2], int(sys.argv[3]), sys.argv[4], "chimera" in sys.argv[5:],
+                 os.environ.get("SETTINGS") or None)
+    elif cmd == "settings":
+        print(os.environ.get("SETTINGS") or FLOW[sys.argv[2]]["settings"])
     elif cmd == "setspan":
         setspan(sys.argv[2], float(sys.argv[3]), sys.argv[4] if len(sys.argv) > 4 else None)
     elif cmd == "report":

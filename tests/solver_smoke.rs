@@ -103,6 +103,7 @@ fn simplefoam_runs_on_the_merged_naca0012() {
         .arg("foamcase")
         .arg(&case)
         .arg(ITERATIONS.to_string())
+        .arg("naca0012")
         .env_remove("SETTINGS")
         .output()
         .unwrap();
@@ -149,4 +150,90 @@ fn simplefoam_runs_on_the_merged_naca0012() {
     // converged forces (CL about 0.80), so only the sign and the order are asserted.
     assert!(cl.is_finite() && (0.3..1.5).contains(&cl), "CL {cl}");
     assert!(cd.is_finite() && cd > 0.0 && cd < 0.5, "CD {cd}");
+}
+
+/// The 30P30N single-domain mesh of the validation (scripts/validate_30p30n.py, level 0):
+/// one conformal mesh with every boundary edge marked, the components' boundary layers in
+/// it cell for cell, the three walls exactly, and the area of the background disc minus
+/// the three bodies.
+#[test]
+fn the_30p30n_single_domain_recipe_is_one_valid_mesh_with_the_components_layers() {
+    use overmend::io::read_mesh;
+    use overmend::mesh::CellKind;
+    if !common::have_gmsh() || !runs(Command::new("python3").arg("--version")) {
+        eprintln!("skipping: gmsh or python3 not found");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let helper = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/validate_solver.py");
+    let out = Command::new("python3")
+        .arg(&helper)
+        .args(["geo", "30p30n", "0"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let single = read_mesh(&dir.path().join("single.msh")).unwrap();
+    common::assert_conformal(&single, "30P30N single-domain mesh");
+    let quads = |m: &overmend::mesh::Mesh| {
+        (0..m.cells.len())
+            .filter(|&i| m.cells.kind(i) == CellKind::Quad)
+            .count()
+    };
+    let mut layer_quads = 0;
+    let mut bodies = 0.0;
+    for name in ["slat", "main", "flap"] {
+        let c = read_mesh(&dir.path().join(format!("30p30n_{name}.msh"))).unwrap();
+        layer_quads += quads(&c);
+        let dat = fixture(&format!("30p30n/30p30n_{name}.dat"));
+        let pts: Vec<(f64, f64)> = std::fs::read_to_string(dat)
+            .unwrap()
+            .lines()
+            .filter(|l| !l.trim().is_empty())
+            .map(|l| {
+                let v: Vec<f64> = l.split_whitespace().map(|w| w.parse().unwrap()).collect();
+                (v[0], v[1])
+            })
+            .collect();
+        let n = pts.len();
+        bodies += 0.5
+            * (0..n)
+                .map(|i| pts[i].0 * pts[(i + 1) % n].1 - pts[(i + 1) % n].0 * pts[i].1)
+                .sum::<f64>()
+                .abs();
+    }
+    assert_eq!(quads(&single), layer_quads, "the components' layer quads");
+    let wall = single
+        .markers
+        .iter()
+        .position(|m| m.name == "wall")
+        .expect("a wall marker") as u32;
+    let wall_edges = single
+        .boundary_marker
+        .iter()
+        .filter(|&&m| m == wall)
+        .count();
+    assert_eq!(
+        wall_edges,
+        266 + 254 + 90,
+        "every wall segment of the three .dat loops"
+    );
+    let areas: Vec<f64> = (0..single.cells.len())
+        .map(|i| single.cell_measure(i))
+        .collect();
+    assert!(
+        areas.iter().all(|&a| a > 0.0),
+        "a cell of non-positive area"
+    );
+    let disc = read_mesh(&dir.path().join("30p30n_background.msh")).unwrap();
+    let disc_area: f64 = (0..disc.cells.len()).map(|i| disc.cell_measure(i)).sum();
+    let area: f64 = areas.iter().sum();
+    assert!(
+        ((area - (disc_area - bodies)) / area).abs() < 1e-9,
+        "area {area} against the disc's {disc_area} minus the bodies' {bodies}"
+    );
 }
