@@ -35,8 +35,12 @@ class TriangleTree {
   explicit TriangleTree(std::unique_ptr<Impl> impl);
   ~TriangleTree();
   std::size_t size() const;
+  // Skips the triangles that cannot be closer before CGAL projects onto them; the answers
+  // are CGAL's plain traversal's (closest_plain), bit for bit.
   void closest(rust::Slice<const double> queries, rust::Slice<double> points,
                rust::Slice<std::uint32_t> primitives, rust::Slice<double> distances) const;
+  void closest_plain(rust::Slice<const double> queries, rust::Slice<double> points,
+                     rust::Slice<std::uint32_t> primitives, rust::Slice<double> distances) const;
 
  private:
   std::unique_ptr<Impl> impl_;

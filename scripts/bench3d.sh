@@ -3,7 +3,9 @@
 # boundary layer over a gmsh tetrahedral box) at three sizes, about 1e5, 4e5 and 1.6e6 input
 # cells, made by scripts/bench3d_meshes.sh into OUTDIR (not committed; reused when present),
 # merged by the release binary RUNS times each (best run kept). Per size: merge time without
-# I/O against read + write (both from the merge report), time per stage, peak resident memory
+# I/O against read + write (both from the merge report; the components' prepares run side by
+# side and are one wall-clock stage there, "prepare a + b", so the sum of the stages counts
+# them once; each one's own time, overlapped, is listed apart), time per stage, peak resident memory
 # (GNU time) per million input cells, and gmsh meshing the same domain as ONE mesh with the
 # same prism layer (sphere_single.geo, timed in the same run).
 #   scripts/bench3d.sh [OUTDIR]        (default target/bench3d; RUNS=2)
@@ -58,6 +60,10 @@ for s in factors:
         # The merge proper: without I/O and without the report's validation of the output.
         merge = sum(v for k, v in t.items() if k not in ("read", "write")
                     and not k.startswith("report"))
+        # Each prepare's own seconds (overlapping the others': not in the sum above).
+        for c in rep["components"]:
+            name = c["name"].replace(f"_s{s}", "")
+            t[f"(prepare {name} alone, overlapped)"] = c["prepare"]["seconds"]
         if best is None or merge < best[1]:
             best = (rep, merge, io, float(wall), int(kb), t)
     rep, merge, io, wall, kb, t = best

@@ -6,6 +6,8 @@
 use std::sync::Arc;
 use std::time::Instant;
 
+use rayon::prelude::*;
+
 use super::{find_component, PrepareInfo};
 use crate::interface::CutOptions;
 use crate::mesh::Mesh;
@@ -47,9 +49,13 @@ pub(super) struct Entry<C, M, K, X> {
 #[derive(Debug)]
 pub(super) struct Entries<C, M, K, X>(pub Vec<Entry<C, M, K, X>>);
 
-/// Per component after [`Entries::prepare_all`]: what the report says, and the stage name
-/// and seconds of a prepare run in this merge.
-pub(super) type Prepared1 = (PrepareInfo, Option<(String, f64)>);
+/// What [`Entries::prepare_all`] did: per component what the report says, and, when it
+/// prepared any, the wall-clock stage of its prepares (their name and seconds).
+#[derive(Debug)]
+pub(super) struct PreparedAll {
+    pub info: Vec<PrepareInfo>,
+    pub stage: Option<(String, f64)>,
+}
 
 /// What one prepare returns: the work, the cache's verdict, the stored prepare time.
 pub(super) type Prepare<C> = (C, Option<&'static str>, Option<f64>);
@@ -113,37 +119,44 @@ impl<C: Prepared, M: Copy + Default, K: Copy + PartialEq, X: Default> Entries<C,
     }
 
     /// Keeps each component prepared under its key (`keys[k]`) and prepares the others with
-    /// `prepare(mesh, name, k)`, telling `start` each stage's name first. Per component: what
-    /// the report says, and the seconds of a prepare run now (for the stage times). A failed
-    /// prepare leaves its entry as it was (it works on a copy of the mesh), ready for another
-    /// merge.
+    /// `prepare(mesh, name, k)`, side by side (each prepare depends on its own mesh only, and
+    /// their serial parts, such as the validation's face sweep, overlap), telling `start`
+    /// each prepare's stage name first. The components prepared share one stage in the
+    /// times, its wall clock (`prepare a + b`); each one's own seconds are in its
+    /// [`PrepareInfo`]. A failed prepare leaves its entry and those after it as they were
+    /// (it works on a copy of the mesh), ready for another merge; the first failure in
+    /// component order is the error, as if they ran one after the other.
     pub fn prepare_all(
         &mut self,
         keys: &[K],
         mut start: impl FnMut(&str),
-        mut prepare: impl FnMut(Mesh, &str, usize) -> Result<Prepare<C>>,
-    ) -> Result<Vec<Prepared1>> {
-        let mut out = Vec::with_capacity(self.0.len());
-        for (k, e) in self.0.iter_mut().enumerate() {
-            if Self::kept(e, &keys[k]) {
-                out.push((
-                    PrepareInfo {
-                        source: "kept",
-                        reused: true,
-                        prepare_seconds: e.prepare_seconds,
-                        seconds: 0.0,
-                        cache: None,
-                    },
-                    None,
-                ));
-                continue;
+        prepare: impl Fn(Mesh, &str, usize) -> Result<Prepare<C>> + Sync,
+    ) -> Result<PreparedAll>
+    where
+        C: Send,
+    {
+        let mut jobs = Vec::new();
+        let mut names = Vec::new();
+        for (k, e) in self.0.iter().enumerate() {
+            if !Self::kept(e, &keys[k]) {
+                start(&format!("prepare {}", e.name));
+                jobs.push((k, Self::input(e).clone(), e.name.as_str()));
+                names.push(e.name.as_str());
             }
-            let stage = format!("prepare {}", e.name);
-            start(&stage);
-            let mesh = Self::input(e).clone();
+        }
+        let stage = (!jobs.is_empty()).then(|| format!("prepare {}", names.join(" + ")));
+        let clock = Instant::now();
+        let one = |(k, mesh, name): (usize, Mesh, &str)| {
             let clock = Instant::now();
-            let (comp, cache, stored) = prepare(mesh, &e.name, k)?;
-            let seconds = clock.elapsed().as_secs_f64();
+            let got = prepare(mesh, name, k);
+            (k, got, clock.elapsed().as_secs_f64())
+        };
+        let done: Vec<(usize, Result<Prepare<C>>, f64)> = jobs.into_par_iter().map(one).collect();
+        let wall = clock.elapsed().as_secs_f64();
+        let mut info: Vec<Option<PrepareInfo>> = vec![None; self.0.len()];
+        for (k, got, seconds) in done {
+            let (comp, cache, stored) = got?;
+            let e = &mut self.0[k];
             let hit = cache == Some("hit");
             if !hit {
                 e.prepares += 1;
@@ -151,17 +164,30 @@ impl<C: Prepared, M: Copy + Default, K: Copy + PartialEq, X: Default> Entries<C,
             e.prepare_seconds = stored.unwrap_or(seconds);
             e.mesh = None;
             e.prepared = Some((Arc::new(comp), keys[k]));
-            out.push((
-                PrepareInfo {
-                    source: if hit { "cache" } else { "prepared" },
-                    reused: hit,
-                    prepare_seconds: e.prepare_seconds,
-                    seconds,
-                    cache,
-                },
-                Some((stage, seconds)),
-            ));
+            info[k] = Some(PrepareInfo {
+                source: if hit { "cache" } else { "prepared" },
+                reused: hit,
+                prepare_seconds: e.prepare_seconds,
+                seconds,
+                cache,
+            });
         }
-        Ok(out)
+        let info = info
+            .into_iter()
+            .zip(&self.0)
+            .map(|(i, e)| {
+                i.unwrap_or(PrepareInfo {
+                    source: "kept",
+                    reused: true,
+                    prepare_seconds: e.prepare_seconds,
+                    seconds: 0.0,
+                    cache: None,
+                })
+            })
+            .collect();
+        Ok(PreparedAll {
+            info,
+            stage: stage.map(|s| (s, wall)),
+        })
     }
 }

@@ -235,7 +235,7 @@ impl Session {
             },
             |mesh, name, k| prepare_cached(mesh, name, k, opts, cache.as_deref()),
         )?;
-        let prepare: Vec<PrepareInfo> = prepared.into_iter().map(|(p, _)| p).collect();
+        let prepare: Vec<PrepareInfo> = prepared.info;
         let mut placed = Vec::with_capacity(n);
         let mut motions = Vec::with_capacity(n);
         for e in &self.entries.0 {

@@ -161,13 +161,10 @@ impl Session3 {
             |mesh, name, _| prepare_cached3(mesh, name, opts, cache),
         )?;
         let mut times = Vec::new();
-        let mut prepare = Vec::with_capacity(n);
-        for (info, ran) in prepared {
-            if let Some((stage, seconds)) = ran {
-                times.push(StageTime3 { stage, seconds });
-            }
-            prepare.push(info);
+        if let Some((stage, seconds)) = prepared.stage {
+            times.push(StageTime3 { stage, seconds });
         }
+        let prepare = prepared.info;
         let mut components = Vec::with_capacity(n);
         let mut rigids = Vec::with_capacity(n);
         let mut motions = Vec::with_capacity(n);

@@ -578,6 +578,9 @@ pub struct MergeReport3 {
     pub components: Vec<ComponentReport3>,
     pub steps: Vec<StepReport3>,
     pub output: OutputReport3,
+    /// Wall-clock seconds per stage, in order; the stages add up to the run. The
+    /// components prepared in this merge share one stage (`prepare a + b`: they run side
+    /// by side); each one's own seconds are its `prepare.seconds`.
     pub times: Vec<StageTime3>,
     /// Names of the components whose prepared work was reused (kept or from the cache).
     pub reused: Vec<String>,

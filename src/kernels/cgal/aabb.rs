@@ -43,6 +43,14 @@ mod ffi {
             primitives: &mut [u32],
             distances: &mut [f64],
         ) -> Result<()>;
+        /// [`closest`] by CGAL's own traversal (the pruned one must give its answers).
+        fn closest_plain(
+            self: &TriangleTree,
+            queries: &[f64],
+            points: &mut [f64],
+            primitives: &mut [u32],
+            distances: &mut [f64],
+        ) -> Result<()>;
     }
 }
 
@@ -234,4 +242,31 @@ pub(super) fn unchecked_closest(
     let mut d = vec![0.0; outputs];
     tree.closest(&[query.x, query.y, 0.0], &mut p, &mut prim, &mut d)
         .map_err(decode("closest segment"))
+}
+
+/// The closest triangles by CGAL's own traversal (`closest_plain`), the queries in one hint
+/// chain: what [`triangles_3d`]'s pruned traversal must answer, bit for bit.
+pub(super) fn plain_closest_triangles(
+    points: &[DVec3],
+    triangles: &[[u32; 3]],
+    queries: &[DVec3],
+) -> KernelResult<Vec<Closest>> {
+    check_indices(triangles, points.len(), "triangle")?;
+    let xyz: Vec<f64> = points.iter().flat_map(|p| p.to_array()).collect();
+    let idx: Vec<u32> = triangles.iter().flatten().copied().collect();
+    let tree = ffi::triangle_tree_new(&xyz, &idx).map_err(decode("AABB tree of triangles"))?;
+    non_null(&tree, "AABB tree of triangles")?;
+    let q: Vec<f64> = queries.iter().flat_map(|p| p.to_array()).collect();
+    let mut p = vec![0.0; q.len()];
+    let mut prim = vec![0u32; queries.len()];
+    let mut d = vec![0.0; queries.len()];
+    tree.closest_plain(&q, &mut p, &mut prim, &mut d)
+        .map_err(decode("closest"))?;
+    Ok((0..queries.len())
+        .map(|k| Closest {
+            point: DVec3::from_slice(&p[3 * k..3 * k + 3]),
+            primitive: prim[k],
+            distance: d[k],
+        })
+        .collect())
 }

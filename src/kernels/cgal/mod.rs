@@ -94,10 +94,10 @@ use super::input::check_indices;
 /// exceptions cannot happen). Not for use outside tests.
 #[doc(hidden)]
 pub mod unchecked {
-    use glam::DVec2;
+    use glam::{DVec2, DVec3};
 
     use super::{aabb, cdt2, delaunay2};
-    use crate::kernels::KernelResult;
+    use crate::kernels::{Closest, KernelResult};
 
     /// Delaunay of unvalidated points (NaN, huge): the triangle count.
     pub fn delaunay2(points: &[DVec2]) -> KernelResult<usize> {
@@ -118,5 +118,16 @@ pub mod unchecked {
         outputs: usize,
     ) -> KernelResult<()> {
         aabb::unchecked_closest(points, segments, query, outputs)
+    }
+
+    /// The closest triangles by CGAL's plain traversal, all `queries` in one hint chain (the
+    /// checked tree answers chains of up to 1024 queries with a pruned traversal that must
+    /// give the same answers).
+    pub fn closest_triangles_plain(
+        points: &[DVec3],
+        triangles: &[[u32; 3]],
+        queries: &[DVec3],
+    ) -> KernelResult<Vec<Closest>> {
+        aabb::plain_closest_triangles(points, triangles, queries)
     }
 }
