@@ -1035,7 +1035,17 @@ fn gap_sweep(
                             for (a, (alo, ahi)) in ctris.iter().zip(&cbox) {
                                 // Box distance: a lower bound of the triangles' distance.
                                 let gapv = (*alo - bhi).max(blo - *ahi).max(DVec3::ZERO);
-                                if gapv.length() >= limit.min(d) {
+                                let reach = limit.min(d);
+                                if gapv.length() >= reach {
+                                    continue;
+                                }
+                                // The planes' bound is tighter for tilted triangles; its
+                                // margin is far beyond both its round-off and the
+                                // distance's, so a pair it skips is one whose distance
+                                // would not be under `reach` either: nothing else
+                                // changes.
+                                let scale = alo.abs().max(ahi.abs()).max_element();
+                                if plane_gap(a, b) >= reach + 1e-9 * scale {
                                     continue;
                                 }
                                 d = d.min(tri_tri_distance(a, b));
@@ -1228,6 +1238,35 @@ fn segment_segment_distance(p1: DVec3, q1: DVec3, p2: DVec3, q2: DVec3) -> f64 {
         }
     }
     ((p1 + d1 * s) - (p2 + d2 * t)).length()
+}
+
+/// A lower bound of the distance between triangles a and b: how far one lies wholly on one
+/// side of the other's plane (0 when neither does, or when a plane is ill-defined: a
+/// triangle whose doubled area is under 1e-3 of its longest edge squared, whose normal
+/// carries more than round-off).
+fn plane_gap(a: &[DVec3; 3], b: &[DVec3; 3]) -> f64 {
+    let side = |t: &[DVec3; 3], o: &[DVec3; 3]| -> f64 {
+        let n = (t[1] - t[0]).cross(t[2] - t[0]);
+        let longest = (t[1] - t[0])
+            .length_squared()
+            .max((t[2] - t[1]).length_squared())
+            .max((t[0] - t[2]).length_squared());
+        let len = n.length();
+        if !(len >= 1e-3 * longest && len > 0.0) {
+            return 0.0;
+        }
+        let n = n / len;
+        let s = o.map(|p| n.dot(p - t[0]));
+        let (lo, hi) = (s[0].min(s[1]).min(s[2]), s[0].max(s[1]).max(s[2]));
+        if lo > 0.0 {
+            lo
+        } else if hi < 0.0 {
+            -hi
+        } else {
+            0.0
+        }
+    };
+    side(a, b).max(side(b, a))
 }
 
 /// Distance between two closed triangles (0 when they meet): an edge of one through the
