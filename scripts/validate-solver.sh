@@ -25,6 +25,7 @@
 #                           merged-tutorial: evidence of where those settings fail); 0: none
 #   OVERMEND=...            the binary (default: target/release/overmend)
 #   NICE=19                 niceness of every mesher and solver process
+#   SKIP_DONE=0             1: keep a case and level whose every kind has run before in OUT
 # The report says "partial" unless LEVELS has three levels and ITER >= 3000.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -78,6 +79,12 @@ START_LOAD=$(cut -d' ' -f1-3 /proc/loadavg)
 for case in $CASES; do
     for level in $LEVELS; do
         base="$OUT/runs/$case/L$level"
+        if [ "${SKIP_DONE:-0}" = 1 ] && [ -d "$base" ] && ! for k in $KINDS; do
+            [ "$k" = chimera ] && [ "$case" != naca0012 ] && continue
+            [ -f "$base/$k/run.json" ] || echo missing; done | grep -q missing; then
+            echo "$case level $level: done before (SKIP_DONE=1), kept" >&2
+            continue
+        fi
         rm -rf "$base"
         mkdir -p "$base/geo"
         echo "$case level $level" >&2
@@ -145,7 +152,7 @@ foam=$(grep -ho 'OPENFOAM=[0-9]*' "$OUT"/runs/*/*/*/log.simpleFoam 2>/dev/null |
 cat >"$OUT/run-info.json" <<EOF
 {"date": "$(date -u '+%Y-%m-%d %H:%M UTC')", "machine": "$(uname -srm), $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)",
  "load": "$START_LOAD", "partial": $partial, "settings": "$SETTINGS",
- "command": "CASES='$CASES' LEVELS='$LEVELS' KINDS='$KINDS' ITER=$ITER SETTINGS='$SETTINGS' PROBE_ITER=$PROBE_ITER scripts/validate-solver.sh",
+ "command": "CASES='$CASES' LEVELS='$LEVELS' KINDS='$KINDS' ITER=$ITER SETTINGS='$SETTINGS' PROBE_ITER=$PROBE_ITER SKIP_DONE=${SKIP_DONE:-0} scripts/validate-solver.sh",
  "solver": "simpleFoam / overSimpleFoam, $foam"}
 EOF
 $PY report "$OUT/runs" "$OUT"

@@ -141,9 +141,12 @@ def geo(level, out_dir):
     case.toml, in out_dir."""
     mg, els, box = params(level)
     read_loop = mg.read_loop
-    mg.BOX = box
+    # make_geo's background() reads the module's BOX; params() scales from it, so it must
+    # be the fixtures' again afterwards.
+    fixture_box, mg.BOX = mg.BOX, box
     with open(os.path.join(out_dir, "30p30n_background.geo"), "w") as f:
         f.write(mg.background())
+    mg.BOX = fixture_box
     if not gmsh(os.path.join(out_dir, "30p30n_background.geo")):
         raise SystemExit("validate_30p30n.py: gmsh failed on the background (level %d)" % level)
     used = {}

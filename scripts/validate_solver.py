@@ -361,10 +361,12 @@ wallDist { method meshWave; }
 
 # The airFoil2D tutorial's solvers and SIMPLE (p relaxed 0.3, U and nuTilda 0.7): the settings
 # a user starts from. SETTINGS=simplec selects SIMPLEC (consistent, p relTol 0.01, U and
-# nuTilda relaxed 0.8), with which the 30P30N meshes converge where the tutorial's SIMPLE
-# diverges. (On the 30P30N single mesh of level 0, 2000 iterations: U and nuTilda at 0.9 leave
-# CD oscillating by 0.38 % from one iteration to the next; 0.9 and 0.7, 0.17 %; 0.8 and 0.8,
-# 0.07 %, with CL steady to 1e-5.) But
+# nuTilda relaxed 0.7), with which the 30P30N meshes converge where the tutorial's SIMPLE
+# diverges. (30P30N level 0: with U and nuTilda at 0.9 CD swings by 0.38 % from one iteration
+# to the next on the single mesh; at 0.8 the single mesh is steady, but the merged one's CD
+# swings by 0.37 % in the main element's wall-resolved layer over its leading edge (its
+# own quads; the same cells are in the single mesh) and nuTilda falls 2.8 orders; at 0.7 both
+# meshes' CD is steady to 0.11 % and the merged one's residuals all fall 3 orders.) But
 # overSimpleFoam (v1912) diverges with it from the second iteration on the NACA0012 Chimera
 # components, so a case that runs Chimera keeps the tutorial's SIMPLE.
 SOLUTION = {
@@ -399,7 +401,7 @@ SIMPLE
 }
 relaxationFactors
 {
-    equations { U 0.8; nuTilda 0.8; }
+    equations { U 0.7; nuTilda 0.7; }
 }
 """,
 }
@@ -779,6 +781,13 @@ def write_md(records, out_dir, plots):
         out += ["Plots: matplotlib is not installed, none drawn.", ""]
     else:
         out += ["![%s](%s)" % (p, p) for p in plots] + [""]
+    if any(r["case"] == "30p30n" for r in records):
+        out += ["No Chimera run for 30P30N: set up by hand on level 0 (the four components as "
+                "slabs of one span, the slat turned, mergeMeshes, zoneID by cell ranges, the "
+                "inverseDistance search box around the configuration: 1478 hole, 756 "
+                "interpolated cells), overSimpleFoam v1912 diverged in its p solve "
+                "(PBiCGStab) at iteration 30 with the tutorial's SIMPLE and with SIMPLEC, and "
+                "at 137 with SIMPLE relaxed to p 0.2, U 0.5.", ""]
     out += ["Open for Chimera: the wall distance (meshWave, as on the other meshes) walks faces, "
             "so the background zone, which has no wall of its own, may not see the near-body "
             "wall; its Spalart-Allmaras destruction term would then be off there.", ""]
