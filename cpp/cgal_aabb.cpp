@@ -51,6 +51,8 @@ struct TreeImpl {
 
   using Hint = typename Tree::Point_and_primitive_id;
 
+  bool empty() const { return tree.empty(); }
+
   // The queries in order, `query1(p, hint)` answering one from a first bound.
   template <class Query1>
   void closest_with(rust::Slice<const double> q, rust::Slice<double> points,
@@ -59,6 +61,9 @@ struct TreeImpl {
     const std::size_t m = q.size() / 3;
     if (points.size() != 3 * m || primitives.size() != m || distances.size() != m)
       throw std::invalid_argument("closest: output slices do not match the queries");
+    // CGAL's own closest_point_and_primitive(p) checks this before its kd-tree's best_hint,
+    // which on an empty tree fails an internal assertion instead.
+    if (m > 0) CGAL_precondition(!empty());
     Point3 prev(0.0, 0.0, 0.0);
     // Never read before the first query sets it (`near` is false then).
     Hint hint(prev, data.cbegin());
