@@ -92,6 +92,7 @@ for case in $CASES; do
         # layers) and writes single.msh; the shell meshes whatever is left.
         run $PY geo "$case" "$level" "$base/geo" >&2
         for g in "$base"/geo/*.geo; do
+            [ -f "$g" ] || continue   # no .geo left (the sphere's recipe meshed them all)
             [ -f "${g%.geo}.msh" ] || run gmsh -2 -format msh22 "$g" -o "${g%.geo}.msh" >"${g%.geo}.log" 2>&1
         done
         probe=
