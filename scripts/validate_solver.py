@@ -42,7 +42,7 @@ FLOW = {
     # axisymmetric up to Re ~ 210; drag coefficient about 1.09 in free flow), reference area
     # the sphere's cross-section.
     "sphere": dict(chord=1.0, nu=U_INF * 1.0 / 100.0, settings="tutorial", laminar=True,
-                   area=math.pi / 4.0),
+                   area=math.pi / 4.0, lifts=False),
 }
 
 
@@ -480,6 +480,9 @@ def richardson(levels):
     if d21 == 0 or d32 == 0 or (d32 > 0) != (d21 > 0):
         return None, None
     p = math.log(d32 / d21) / math.log(R)
+    if p <= 0:
+        # The differences grow with refinement: no limit to extrapolate to.
+        return None, p
     return f1 + (f1 - f2) / (R ** p - 1), p
 
 
@@ -753,9 +756,14 @@ def write_md(records, out_dir, plots):
                 case, kind, fmt(cl[0]), fmt(cl[1], "%.2f"), fmt(cd[0]), fmt(cd[1], "%.2f")))
         ref = ext.get("single", (None, None))
         for kind, (cl, cd) in sorted(ext.items()):
-            if kind != "single" and None not in (cl, cd) + ref:
-                notes.append("- %s, extrapolated, %s against single: CL %+.2f %%, CD %+.2f %%"
-                             % (case, kind, 100 * (cl / ref[0] - 1), 100 * (cd / ref[1] - 1)))
+            if kind == "single":
+                continue
+            if FLOW[case].get("lifts", True) and None not in (cl, ref[0]):
+                notes.append("- %s, extrapolated, %s against single: CL %+.2f %%"
+                             % (case, kind, 100 * (cl / ref[0] - 1)))
+            if None not in (cd, ref[1]):
+                notes.append("- %s, extrapolated, %s against single: CD %+.2f %%"
+                             % (case, kind, 100 * (cd / ref[1] - 1)))
     if any(r.get("residual_drop_orders", {}).get("nuTilda", 9) < 3 and r["converged"]
            for r in records):
         notes.append("- The nuTilda initial residual stalls (drop under 3 orders) on these runs "
@@ -771,8 +779,11 @@ def write_md(records, out_dir, plots):
         ref = [q for q in records if q["case"] == r["case"] and q["level"] == r["level"]
                and q["kind"] == "single" and q["cl"] is not None]
         if r["kind"] != "single" and not probe(r) and ref and r["cl"] is not None:
-            out.append("| %s | %d | %s | %+.2f | %+.2f |" % (
-                r["case"], r["level"], r["kind"], 100 * (r["cl"] / ref[0]["cl"] - 1),
+            # A body without lift (the sphere): CL is round-off about zero, not compared.
+            lifts = FLOW[r["case"]].get("lifts", True)
+            out.append("| %s | %d | %s | %s | %+.2f |" % (
+                r["case"], r["level"], r["kind"],
+                "%+.2f" % (100 * (r["cl"] / ref[0]["cl"] - 1)) if lifts else "-",
                 100 * (r["cd"] / ref[0]["cd"] - 1)))
     out.append("")
     if len({r["level"] for r in records}) < 3:
