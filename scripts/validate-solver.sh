@@ -26,7 +26,7 @@
 #   OVERMEND=...            the binary (default: target/release/overmend)
 #   NICE=19                 niceness of every mesher and solver process
 #   SKIP_DONE=0             1: keep a case and level whose every kind has run before in OUT
-# The report says "partial" unless LEVELS has three levels and ITER >= 3000.
+# The report says "partial" unless every case has three converged levels of 3000 iterations.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD

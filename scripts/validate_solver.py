@@ -514,7 +514,11 @@ def report(run_root, out_dir):
                 rec.update(cl=cl, cd=cd, cl_band=cl_band, cd_band=cd_band)
                 steady = cl_band <= 1e-3 * abs(cl) and cd_band <= 1e-3 * abs(cd)
                 drop3 = all(o >= 3 for o in rec["residual_drop_orders"].values())
-                rec["converged"] = bool(conv_msg or drop3 or steady)
+                # Residuals measured from their largest can fall 3 orders while the forces
+                # still wander (30P30N level 2: CL bands of 5-7 %), so that criterion also
+                # needs the forces steady to 0.5 %.
+                near = cl_band <= 5e-3 * abs(cl) and cd_band <= 5e-3 * abs(cd)
+                rec["converged"] = bool(conv_msg or steady or (drop3 and near))
                 rec["history"] = [(r["Time"] if "Time" in r else i, r["Cl"], r["Cd"])
                                   for i, r in enumerate(forces)]
                 rec["cp"] = wall_cp(d)
@@ -693,21 +697,24 @@ def write_md(records, out_dir, plots):
     mp = os.path.join(out_dir, "run-info.json")
     if os.path.exists(mp):
         meta = json.load(open(mp))
-    partial = meta.get("partial", True)
     out = ["# Flow-solver validation (issue 12)", ""]
-    if partial:
-        why = []
-        if len({r["level"] for r in records}) < 3:
-            why.append("fewer than three levels (no extrapolation)")
-        if any((r.get("iter_budget") or 0) < 3000 for r in records):
-            why.append("an iteration budget under 3000")
-        missing = sorted({"naca0012", "30p30n"} - {r["case"] for r in records})
-        if missing:
-            why.append("case(s) not run: %s" % ", ".join(missing))
-        if any(not r["converged"] for r in records if not probe(r)):
-            why.append("unconverged runs (their forces are not results)")
+    # Judged from the runs themselves (the shell's flag only knows its own command).
+    runs = [r for r in records if not probe(r)]
+    why = []
+    few = sorted(c for c in {r["case"] for r in runs}
+                 if len({r["level"] for r in runs if r["case"] == c}) < 3)
+    if few:
+        why.append("fewer than three levels (no extrapolation): %s" % ", ".join(few))
+    if any((r.get("iter_budget") or 0) < 3000 for r in runs):
+        why.append("an iteration budget under 3000")
+    missing = sorted({"naca0012", "30p30n", "sphere"} - {r["case"] for r in runs})
+    if missing:
+        why.append("case(s) not run: %s" % ", ".join(missing))
+    if any(not r["converged"] for r in runs):
+        why.append("unconverged runs (their forces are not results)")
+    if why or not meta:
         out += ["**PARTIAL RUN: not the full validation of issue 12.** Reduced: %s."
-                % "; ".join(why or ["see the command"]), ""]
+                % "; ".join(why or ["no run-info.json"]), ""]
     out += ["- date: %s" % meta.get("date", "?"),
             "- machine: %s; load average at start: %s" % (meta.get("machine", "?"),
                                                           meta.get("load", "?")),
@@ -725,8 +732,9 @@ def write_md(records, out_dir, plots):
                       ", ".join(sets)))
     out += [
             "- CL, CD: mean over the last 10 % of iterations; band = max - min there",
-            "- converged: simpleFoam's residualControl (1e-5) met, or every initial residual "
-            "down 3 orders from its largest, or CL and CD bands under 0.1 %", ""]
+            "- converged: simpleFoam's residualControl (1e-5) met, or CL and CD bands under "
+            "0.1 %, or every initial residual down 3 orders from its largest with CL and CD "
+            "bands under 0.5 %", ""]
     out += ["| case | kind | level | cells | checkMesh | iterations | final residuals (p, Ux, nuTilda) "
             "| drop, orders (p, Ux, nuTilda) | CL | CL band | CD | CD band | converged "
             "| wall time s |",
@@ -748,7 +756,7 @@ def write_md(records, out_dir, plots):
         ext = {}
         for kind in sorted({r["kind"] for r in records if r["case"] == case and not probe(r)}):
             rs = sorted((r for r in records if r["case"] == case and r["kind"] == kind
-                         and r["cl"] is not None), key=lambda r: r["level"])
+                         and r["cl"] is not None and r["converged"]), key=lambda r: r["level"])
             cl = richardson([r["cl"] for r in rs])
             cd = richardson([r["cd"] for r in rs])
             ext[kind] = (cl[0], cd[0])
