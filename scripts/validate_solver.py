@@ -424,7 +424,8 @@ def parse_log(path):
         # Not the banner "Floating point exception trapping enabled".
         if (line.startswith("#") and "sigFpe" in line) or re.search(r"\bnan\b", line, re.I):
             fpe = True
-        if "reached convergence" in line:
+        # v1912 prints "SIMPLE solution converged in N iterations" when residualControl stops it.
+        if "reached convergence" in line or "solution converged in" in line:
             converged_msg = True
     return res, it, fpe, converged_msg
 
@@ -512,12 +513,14 @@ def report(run_root, out_dir):
                 cl, cl_band = band([r["Cl"] for r in forces])
                 cd, cd_band = band([r["Cd"] for r in forces])
                 rec.update(cl=cl, cd=cd, cl_band=cl_band, cd_band=cd_band)
-                steady = cl_band <= 1e-3 * abs(cl) and cd_band <= 1e-3 * abs(cd)
+                # A body without lift: CL is round-off about zero, its band is no measure.
+                lifts = FLOW.get(meta["case"], {}).get("lifts", True)
+                steady = (cl_band <= 1e-3 * abs(cl) or not lifts) and cd_band <= 1e-3 * abs(cd)
                 drop3 = all(o >= 3 for o in rec["residual_drop_orders"].values())
                 # Residuals measured from their largest can fall 3 orders while the forces
                 # still wander (30P30N level 2: CL bands of 5-7 %), so that criterion also
                 # needs the forces steady to 0.5 %.
-                near = cl_band <= 5e-3 * abs(cl) and cd_band <= 5e-3 * abs(cd)
+                near = (cl_band <= 5e-3 * abs(cl) or not lifts) and cd_band <= 5e-3 * abs(cd)
                 rec["converged"] = bool(conv_msg or steady or (drop3 and near))
                 rec["history"] = [(r["Time"] if "Time" in r else i, r["Cl"], r["Cd"])
                                   for i, r in enumerate(forces)]
