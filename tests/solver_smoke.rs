@@ -26,6 +26,15 @@ fn foam(tool: &str) -> Command {
     cmd
 }
 
+/// Fails with the program's stderr unless it exited with success.
+fn assert_ran(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 fn runs(cmd: &mut Command) -> bool {
     cmd.output().map(|o| o.status.success()).unwrap_or(false)
 }
@@ -92,11 +101,7 @@ fn simplefoam_runs_on_the_merged_naca0012() {
         .arg(format!("{}/", case.display()))
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ran(&out);
     let helper = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/validate_solver.py");
     let out = Command::new("python3")
         .arg(&helper)
@@ -107,11 +112,7 @@ fn simplefoam_runs_on_the_merged_naca0012() {
         .env_remove("SETTINGS")
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ran(&out);
 
     // FOAM_SIGFPE makes a floating-point exception fatal instead of a silent NaN.
     let out = foam("simpleFoam")
@@ -172,11 +173,7 @@ fn the_30p30n_single_domain_recipe_is_one_valid_mesh_with_the_components_layers(
         .arg(dir.path())
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ran(&out);
     let single = read_mesh(&dir.path().join("single.msh")).unwrap();
     common::assert_conformal(&single, "30P30N single-domain mesh");
     let quads = |m: &overmend::mesh::Mesh| {

@@ -136,15 +136,16 @@ impl<C: Prepared, M: Copy + Default, K: Copy + PartialEq, X: Default> Entries<C,
         C: Send,
     {
         let mut jobs = Vec::new();
-        let mut names = Vec::new();
         for (k, e) in self.0.iter().enumerate() {
             if !Self::kept(e, &keys[k]) {
                 start(&format!("prepare {}", e.name));
                 jobs.push((k, Self::input(e).clone(), e.name.as_str()));
-                names.push(e.name.as_str());
             }
         }
-        let stage = (!jobs.is_empty()).then(|| format!("prepare {}", names.join(" + ")));
+        let stage = (!jobs.is_empty()).then(|| {
+            let names: Vec<&str> = jobs.iter().map(|j| j.2).collect();
+            format!("prepare {}", names.join(" + "))
+        });
         let clock = Instant::now();
         let one = |(k, mesh, name): (usize, Mesh, &str)| {
             let clock = Instant::now();

@@ -132,22 +132,29 @@ impl<T: Tree> AabbIndex<T> {
     }
 
     fn query_chunk(&self, queries: &[DVec3], out: &mut [Closest]) -> KernelResult<()> {
-        let q: Vec<f64> = queries.iter().flat_map(|p| p.to_array()).collect();
-        let mut points = vec![0.0; q.len()];
-        let mut primitives = vec![0u32; queries.len()];
-        let mut distances = vec![0.0; queries.len()];
-        self.tree()
-            .query(&q, &mut points, &mut primitives, &mut distances)
-            .map_err(decode("closest"))?;
-        for (k, o) in out.iter_mut().enumerate() {
-            *o = Closest {
-                point: DVec3::from_slice(&points[3 * k..3 * k + 3]),
-                primitive: primitives[k],
-                distance: distances[k],
-            };
-        }
-        Ok(())
+        query_flat(queries, out, |q, p, i, d| self.tree().query(q, p, i, d))
     }
+}
+
+/// One hint chain of queries through a bridge call on flat slices, unpacked into `out`.
+fn query_flat(
+    queries: &[DVec3],
+    out: &mut [Closest],
+    call: impl Fn(&[f64], &mut [f64], &mut [u32], &mut [f64]) -> Result<(), cxx::Exception>,
+) -> KernelResult<()> {
+    let q: Vec<f64> = queries.iter().flat_map(|p| p.to_array()).collect();
+    let mut points = vec![0.0; q.len()];
+    let mut primitives = vec![0u32; queries.len()];
+    let mut distances = vec![0.0; queries.len()];
+    call(&q, &mut points, &mut primitives, &mut distances).map_err(decode("closest"))?;
+    for (k, o) in out.iter_mut().enumerate() {
+        *o = Closest {
+            point: DVec3::from_slice(&points[3 * k..3 * k + 3]),
+            primitive: primitives[k],
+            distance: distances[k],
+        };
+    }
+    Ok(())
 }
 
 impl<T: Tree> ClosestPrimitiveIndex for AabbIndex<T> {
@@ -212,15 +219,22 @@ pub(super) fn triangles_3d(
 ) -> KernelResult<Box<dyn ClosestPrimitiveIndex>> {
     check_count(triangles.len(), "triangles")?;
     check_finite_3d(points)?;
+    Ok(Box::new(AabbIndex {
+        tree: triangle_tree(points, triangles)?,
+        kind: "triangles 3D",
+    }))
+}
+
+fn triangle_tree(
+    points: &[DVec3],
+    triangles: &[[u32; 3]],
+) -> KernelResult<UniquePtr<ffi::TriangleTree>> {
     check_indices(triangles, points.len(), "triangle")?;
     let xyz: Vec<f64> = points.iter().flat_map(|p| p.to_array()).collect();
     let idx: Vec<u32> = triangles.iter().flatten().copied().collect();
     let tree = ffi::triangle_tree_new(&xyz, &idx).map_err(decode("AABB tree of triangles"))?;
     non_null(&tree, "AABB tree of triangles")?;
-    Ok(Box::new(AabbIndex {
-        tree,
-        kind: "triangles 3D",
-    }))
+    Ok(tree)
 }
 
 /// One query on a segment tree built without the checks, its outputs sized for `outputs`
@@ -251,22 +265,17 @@ pub(super) fn plain_closest_triangles(
     triangles: &[[u32; 3]],
     queries: &[DVec3],
 ) -> KernelResult<Vec<Closest>> {
-    check_indices(triangles, points.len(), "triangle")?;
-    let xyz: Vec<f64> = points.iter().flat_map(|p| p.to_array()).collect();
-    let idx: Vec<u32> = triangles.iter().flatten().copied().collect();
-    let tree = ffi::triangle_tree_new(&xyz, &idx).map_err(decode("AABB tree of triangles"))?;
-    non_null(&tree, "AABB tree of triangles")?;
-    let q: Vec<f64> = queries.iter().flat_map(|p| p.to_array()).collect();
-    let mut p = vec![0.0; q.len()];
-    let mut prim = vec![0u32; queries.len()];
-    let mut d = vec![0.0; queries.len()];
-    tree.closest_plain(&q, &mut p, &mut prim, &mut d)
-        .map_err(decode("closest"))?;
-    Ok((0..queries.len())
-        .map(|k| Closest {
-            point: DVec3::from_slice(&p[3 * k..3 * k + 3]),
-            primitive: prim[k],
-            distance: d[k],
-        })
-        .collect())
+    let tree = triangle_tree(points, triangles)?;
+    let mut out = vec![
+        Closest {
+            point: DVec3::ZERO,
+            primitive: 0,
+            distance: 0.0,
+        };
+        queries.len()
+    ];
+    query_flat(queries, &mut out, |q, p, i, d| {
+        tree.closest_plain(q, p, i, d)
+    })?;
+    Ok(out)
 }
