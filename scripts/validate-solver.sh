@@ -15,7 +15,9 @@
 #   LEVELS="0 1 2"          refinement levels (0 = coarsest = the bundled fixtures' recipe;
 #                           each level divides every recipe length by sqrt(2))
 #   KINDS="single chimera merged"
-#   ITER=3000               iteration budget (simpleFoam also stops on residualControl 1e-5)
+#   ITER=                   iteration budget of every case (simpleFoam also stops on
+#                           residualControl 1e-5); empty: each case's own (FLOW in
+#                           validate_solver.py: 30p30n 6000, the others 3000)
 #   SETTINGS=               solver settings of every case: tutorial (the airFoil2D tutorial's
 #                           SIMPLE) or simplec; empty: each case's own (naca0012 tutorial,
 #                           30p30n simplec; overSimpleFoam diverges with simplec)
@@ -26,6 +28,8 @@
 #   OVERMEND=...            the binary (default: target/release/overmend)
 #   NICE=19                 niceness of every mesher and solver process
 #   SKIP_DONE=0             1: keep a case and level whose every kind has run before in OUT
+#   JOBS=1                  solver runs side by side (each simpleFoam is serial; the next
+#                           level's meshes are made while the runs of the last go on)
 # The report says "partial" unless every case has three converged levels of 3000 iterations.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -34,11 +38,12 @@ OUT=$(realpath -m "${1:-target/validate-solver}")
 CASES=${CASES:-naca0012 30p30n sphere}
 LEVELS=${LEVELS:-0 1 2}
 KINDS=${KINDS:-single chimera merged}
-ITER=${ITER:-3000}
+ITER=${ITER:-}
 export SETTINGS=${SETTINGS:-}
 PROBE_ITER=${PROBE_ITER:-300}
-OVERMEND=${OVERMEND:-$ROOT/target/release/overmend}
+export OVERMEND=${OVERMEND:-$ROOT/target/release/overmend}
 NICE=${NICE:-19}
+JOBS=${JOBS:-1}
 # The system python (Debian's python3-matplotlib draws the plots), not one a version
 # manager put first on PATH.
 PYTHON=${PYTHON:-$( [ -x /usr/bin/python3 ] && echo /usr/bin/python3 || echo python3 )}
@@ -61,7 +66,7 @@ run() { nice -n "$NICE" "$@"; }
 
 # Runs the solver in a case dir and records run.json (the report reads logs from there).
 solve() {
-    local dir=$1 case=$2 kind=$3 level=$4 app=$5 iter=${6:-$ITER} settings=${7:-$($PY settings "$2")}
+    local dir=$1 case=$2 kind=$3 level=$4 app=$5 iter=${6:-$CASE_ITER} settings=${7:-$($PY settings "$2")}
     run checkMesh -case "$dir" >"$dir/log.checkMesh" 2>&1 || true
     local t0 t1
     t0=$(date +%s.%N)
@@ -74,9 +79,55 @@ solve() {
         "$(printf '%.0f' "$(echo "$t1 - $t0" | bc)") s" >&2
 }
 
+# One kind of mesh of one case level: its mesh, OpenFOAM case and solver run.
+run_kind() {
+    local base=$1 case=$2 level=$3 kind=$4 dir iter settings
+    dir="$base/$kind"
+    # Chimera is set up for two 2D zones: not for 30p30n's four, nor in 3D.
+    if [ "$kind" = chimera ] && { [ -f "$base/geo/case.toml" ] || [ "$case" = sphere ]; }; then
+        echo "  $case: no Chimera set-up (two 2D zones only), skipped" >&2
+        return 0
+    fi
+    iter=$CASE_ITER settings=
+    if [[ $kind == *-tutorial ]]; then iter=$PROBE_ITER settings=tutorial; fi
+    case ${kind%-tutorial} in
+    single)
+        run "$OVERMEND" convert "$base/geo/single.msh" "$dir/" >&2
+        SETTINGS=${settings:-$SETTINGS} $PY foamcase "$dir" "$iter" "$case"
+        solve "$dir" "$case" "$kind" "$level" simpleFoam "$iter" "$settings"
+        ;;
+    merged)
+        if [ -f "$base/geo/case.toml" ]; then
+            run "$OVERMEND" merge --case "$base/geo/case.toml" -o "$dir/" >"$base/$kind.merge.log" 2>&1
+        else
+            run "$OVERMEND" merge "$base/geo/background.msh" "$base/geo/nearbody.msh" -o "$dir/" \
+                >"$base/$kind.merge.log" 2>&1
+        fi
+        SETTINGS=${settings:-$SETTINGS} $PY foamcase "$dir" "$iter" "$case"
+        solve "$dir" "$case" "$kind" "$level" simpleFoam "$iter" "$settings"
+        ;;
+    chimera)
+        command -v overSimpleFoam >/dev/null || { echo "  no overSimpleFoam: chimera skipped" >&2; return 0; }
+        # The components as they are, one slab each at a common span, merged into one
+        # polyMesh (two disconnected regions) and told apart by zoneID.
+        run "$OVERMEND" convert "$base/geo/background.msh" "$base/bg/" >/dev/null
+        run "$OVERMEND" convert "$base/geo/nearbody.msh" "$dir/" >/dev/null
+        $PY setspan "$base/bg" 0.1
+        $PY setspan "$dir" 0.1 overset
+        (cd "$dir" && run mergeMeshes -overwrite . "$base/bg" >log.mergeMeshes 2>&1)
+        $PY foamcase "$dir" "$CASE_ITER" "$case" chimera
+        run topoSet -case "$dir" >"$dir/log.topoSet" 2>&1
+        run setFields -case "$dir" >"$dir/log.setFields" 2>&1
+        solve "$dir" "$case" "$kind" "$level" overSimpleFoam
+        ;;
+    *) echo "validate-solver: unknown kind $kind" >&2; exit 2 ;;
+    esac
+}
+
 mkdir -p "$OUT/runs"
 START_LOAD=$(cut -d' ' -f1-3 /proc/loadavg)
 for case in $CASES; do
+    CASE_ITER=${ITER:-$($PY iters "$case")}
     for level in $LEVELS; do
         base="$OUT/runs/$case/L$level"
         if [ "${SKIP_DONE:-0}" = 1 ] && [ -d "$base" ] && ! for k in $KINDS; do
@@ -101,54 +152,21 @@ for case in $CASES; do
             probe="single-tutorial merged-tutorial"
         fi
         for kind in $KINDS $probe; do
-            dir="$base/$kind"
-            # Chimera is set up for two 2D zones: not for 30p30n's four, nor in 3D.
-            if [ "$kind" = chimera ] && { [ -f "$base/geo/case.toml" ] || [ "$case" = sphere ]; }; then
-                echo "  $case: no Chimera set-up (two 2D zones only), skipped" >&2
-                continue
+            if [ "$JOBS" -gt 1 ]; then
+                while [ "$(jobs -rp | wc -l)" -ge "$JOBS" ]; do wait -n || true; done
+                run_kind "$base" "$case" "$level" "$kind" &
+            else
+                run_kind "$base" "$case" "$level" "$kind"
             fi
-            iter=$ITER settings=
-            if [[ $kind == *-tutorial ]]; then iter=$PROBE_ITER settings=tutorial; fi
-            case ${kind%-tutorial} in
-            single)
-                run "$OVERMEND" convert "$base/geo/single.msh" "$dir/" >&2
-                SETTINGS=${settings:-$SETTINGS} $PY foamcase "$dir" "$iter" "$case"
-                solve "$dir" "$case" "$kind" "$level" simpleFoam "$iter" "$settings"
-                ;;
-            merged)
-                if [ -f "$base/geo/case.toml" ]; then
-                    run "$OVERMEND" merge --case "$base/geo/case.toml" -o "$dir/" >"$base/merge.log" 2>&1
-                else
-                    run "$OVERMEND" merge "$base/geo/background.msh" "$base/geo/nearbody.msh" -o "$dir/" \
-                        >"$base/merge.log" 2>&1
-                fi
-                SETTINGS=${settings:-$SETTINGS} $PY foamcase "$dir" "$iter" "$case"
-                solve "$dir" "$case" "$kind" "$level" simpleFoam "$iter" "$settings"
-                ;;
-            chimera)
-                command -v overSimpleFoam >/dev/null || { echo "  no overSimpleFoam: chimera skipped" >&2; continue; }
-                # The components as they are, one slab each at a common span, merged into one
-                # polyMesh (two disconnected regions) and told apart by zoneID.
-                run "$OVERMEND" convert "$base/geo/background.msh" "$base/bg/" >/dev/null
-                run "$OVERMEND" convert "$base/geo/nearbody.msh" "$dir/" >/dev/null
-                $PY setspan "$base/bg" 0.1
-                $PY setspan "$dir" 0.1 overset
-                (cd "$dir" && run mergeMeshes -overwrite . "$base/bg" >log.mergeMeshes 2>&1)
-                $PY foamcase "$dir" "$ITER" "$case" chimera
-                run topoSet -case "$dir" >"$dir/log.topoSet" 2>&1
-                run setFields -case "$dir" >"$dir/log.setFields" 2>&1
-                solve "$dir" "$case" "$kind" "$level" overSimpleFoam
-                ;;
-            *) echo "validate-solver: unknown kind $kind" >&2; exit 2 ;;
-            esac
         done
     done
 done
+wait
 
 nlev=$(wc -w <<<"$LEVELS")
 partial=true
 # Partial until every bundled 2D case runs.
-[ "$nlev" -ge 3 ] && [ "$ITER" -ge 3000 ] && [[ " $CASES " == *" 30p30n "* ]] && [[ " $CASES " == *" naca0012 "* ]] && partial=false
+[ "$nlev" -ge 3 ] && [ "${ITER:-3000}" -ge 3000 ] && [[ " $CASES " == *" 30p30n "* ]] && [[ " $CASES " == *" naca0012 "* ]] && partial=false
 foam=$(grep -ho 'OPENFOAM=[0-9]*' "$OUT"/runs/*/*/*/log.simpleFoam 2>/dev/null | sort -u | xargs) || foam=OpenFOAM
 cat >"$OUT/run-info.json" <<EOF
 {"date": "$(date -u '+%Y-%m-%d %H:%M UTC')", "machine": "$(uname -srm), $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)",

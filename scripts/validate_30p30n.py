@@ -11,7 +11,8 @@ BoundaryLayer field over the three walls folds cells at the main and flap traili
 three fields fail with "Edge not recovered"), so the single mesh takes each component's
 boundary layer as gmsh made it (its quads and the fan and corner triangles on the wall; the
 slat turned as case.toml turns it) and gmsh meshes the rest of the disc with triangles,
-sized as the components and the background are. The single mesh thus has the components'
+sized as the overmend merge of the same components is (merged_sizes): the two meshes of a
+level have the same resolution, so their forces differ by how they are built. The single mesh thus has the components'
 wall spacing and boundary layer by construction, as the NACA0012 single mesh has.
 """
 import json
@@ -290,6 +291,46 @@ def boundary_layer(path, motion=None):
     return pts, cells, wall_edges, ring
 
 
+def merged_sizes(geo_dir):
+    """sizes.pos in geo_dir: the overmend merge of the level's case.toml as a gmsh view of
+    target edge lengths on its triangles (at each node the mean length of the triangle edges
+    there; the layers' quads carry no size: the single mesh keeps the layers as they are).
+    The binary is $OVERMEND, else the release build."""
+    exe = os.environ.get("OVERMEND") or os.path.join(ROOT, "target", "release", "overmend")
+    su2 = os.path.join(geo_dir, "sizes_merged.su2")
+    rc = subprocess.run([exe, "merge", "--case", os.path.join(geo_dir, "case.toml"), "-o", su2,
+                         "--quiet"]).returncode
+    if rc != 0:
+        raise SystemExit("validate_30p30n.py: %s merge of %s/case.toml failed (%d)"
+                         % (exe, geo_dir, rc))
+    lines = open(su2).read().split("\n")
+    find = lambda key: next(i for i, l in enumerate(lines) if l.startswith(key))
+    i = find("NELEM=")
+    tris = [tuple(map(int, l.split()[1:4])) for l in lines[i + 1:i + 1 + int(lines[i].split()[1])]
+            if l.split()[0] == "5"]
+    i = find("NPOIN=")
+    xy = [tuple(map(float, l.split()[:2])) for l in lines[i + 1:i + 1 + int(lines[i].split()[1])]]
+    total = [0.0] * len(xy)
+    count = [0] * len(xy)
+    for t in tris:
+        for k in range(3):
+            a, b = t[k], t[k - 1]
+            d = math.dist(xy[a], xy[b])
+            for v in (a, b):
+                total[v] += d
+                count[v] += 1
+    size = [total[v] / count[v] if count[v] else 0.0 for v in range(len(xy))]
+    path = os.path.join(geo_dir, "sizes.pos")
+    with open(path, "w") as f:
+        f.write('View "merged mesh sizes" {\n')
+        for a, b, c in tris:
+            f.write("ST(%.12g,%.12g,0,%.12g,%.12g,0,%.12g,%.12g,0){%.6g,%.6g,%.6g};\n"
+                    % (*xy[a], *xy[b], *xy[c], size[a], size[b], size[c]))
+        f.write("};\n")
+    os.remove(su2)
+    return os.path.basename(path)
+
+
 def single(geo_dir):
     """single.msh in geo_dir from the components' .msh there (see the module doc)."""
     level = json.load(open(os.path.join(geo_dir, "level.json")))["level"]
@@ -320,37 +361,14 @@ def single(geo_dir):
     arcs = mg.circle(out, pt, cu, mg.FAR_CENTER, mg.FAR_RADIUS, box["far"])
     out.append("Curve Loop(1) = {%s};" % ", ".join(map(str, arcs)))
     out.append("Plane Surface(1) = {1, %s};" % ", ".join(map(str, loops)))
-    # The sizes the components have: from the layer's edge (its median edge length) up to
-    # the fringe circle's size at half the circle's radius, as the components grade
-    # between their walls and fringes; the background's box, and the slat's and flap's
-    # fringe sizes inside their circles. (Sizes extended from the boundary would grade
-    # from the layers' edges all the way to the far field: 2.7 times the components'
-    # cells at level 2.)
+    # The sizes the merged mesh has (sizes.pos, from merged_sizes()): the two meshes of a
+    # level then differ by how they are built, not by their resolution. (Before, a Threshold
+    # from each layer's edge to its fringe size at half the fringe radius, a box and balls:
+    # at level 1 the single mesh had 53 % more cells than the merged one, finer near the
+    # bodies, and CL 2.3 % apart where level 0 agreed to 0.13 %.)
     out.append("Mesh.MeshSizeExtendFromBoundary = 0;")
-    fields = [1]
-    out += ["Field[1] = Box;", "Field[1].VIn = %g;" % box["size"], "Field[1].VOut = %g;" % box["far"],
-            "Field[1].XMin = %g; Field[1].XMax = %g;" % (box["xmin"], box["xmax"]),
-            "Field[1].YMin = %g; Field[1].YMax = %g;" % (box["ymin"], box["ymax"]),
-            "Field[1].Thickness = %g;" % box["thickness"]]
-    for k, name in enumerate(("slat", "flap")):
-        f, p = k + 2, els[name]
-        c = p["center"] if name != "slat" else turn([p["center"]], *motion)[0]
-        out += ["Field[%d] = Ball;" % f, "Field[%d].Radius = %g;" % (f, p["radius"]),
-                "Field[%d].XCenter = %.10g; Field[%d].YCenter = %.10g;" % (f, c[0], f, c[1]),
-                "Field[%d].VIn = %g; Field[%d].VOut = %g;" % (f, p["lc"], f, box["far"])]
-        fields.append(f)
-    for k, name in enumerate(ELEMENTS):
-        d, t, p = 4 + k, 14 + k, els[name]
-        first, last, edge = curves[name]
-        out += ["Field[%d] = Distance;" % d, "Field[%d].CurvesList = {%d:%d};" % (d, first, last),
-                "Field[%d].NumPointsPerCurve = 5;" % d,
-                "Field[%d] = Threshold;" % t, "Field[%d].InField = %d;" % (t, d),
-                "Field[%d].SizeMin = %.6g; Field[%d].SizeMax = %.6g;" % (t, edge, t, p["lc"]),
-                "Field[%d].DistMin = 0; Field[%d].DistMax = %.6g;" % (t, t, 0.5 * p["radius"]),
-                "Field[%d].StopAtDistMax = 1;" % t]
-        fields.append(t)
-    out += ["Field[9] = Min;", "Field[9].FieldsList = {%s};" % ", ".join(map(str, fields)),
-            "Background Field = 9;",
+    out += ["Merge \"%s\";" % merged_sizes(geo_dir), "Field[1] = PostView;",
+            "Field[1].ViewIndex = 0;", "Background Field = 1;",
             "Physical Curve(\"farfield\") = {%s};" % ", ".join(map(str, arcs)),
             "Physical Surface(\"fluid\") = {1};"]
     fill_geo = os.path.join(geo_dir, "single_fill.geo")

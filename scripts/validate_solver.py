@@ -5,6 +5,7 @@
     validate_solver.py foamcase CASE_DIR ITER CASE [chimera]
                                                    0/, constant/, system/ for simpleFoam
                                                    (or overSimpleFoam on two zones)
+    validate_solver.py iters CASE                    the iteration budget of CASE (FLOW)
     validate_solver.py settings CASE                 the solver settings of CASE ($SETTINGS or its own)
     validate_solver.py setspan CASE_DIR T [PATCH]  slab of span T; PATCH becomes type overset
     validate_solver.py report RUN_ROOT OUT_DIR     validation.json, VALIDATION.md, plots
@@ -37,7 +38,9 @@ ALPHA_DEG = 8.0
 U_INF = 26.0
 FLOW = {
     "naca0012": dict(chord=1.0, nu=1.0e-5, settings="tutorial"),
-    "30p30n": dict(chord=0.5588, nu=U_INF * 0.5588 / 1.0e6, settings="simplec"),
+    # 6000 iterations: on level 2 (136 000 cells merged) CL still drifts by 1.5 % between
+    # iterations 3000 and 4000 and settles after about 4500.
+    "30p30n": dict(chord=0.5588, nu=U_INF * 0.5588 / 1.0e6, settings="simplec", iters=6000),
     # 3D: the bundled sphere (diameter 1) in its box, laminar at Re 100 (steady and
     # axisymmetric up to Re ~ 210; drag coefficient about 1.09 in free flow), reference area
     # the sphere's cross-section.
@@ -824,6 +827,8 @@ if __name__ == "__main__":
     elif cmd == "foamcase":
         foamcase(sys.argv[2], int(sys.argv[3]), sys.argv[4], "chimera" in sys.argv[5:],
                  os.environ.get("SETTINGS") or None)
+    elif cmd == "iters":
+        print(FLOW[sys.argv[2]].get("iters", 3000))
     elif cmd == "settings":
         print(os.environ.get("SETTINGS") or FLOW[sys.argv[2]]["settings"])
     elif cmd == "setspan":

@@ -171,6 +171,8 @@ fn the_30p30n_single_domain_recipe_is_one_valid_mesh_with_the_components_layers(
         .arg(&helper)
         .args(["geo", "30p30n", "0"])
         .arg(dir.path())
+        // The single mesh is sized as the merged one: the recipe merges the components.
+        .env("OVERMEND", env!("CARGO_BIN_EXE_overmend"))
         .output()
         .unwrap();
     assert_ran(&out);
