@@ -11,7 +11,7 @@
 #   CASES="naca0012 30p30n sphere"
 #                           cases to run (30p30n: the bundled case file's four components,
 #                           scripts/validate_30p30n.py; sphere: the 3D fixtures, laminar;
-#                           Chimera is set up for naca0012 only)
+#                           Chimera (overSimpleFoam on the components as they are) in 2D)
 #   LEVELS="0 1 2"          refinement levels (0 = coarsest = the bundled fixtures' recipe;
 #                           each level divides every recipe length by sqrt(2))
 #   KINDS="single chimera merged"
@@ -27,7 +27,8 @@
 #                           merged-tutorial: evidence of where those settings fail); 0: none
 #   OVERMEND=...            the binary (default: target/release/overmend)
 #   NICE=19                 niceness of every mesher and solver process
-#   SKIP_DONE=0             1: keep a case and level whose every kind has run before in OUT
+#   SKIP_DONE=0             1: keep in OUT the meshes of a level made before and every run
+#                           that finished (only what is missing runs)
 #   JOBS=1                  solver runs side by side (each simpleFoam is serial; the next
 #                           level's meshes are made while the runs of the last go on)
 # The report says "partial" unless every case has three converged levels of 3000 iterations.
@@ -83,9 +84,10 @@ solve() {
 run_kind() {
     local base=$1 case=$2 level=$3 kind=$4 dir iter settings
     dir="$base/$kind"
-    # Chimera is set up for two 2D zones: not for 30p30n's four, nor in 3D.
-    if [ "$kind" = chimera ] && { [ -f "$base/geo/case.toml" ] || [ "$case" = sphere ]; }; then
-        echo "  $case: no Chimera set-up (two 2D zones only), skipped" >&2
+    rm -rf "$dir"
+    # Chimera is set up in 2D (NACA0012's two zones, 30P30N's four), not in 3D.
+    if [ "$kind" = chimera ] && [ "$case" = sphere ]; then
+        echo "  $case: no Chimera set-up in 3D, skipped" >&2
         return 0
     fi
     iter=$CASE_ITER settings=
@@ -109,15 +111,10 @@ run_kind() {
     chimera)
         command -v overSimpleFoam >/dev/null || { echo "  no overSimpleFoam: chimera skipped" >&2; return 0; }
         # The components as they are, one slab each at a common span, merged into one
-        # polyMesh (two disconnected regions) and told apart by zoneID.
-        run "$OVERMEND" convert "$base/geo/background.msh" "$base/bg/" >/dev/null
-        run "$OVERMEND" convert "$base/geo/nearbody.msh" "$dir/" >/dev/null
-        $PY setspan "$base/bg" 0.1
-        $PY setspan "$dir" 0.1 overset
-        (cd "$dir" && run mergeMeshes -overwrite . "$base/bg" >log.mergeMeshes 2>&1)
+        # polyMesh (disconnected regions) and told apart by zoneID.
+        mkdir -p "$dir"
+        $PY chimera "$case" "$base/geo" "$dir"
         $PY foamcase "$dir" "$CASE_ITER" "$case" chimera
-        run topoSet -case "$dir" >"$dir/log.topoSet" 2>&1
-        run setFields -case "$dir" >"$dir/log.setFields" 2>&1
         solve "$dir" "$case" "$kind" "$level" overSimpleFoam
         ;;
     *) echo "validate-solver: unknown kind $kind" >&2; exit 2 ;;
@@ -130,28 +127,34 @@ for case in $CASES; do
     CASE_ITER=${ITER:-$($PY iters "$case")}
     for level in $LEVELS; do
         base="$OUT/runs/$case/L$level"
-        if [ "${SKIP_DONE:-0}" = 1 ] && [ -d "$base" ] && ! for k in $KINDS; do
-            [ "$k" = chimera ] && [ "$case" != naca0012 ] && continue
-            [ -f "$base/$k/run.json" ] || echo missing; done | grep -q missing; then
-            echo "$case level $level: done before (SKIP_DONE=1), kept" >&2
-            continue
+        # SKIP_DONE keeps a level's meshes (geo/ complete, or runs made from them) and
+        # each kind that has run; the level is made anew otherwise.
+        if [ "${SKIP_DONE:-0}" = 1 ] && { [ -f "$base/geo/.done" ] \
+            || compgen -G "$base/*/run.json" >/dev/null; }; then
+            echo "$case level $level: meshes made before (SKIP_DONE=1), kept" >&2
+        else
+            rm -rf "$base"
+            mkdir -p "$base/geo"
+            echo "$case level $level" >&2
+            # 30p30n's recipe meshes its own .geo (gmsh 4.8.4 needs retries on its boundary
+            # layers) and writes single.msh; the shell meshes whatever is left.
+            run $PY geo "$case" "$level" "$base/geo" >&2
+            for g in "$base"/geo/*.geo; do
+                [ -f "$g" ] || continue   # no .geo left (the sphere's recipe meshed them all)
+                [ -f "${g%.geo}.msh" ] || run gmsh -2 -format msh22 "$g" -o "${g%.geo}.msh" >"${g%.geo}.log" 2>&1
+            done
+            touch "$base/geo/.done"
         fi
-        rm -rf "$base"
-        mkdir -p "$base/geo"
-        echo "$case level $level" >&2
-        # 30p30n's recipe meshes its own .geo (gmsh 4.8.4 needs retries on its boundary
-        # layers) and writes single.msh; the shell meshes whatever is left.
-        run $PY geo "$case" "$level" "$base/geo" >&2
-        for g in "$base"/geo/*.geo; do
-            [ -f "$g" ] || continue   # no .geo left (the sphere's recipe meshed them all)
-            [ -f "${g%.geo}.msh" ] || run gmsh -2 -format msh22 "$g" -o "${g%.geo}.msh" >"${g%.geo}.log" 2>&1
-        done
         probe=
         if [ "$PROBE_ITER" -gt 0 ] && [ "$level" = "$(echo $LEVELS | cut -d' ' -f1)" ] \
             && [ "$($PY settings "$case")" != tutorial ]; then
             probe="single-tutorial merged-tutorial"
         fi
         for kind in $KINDS $probe; do
+            if [ "${SKIP_DONE:-0}" = 1 ] && [ -f "$base/$kind/run.json" ]; then
+                echo "  $case L$level $kind: run before (SKIP_DONE=1), kept" >&2
+                continue
+            fi
             if [ "$JOBS" -gt 1 ]; then
                 while [ "$(jobs -rp | wc -l)" -ge "$JOBS" ]; do wait -n || true; done
                 run_kind "$base" "$case" "$level" "$kind" &

@@ -359,6 +359,14 @@ def single(geo_dir):
         pt += n
         cu += n
     arcs = mg.circle(out, pt, cu, mg.FAR_CENTER, mg.FAR_RADIUS, box["far"])
+    # The far field as the disc has it (its four quarter circles meshed alike): the sizes
+    # of the merged mesh would put other nodes on the circle, and another polygon.
+    _, disc, names = read_msh22(os.path.join(geo_dir, "30p30n_background.msh"))
+    far = sum(1 for t, tag, _ in disc if t == 1 and tag == names["farfield"])
+    if far % 4:
+        raise SystemExit("validate_30p30n.py: the disc's far field has %d edges, not four "
+                         "equal quarters" % far)
+    out.append("Transfinite Curve{%s} = %d;" % (", ".join(map(str, arcs)), far // 4 + 1))
     out.append("Curve Loop(1) = {%s};" % ", ".join(map(str, arcs)))
     out.append("Plane Surface(1) = {1, %s};" % ", ".join(map(str, loops)))
     # The sizes the merged mesh has (sizes.pos, from merged_sizes()): the two meshes of a
@@ -426,3 +434,23 @@ def single(geo_dir):
     print("30p30n L%d single: %d nodes, %d cells (%d in the components' boundary layers)"
           % (level, len(xy), len(cells),
              sum(len(layers[n][1]) for n in ELEMENTS)))
+
+
+def chimera_meshes(geo_dir):
+    """The components for Chimera as they are, background first: (path, is a near-body mesh).
+    The slat is written turned as case.toml turns it (30p30n_slat_turned.msh), since
+    overSimpleFoam takes the meshes where they lie."""
+    angle, pivot = slat_motion()
+    src = os.path.join(geo_dir, "30p30n_slat.msh")
+    lines = open(src).read().split("\n")
+    i = lines.index("$Nodes")
+    for k in range(i + 2, i + 2 + int(lines[i + 1])):
+        a = lines[k].split()
+        x, y = turn([(float(a[1]), float(a[2]))], angle, pivot)[0]
+        lines[k] = "%s %.17g %.17g %s" % (a[0], x, y, a[3])
+    turned = os.path.join(geo_dir, "30p30n_slat_turned.msh")
+    with open(turned, "w") as f:
+        f.write("\n".join(lines))
+    return [(os.path.join(geo_dir, "30p30n_background.msh"), False), (turned, True),
+            (os.path.join(geo_dir, "30p30n_main.msh"), True),
+            (os.path.join(geo_dir, "30p30n_flap.msh"), True)]

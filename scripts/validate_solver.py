@@ -5,6 +5,8 @@
     validate_solver.py foamcase CASE_DIR ITER CASE [chimera]
                                                    0/, constant/, system/ for simpleFoam
                                                    (or overSimpleFoam on two zones)
+    validate_solver.py chimera CASE GEO_DIR CASE_DIR the components merged into one polyMesh
+                                                   for overSimpleFoam, and zones.json
     validate_solver.py iters CASE                    the iteration budget of CASE (FLOW)
     validate_solver.py settings CASE                 the solver settings of CASE ($SETTINGS or its own)
     validate_solver.py setspan CASE_DIR T [PATCH]  slab of span T; PATCH becomes type overset
@@ -22,6 +24,7 @@ import json
 import math
 import os
 import re
+import shutil
 import subprocess
 import sys
 
@@ -168,7 +171,9 @@ def span(case_dir):
 
 
 def field(name, cls, dims, internal, bc):
-    body = HEADER % (cls, name) + "dimensions %s;\ninternalField uniform %s;\nboundaryField\n{\n" % (
+    if not internal.startswith("nonuniform"):
+        internal = "uniform " + internal
+    body = HEADER % (cls, name) + "dimensions %s;\ninternalField %s;\nboundaryField\n{\n" % (
         dims, internal)
     for patch, text in bc:
         body += "    %s\n    {\n%s    }\n" % (patch, "".join("        %s\n" % t for t in text))
@@ -194,6 +199,59 @@ def setspan(case_dir, t, overset_patch=None):
         text = open(path).read()
         text = re.sub(r"(\n\s*%s\s*\n\s*\{\s*\n\s*type\s+)\w+;" % overset_patch, r"\1overset;", text)
         open(path, "w").write(text)
+
+
+# Chimera's slabs: one span for every component (overmend's slabs are one median edge thick).
+SPAN = 0.1
+
+
+def chimera(case, geo_dir, case_dir):
+    """overSimpleFoam's mesh in case_dir: the case's components as they are (background
+    first), each converted by overmend to a slab of span SPAN with its near-body outer
+    boundary of type overset, merged into one polyMesh by mergeMeshes (each added mesh's
+    cells after those before it), and zones.json: the cells of each zone in that order, and
+    the inverseDistance search box (NACA0012: the airFoil2D-sized box of 2 cm voxels the
+    first harness used; 30P30N: the near-body meshes' box, voxels of 4e-4, for with 2 cm
+    voxels 30 911 of its 49 994 level-0 cells came out as holes)."""
+    exe = os.environ.get("OVERMEND") or os.path.join(ROOT, "target", "release", "overmend")
+    if case == "30p30n":
+        sys.path.insert(0, HERE)
+        import validate_30p30n
+        meshes = validate_30p30n.chimera_meshes(geo_dir)
+    else:
+        meshes = [(os.path.join(geo_dir, "background.msh"), False),
+                  (os.path.join(geo_dir, "nearbody.msh"), True)]
+    cells, lo, hi = [], [math.inf] * 2, [-math.inf] * 2
+    for k, (msh, overset) in enumerate(meshes):
+        part = case_dir if k == 0 else os.path.join(case_dir, "zone%d" % k)
+        subprocess.run([exe, "convert", msh, part + "/"], check=True, stdout=subprocess.DEVNULL)
+        setspan(part, SPAN, "overset" if overset else None)
+        owner = open(os.path.join(part, "constant", "polyMesh", "owner")).read(4000)
+        cells.append(int(re.search(r"nCells:\s*(\d+)", owner).group(1)))
+        if overset:
+            text = open(os.path.join(part, "constant", "polyMesh", "points")).read()
+            for m in re.finditer(r"\((\S+) (\S+) \S+\)", text):
+                x, y = float(m.group(1)), float(m.group(2))
+                lo, hi = [min(lo[0], x), min(lo[1], y)], [max(hi[0], x), max(hi[1], y)]
+        if k > 0:
+            with open(os.path.join(case_dir, "log.mergeMeshes"), "a") as log:
+                subprocess.run(["nice", "-n", os.environ.get("NICE", "19"), "mergeMeshes",
+                                "-overwrite", case_dir, part], check=True, stdout=log,
+                               stderr=subprocess.STDOUT)
+            shutil.rmtree(part)
+    owner = open(os.path.join(case_dir, "constant", "polyMesh", "owner")).read(4000)
+    merged = int(re.search(r"nCells:\s*(\d+)", owner).group(1))
+    if merged != sum(cells):
+        raise SystemExit("validate_solver.py: mergeMeshes gave %d cells, the zones %s"
+                         % (merged, cells))
+    if case == "30p30n":
+        pad = 0.01
+        box = [lo[0] - pad, lo[1] - pad, hi[0] + pad, hi[1] + pad]
+        div = [max(1, round((box[2] - box[0]) / 4e-4)), max(1, round((box[3] - box[1]) / 4e-4))]
+    else:
+        box, div = [-10, -10.5, 11, 10.5], [1000, 1000]
+    with open(os.path.join(case_dir, "zones.json"), "w") as f:
+        json.dump({"cells": cells, "box": box, "divisions": div}, f)
 
 
 def foamcase(case_dir, iters, case, chimera=False, settings=None):
@@ -257,8 +315,12 @@ def chimera_files(case_dir, files, bcs):
     (0 background, 1 near-body), a static overset mesh, inverse-distance interpolation, and a
     non-symmetric p solver (GAMG does not take the overset matrix). Schemes and relaxation
     stay those of the other kinds."""
-    files["0/zoneID"] = field("zoneID", "volScalarField", "[0 0 0 0 0 0 0]", "0", bcs(
-        ["type zeroGradient;"], ["type zeroGradient;"]))
+    zones = json.load(open(os.path.join(case_dir, "zones.json")))
+    ids = " ".join("%d" % k for k, n in enumerate(zones["cells"]) for _ in range(n))
+    files["0/zoneID"] = field(
+        "zoneID", "volScalarField", "[0 0 0 0 0 0 0]",
+        "nonuniform List<scalar> %d (%s)" % (sum(zones["cells"]), ids),
+        bcs(["type zeroGradient;"], ["type zeroGradient;"]))
     files["0/pointDisplacement"] = field(
         "pointDisplacement", "pointVectorField", "[0 1 0 0 0 0 0]", "(0 0 0)",
         [("\".*\"", ["type uniformFixedValue;", "uniformValue (0 0 0);"]),
@@ -267,34 +329,15 @@ def chimera_files(case_dir, files, bcs):
         "dynamicFvMesh dynamicOversetFvMesh;\nmotionSolverLibs (fvMotionSolvers);\n"
         "solver displacementLaplacian;\n"
         "displacementLaplacianCoeffs { diffusivity uniform 1; }\n")
-    # The background's far field is the outermost boundary: the point far from the body
-    # is in the background alone.
-    files["system/topoSetDict"] = HEADER % ("dictionary", "topoSetDict") + """actions
-(
-    { name c0; type cellSet; action new; source regionToCell; insidePoints ((0.5 8 0.05)); }
-    { name c1; type cellSet; action new; source cellToCell; set c0; }
-    { name c1; type cellSet; action invert; }
-);
-"""
-    files["system/setFieldsDict"] = HEADER % ("dictionary", "setFieldsDict") + """defaultFieldValues
-(
-    volScalarFieldValue zoneID 123
-);
-regions
-(
-    cellToCell { set c0; fieldValues ( volScalarFieldValue zoneID 0 ); }
-    cellToCell { set c1; fieldValues ( volScalarFieldValue zoneID 1 ); }
-);
-"""
     files["system/fvSchemes"] += """fluxRequired { default no; pcorr; p; }
 oversetInterpolation
 {
     method inverseDistance;
-    searchBox (-10 -10.5 -0.01) (11 10.5 0.11);
-    searchBoxDivisions (1000 1000 1);
+    searchBox (%s %s -0.01) (%s %s %s);
+    searchBoxDivisions (%d %d 1);
 }
 oversetInterpolationSuppressed {}
-"""
+""" % (*zones["box"][:2], *zones["box"][2:], 1.1 * SPAN, *zones["divisions"])
     files["system/fvSolution"] = re.sub(
         r"p \{ solver GAMG; tolerance 1e-06; relTol (\S+); smoother GaussSeidel; \}",
         r"p { solver PBiCGStab; preconditioner DILU; tolerance 1e-06; relTol \1; }\n"
@@ -692,6 +735,12 @@ def fmt(x, spec="%.5f"):
     return "-" if x is None else spec % x
 
 
+def chimera_failed(record):
+    """A Chimera run that stopped without forces (overSimpleFoam diverged): evidence that
+    Chimera does not run on that case, not an unconverged result."""
+    return record["kind"] == "chimera" and (record.get("fpe_or_nan") or record["cl"] is None)
+
+
 def probe(record):
     """A run with the tutorial's settings on a case whose own settings differ: evidence of
     where those settings fail, not a result."""
@@ -716,7 +765,7 @@ def write_md(records, out_dir, plots):
     missing = sorted({"naca0012", "30p30n", "sphere"} - {r["case"] for r in runs})
     if missing:
         why.append("case(s) not run: %s" % ", ".join(missing))
-    if any(not r["converged"] for r in runs):
+    if any(not r["converged"] and not chimera_failed(r) for r in runs):
         why.append("unconverged runs (their forces are not results)")
     if why or not meta:
         out += ["**PARTIAL RUN: not the full validation of issue 12.** Reduced: %s."
@@ -806,13 +855,21 @@ def write_md(records, out_dir, plots):
         out += ["Plots: matplotlib is not installed, none drawn.", ""]
     else:
         out += ["![%s](%s)" % (p, p) for p in plots] + [""]
-    if any(r["case"] == "30p30n" for r in records):
-        out += ["No Chimera run for 30P30N: set up by hand on level 0 (the four components as "
-                "slabs of one span, the slat turned, mergeMeshes, zoneID by cell ranges, the "
-                "inverseDistance search box around the configuration: 1478 hole, 756 "
-                "interpolated cells), overSimpleFoam v1912 diverged in its p solve "
-                "(PBiCGStab) at iteration 30 with the tutorial's SIMPLE and with SIMPLEC, and "
-                "at 137 with SIMPLE relaxed to p 0.2, U 0.5.", ""]
+    failed = [r for r in runs if chimera_failed(r)]
+    if failed:
+        out += ["Chimera did not run (overSimpleFoam diverged; no Chimera figures there, as "
+                "issue 12 asks for them where Chimera runs): " + "; ".join(
+                    "%s level %d, %s at iteration %d" % (
+                        r["case"], r["level"], "floating-point exception" if r.get("fpe_or_nan")
+                        else "no forces", r["iterations"]) for r in failed) + ".", ""]
+    if any(r["case"] == "30p30n" and r["kind"] == "chimera" for r in failed):
+        out += ["30P30N Chimera (scripts/validate_solver.py `chimera`: the four components "
+                "as slabs of one span, the slat turned, mergeMeshes, zoneID by each "
+                "component's cells, the inverseDistance search box around the near-body "
+                "meshes with voxels of 4e-4; level 0: 1475 hole and 756 interpolated cells) "
+                "diverges in overSimpleFoam v1912's p solve (PBiCGStab) within about 30 "
+                "iterations with SIMPLEC, as it did by hand with the tutorial's SIMPLE and, at "
+                "137, with SIMPLE relaxed to p 0.2, U 0.5 (session 8).", ""]
     out += ["Open for Chimera: the wall distance (meshWave, as on the other meshes) walks faces, "
             "so the background zone, which has no wall of its own, may not see the near-body "
             "wall; its Spalart-Allmaras destruction term would then be off there.", ""]
@@ -827,6 +884,8 @@ if __name__ == "__main__":
     elif cmd == "foamcase":
         foamcase(sys.argv[2], int(sys.argv[3]), sys.argv[4], "chimera" in sys.argv[5:],
                  os.environ.get("SETTINGS") or None)
+    elif cmd == "chimera":
+        chimera(sys.argv[2], sys.argv[3], sys.argv[4])
     elif cmd == "iters":
         print(FLOW[sys.argv[2]].get("iters", 3000))
     elif cmd == "settings":
