@@ -13,6 +13,7 @@
 #include <CGAL/property_map.h>
 #include <CGAL/spatial_sort.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -156,7 +157,23 @@ Delaunay3Result delaunay3(rust::Slice<const double> xyz) {
   }
 
   // Every finite cell has six edges, each of which lists it once: the ring size is exact.
+  // CGAL's edge iterator names an edge by whichever incident cell has the smallest address,
+  // so its order, and where each ring starts and which way it turns, follow the heap layout
+  // (two calls on the same points in one process gave the edges in different orders, which
+  // moved the medial targets and the octree with the thread count). Edges go out sorted by
+  // their vertex ids, each ring from its smallest cell number towards the smaller neighbour
+  // (an open ring from its smaller end).
   const std::size_t ne = dt.number_of_finite_edges();
+  std::vector<std::pair<std::uint64_t, Dt::Edge>> sorted;
+  sorted.reserve(ne);
+  for (const Dt::Edge &e : dt.finite_edges()) {
+    std::uint32_t a = e.first->vertex(e.second)->info().id;
+    std::uint32_t b = e.first->vertex(e.third)->info().id;
+    if (a > b) std::swap(a, b);
+    sorted.emplace_back((static_cast<std::uint64_t>(a) << 32) | b, e);
+  }
+  std::sort(sorted.begin(), sorted.end(),
+            [](const auto &x, const auto &y) { return x.first < y.first; });
   out.edges.reserve(2 * ne);
   out.ring_start.reserve(ne + 1);
   out.ring.reserve(6 * dt.number_of_finite_cells());
@@ -164,12 +181,10 @@ Delaunay3Result delaunay3(rust::Slice<const double> xyz) {
   out.rays.reserve(6 * ne);
   out.ring_start.push_back(0);
   std::vector<Dt::Cell_handle> around;
-  for (const Dt::Edge &e : dt.finite_edges()) {
-    std::uint32_t a = e.first->vertex(e.second)->info().id;
-    std::uint32_t b = e.first->vertex(e.third)->info().id;
-    if (a > b) std::swap(a, b);
-    out.edges.push_back(a);
-    out.edges.push_back(b);
+  std::vector<std::uint32_t> ids;
+  for (const auto &[key, e] : sorted) {
+    out.edges.push_back(static_cast<std::uint32_t>(key >> 32));
+    out.edges.push_back(static_cast<std::uint32_t>(key & 0xffffffffu));
     if (dt.dimension() < 3) {
       // Coplanar or collinear points: no cells, so no Voronoi vertices.
       out.bounded.push_back(0);
@@ -192,8 +207,14 @@ Delaunay3Result delaunay3(rust::Slice<const double> xyz) {
         start = j;
         break;
       }
+    ids.clear();
     if (start == m) {
-      for (auto c : around) out.ring.push_back(c->info().finite);
+      for (auto c : around) ids.push_back(c->info().finite);
+      const std::size_t k0 = static_cast<std::size_t>(
+          std::min_element(ids.begin(), ids.end()) - ids.begin());
+      std::rotate(ids.begin(), ids.begin() + static_cast<std::ptrdiff_t>(k0), ids.end());
+      if (ids.size() > 2 && ids.back() < ids[1]) std::reverse(ids.begin() + 1, ids.end());
+      for (std::uint32_t c : ids) out.ring.push_back(c);
       out.bounded.push_back(1);
       for (int j = 0; j < 6; ++j) out.rays.push_back(0.0);
     } else {
@@ -202,13 +223,21 @@ Delaunay3Result delaunay3(rust::Slice<const double> xyz) {
       const Dt::Cell_handle first = around[j];
       Dt::Cell_handle last = first;
       while (!dt.is_infinite(around[j])) {
-        out.ring.push_back(around[j]->info().finite);
+        ids.push_back(around[j]->info().finite);
         last = around[j];
         j = (j + 1) % m;
       }
       double n0[3], n1[3];
       hull_normal(first, before, n0);
       hull_normal(last, around[j], n1);
+      const bool turn = ids.front() != ids.back()
+                            ? ids.front() > ids.back()
+                            : std::lexicographical_compare(n1, n1 + 3, n0, n0 + 3);
+      if (turn) {
+        std::reverse(ids.begin(), ids.end());
+        for (int k = 0; k < 3; ++k) std::swap(n0[k], n1[k]);
+      }
+      for (std::uint32_t c : ids) out.ring.push_back(c);
       out.bounded.push_back(0);
       for (double v : n0) out.rays.push_back(v);
       for (double v : n1) out.rays.push_back(v);

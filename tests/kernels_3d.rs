@@ -326,6 +326,29 @@ mod cgal {
         );
     }
 
+    /// Regression: CGAL names a Delaunay edge by the incident cell with the smallest address,
+    /// so the edges' order and each Voronoi ring's start and turn followed the heap layout;
+    /// the medial targets of the bundled sphere, and with them its octree (13 070 or 13 077
+    /// leaves), changed with the thread count. The same points now give the same output
+    /// whatever was allocated before, edges sorted, rings in their canonical order.
+    #[test]
+    fn delaunay3_order_does_not_follow_the_heap_layout() {
+        let (p, n) = pierced_sphere(1.0, 0.1);
+        let first = kernel().delaunay3(&p).unwrap();
+        let targets_first = targets(&p, &n, 0.1, DVec3::splat(-2.0), DVec3::splat(2.0));
+        for k in 1..4 {
+            // Other allocations in between move the triangulation's cells elsewhere.
+            let junk: Vec<Vec<u8>> = (0..500 * k).map(|i| vec![1u8; 24 * i + 8]).collect();
+            let again = kernel().delaunay3(&p).unwrap();
+            let targets_again = targets(&p, &n, 0.1, DVec3::splat(-2.0), DVec3::splat(2.0));
+            drop(junk);
+            assert!(again == first, "run {k}: another Delaunay output");
+            assert!(targets_again == targets_first, "run {k}: other medial targets");
+        }
+        assert!(first.edges.windows(2).all(|w| w[0] < w[1]), "edges sorted");
+        check_voronoi(&p, &first, 1e-9);
+    }
+
     /// Pierce points and outward normals of the axis-aligned box [`lo`, `hi`] hit by x/y/z
     /// rays on the lines `origin + (i + ½)·h` (as the piercing does), in the other two axes.
     fn pierced_box(lo: DVec3, hi: DVec3, h: f64, origin: DVec3) -> (Vec<DVec3>, Vec<DVec3>) {

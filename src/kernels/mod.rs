@@ -127,9 +127,10 @@ pub trait Delaunay2: Send + Sync {
 /// closer to its two ends than to any other point.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct VoronoiFacet3 {
-    /// Circumcentres of the finite cells around the edge, in cyclic order. For an unbounded
-    /// facet only the finite circumcentres, in order from the cell after one hull facet at
-    /// the edge to the cell before the other. Consecutive centres may coincide (cospherical
+    /// Circumcentres of the finite cells around the edge, in cyclic order from the cell
+    /// listed first in `tetrahedra` towards the earlier of its two neighbours. For an
+    /// unbounded facet only the finite circumcentres, in order from the cell after one hull
+    /// facet at the edge to the cell before the other, from the end listed first. Consecutive centres may coincide (cospherical
     /// cells); with coplanar or collinear input (no cells) the polygon is empty.
     pub polygon: Vec<DVec3>,
     /// False when an infinite cell is incident to the edge (a convex-hull edge): the facet
@@ -148,7 +149,8 @@ pub struct Delaunay3Output {
     /// the input points (duplicates merged: see `vertex_of`). Empty when the points do not
     /// span space.
     pub tetrahedra: Vec<[u32; 4]>,
-    /// Unique finite Delaunay edges, `a < b`.
+    /// Unique finite Delaunay edges, `a < b`, sorted (an order that does not depend on
+    /// where the kernel's cells sit in memory).
     pub edges: Vec<[u32; 2]>,
     /// `voronoi[k]` is dual to `edges[k]`.
     pub voronoi: Vec<VoronoiFacet3>,
