@@ -16,6 +16,7 @@
 use std::collections::HashMap;
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use crate::mesh::{CellKind, Field, Mesh};
 
@@ -369,6 +370,12 @@ impl Octree {
                 if c.child != NONE {
                     continue;
                 }
+                // The neighbours outside the parent lie in at most 7 cells of the parent's
+                // level, and what a neighbour needs (its cell at level − 1) depends only on
+                // which: the first neighbour in each splits what is needed, the others
+                // would find it done. So each is looked at once, in the same order.
+                let mut seen = [[0u32; 3]; 7];
+                let mut nseen = 0;
                 for d in 0..27u32 {
                     if d == 13 {
                         continue;
@@ -381,9 +388,13 @@ impl Octree {
                         ok &= v < n;
                         nb[a] = v;
                     }
-                    if !ok {
+                    // A sibling (same parent) is at this level already: nothing to split.
+                    let up = nb.map(|v| v >> 1);
+                    if !ok || (0..3).all(|a| up[a] == c.i[a] >> 1) || seen[..nseen].contains(&up) {
                         continue;
                     }
+                    seen[nseen] = up;
+                    nseen += 1;
                     let mut from = ci as usize;
                     loop {
                         let ni = self.descend(from, nb, level, level - 1);
@@ -475,33 +486,53 @@ impl Octree {
             }
             self.leaf_corners.push(corners);
         }
-        self.hang_mask = Vec::with_capacity(self.leaves.len());
-        self.hang_start = Vec::with_capacity(self.leaves.len() + 1);
+        // The hanging nodes only look the map up: in fixed blocks of leaves over the thread
+        // pool (18 lookups a leaf, the larger part of the numbering), joined in leaf order.
+        const LEAVES_PER_BLOCK: usize = 4096;
+        let nl = self.leaves.len();
+        let this = &*self;
+        let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..nl.div_ceil(LEAVES_PER_BLOCK))
+            .into_par_iter()
+            .map(|b| {
+                let (mut masks, mut ids) = (Vec::new(), Vec::new());
+                for l in b * LEAVES_PER_BLOCK..((b + 1) * LEAVES_PER_BLOCK).min(nl) {
+                    let c = this.cells[this.leaves[l] as usize];
+                    let mut mask = 0u32;
+                    // Midpoints of a MAX_LEVEL leaf are never corners (no leaf is finer).
+                    if c.level < MAX_LEVEL {
+                        let keys = this.leaf_corner_keys(l);
+                        for (e, [a, b]) in HEX_EDGES.iter().enumerate() {
+                            let m = mid(keys[*a], keys[*b]);
+                            if let Some(&id) = node_of_key.get(&pack(m)) {
+                                mask |= 1 << e;
+                                ids.push(id);
+                            }
+                        }
+                        for (f, q) in HEX_FACES.iter().enumerate() {
+                            let m = mid(keys[q[0]], keys[q[2]]);
+                            if let Some(&id) = node_of_key.get(&pack(m)) {
+                                mask |= 1 << (12 + f);
+                                ids.push(id);
+                            }
+                        }
+                    }
+                    masks.push(mask);
+                }
+                (masks, ids)
+            })
+            .collect();
+        self.hang_mask = Vec::with_capacity(nl);
+        self.hang_start = Vec::with_capacity(nl + 1);
         self.hang_ids.clear();
         self.hang_start.push(0);
-        for l in 0..self.leaves.len() {
-            let c = self.cells[self.leaves[l] as usize];
-            let mut mask = 0u32;
-            // Midpoints of a MAX_LEVEL leaf are never corners (no leaf is finer).
-            if c.level < MAX_LEVEL {
-                let keys = self.leaf_corner_keys(l);
-                for (e, [a, b]) in HEX_EDGES.iter().enumerate() {
-                    let m = mid(keys[*a], keys[*b]);
-                    if let Some(&id) = node_of_key.get(&pack(m)) {
-                        mask |= 1 << e;
-                        self.hang_ids.push(id);
-                    }
-                }
-                for (f, q) in HEX_FACES.iter().enumerate() {
-                    let m = mid(keys[q[0]], keys[q[2]]);
-                    if let Some(&id) = node_of_key.get(&pack(m)) {
-                        mask |= 1 << (12 + f);
-                        self.hang_ids.push(id);
-                    }
-                }
+        for (masks, ids) in blocks {
+            let mut at = self.hang_ids.len() as u32;
+            for m in masks {
+                at += m.count_ones();
+                self.hang_mask.push(m);
+                self.hang_start.push(at);
             }
-            self.hang_mask.push(mask);
-            self.hang_start.push(self.hang_ids.len() as u32);
+            self.hang_ids.extend(ids);
         }
     }
 
@@ -538,6 +569,11 @@ impl Octree {
             level: c.level,
             corners,
         }
+    }
+
+    /// Leaf `l`'s corner node ids ([`Leaf::corners`] without the rest of [`Octree::leaf`]).
+    pub fn leaf_corners(&self, l: usize) -> [u32; 8] {
+        self.leaf_corners[l]
     }
 
     /// Lattice coordinates of leaf `l`'s lower corner and its width in lattice units.

@@ -329,15 +329,39 @@ pub fn signed_distance_on_octree(
         }
         x
     }
+    // Linking the larger root under the smaller keeps every class's root its smallest
+    // node, whatever order the pairs are joined in.
+    fn join(parent: &mut [u32], a: u32, b: u32) {
+        let (ra, rb) = (root(parent, a), root(parent, b));
+        parent[ra.max(rb) as usize] = ra.min(rb);
+    }
+    let reach =
+        |p: u32, q: u32| (queries[p as usize] - queries[q as usize]).length() * (1.0 + 1e-9);
     for l in 0..tree.leaf_count() {
-        let c = tree.leaf(l).corners;
+        let c = tree.leaf_corners(l);
+        // Most leaves are far from the surface: when twice the smallest corner distance
+        // beats the longest pair (a body diagonal; edges and face diagonals are shorter by
+        // far more than round-off), every one of the 28 pairs passes, so the corners are
+        // one class, joined with 7 links instead of 28 tests.
+        let min = c
+            .iter()
+            .map(|&n| d[n as usize])
+            .fold(f64::INFINITY, f64::min);
+        let diagonal = [(0, 6), (1, 7), (2, 4), (3, 5)]
+            .iter()
+            .map(|&(a, b)| reach(c[a], c[b]))
+            .fold(0.0, f64::max);
+        if min + min > diagonal {
+            for &n in &c[1..] {
+                join(&mut parent, c[0], n);
+            }
+            continue;
+        }
         for a in 0..8 {
             for b in a + 1..8 {
                 let (p, q) = (c[a] as usize, c[b] as usize);
-                let reach = (queries[p] - queries[q]).length() * (1.0 + 1e-9);
-                if d[p] + d[q] > reach {
-                    let (rp, rq) = (root(&mut parent, c[a]), root(&mut parent, c[b]));
-                    parent[rp.max(rq) as usize] = rp.min(rq);
+                if d[p] + d[q] > reach(c[a], c[b]) {
+                    join(&mut parent, c[a], c[b]);
                 }
             }
         }

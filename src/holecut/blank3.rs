@@ -459,20 +459,32 @@ impl<'a> Topo3<'a> {
     }
 
     /// Hull face slots: region on exactly one side; interior faces from the kept side.
+    /// In ascending order; a pass over every face slot, which the clean-up repeats after
+    /// each of its sweeps, so it runs in fixed blocks of cells over the thread pool.
     fn hull_slots(&self, keep: &[bool]) -> Vec<u32> {
+        const CELLS_PER_BLOCK: usize = 16_384;
         let n = self.mesh.cells.len();
-        (0..n)
-            .flat_map(|c| self.slots(c).map(move |s| (c, s)))
-            .filter(|&(c, s)| {
-                let o = self.across[s];
-                if o & VIRT != 0 {
-                    keep[c] != self.shell_in[(o & !VIRT) as usize]
-                } else {
-                    keep[c] && !keep[o as usize]
+        let blocks: Vec<Vec<u32>> = (0..n.div_ceil(CELLS_PER_BLOCK))
+            .into_par_iter()
+            .map(|b| {
+                let mut out = Vec::new();
+                for c in b * CELLS_PER_BLOCK..((b + 1) * CELLS_PER_BLOCK).min(n) {
+                    for s in self.slots(c) {
+                        let o = self.across[s];
+                        let hull = if o & VIRT != 0 {
+                            keep[c] != self.shell_in[(o & !VIRT) as usize]
+                        } else {
+                            keep[c] && !keep[o as usize]
+                        };
+                        if hull {
+                            out.push(s as u32);
+                        }
+                    }
                 }
+                out
             })
-            .map(|(_, s)| s as u32)
-            .collect()
+            .collect();
+        blocks.concat()
     }
 
     fn slot_cell(&self, s: usize) -> usize {

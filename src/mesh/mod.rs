@@ -411,6 +411,11 @@ impl Mesh {
         }
         let np = self.points.len();
         for (set, what) in [(&self.cells, "cell"), (&self.boundary, "boundary element")] {
+            // One pass over the flat array (vectorized) clears the common case; the search
+            // for the first offender runs only when there is one.
+            if (set.flat_nodes().iter().fold(0, |a, &n| a.max(n)) as usize) < np {
+                continue;
+            }
             for i in 0..set.len() {
                 if let Some(&bad) = set.nodes(i).iter().find(|&&n| n as usize >= np) {
                     return Err(format!(

@@ -710,10 +710,13 @@ fn check_cell(mesh: &Mesh, i: usize, point_ok: &[bool]) -> Option<Finding> {
             all(),
         );
     }
-    let corners: Vec<(usize, f64)> = corner_tets(kind)
-        .iter()
-        .map(|c| (c[0], tet_signed_volume(p(c[0]), p(c[1]), p(c[2]), p(c[3]))))
-        .collect();
+    // On the stack: a list per prism or hexahedron is an allocation per cell.
+    let mut corner_buf = [(0usize, 0.0f64); 8];
+    let tets = corner_tets(kind);
+    for (slot, c) in corner_buf.iter_mut().zip(tets) {
+        *slot = (c[0], tet_signed_volume(p(c[0]), p(c[1]), p(c[2]), p(c[3])));
+    }
+    let corners = &corner_buf[..tets.len()];
     let neg: Vec<usize> = corners.iter().filter(|c| c.1 < -tol).map(|c| c.0).collect();
     let list = |ks: &[usize]| {
         ks.iter()
