@@ -228,7 +228,7 @@ pub(crate) fn validate_with_faces(
         .collect();
     let cell_findings: Vec<Option<Finding>> = (0..n)
         .into_par_iter()
-        .map(|i| check_cell(mesh, i, &point_ok))
+        .map(|i| check_cell(mesh, i, cell_ok[i], &point_ok))
         .collect();
     if mesh.dim == 3 {
         // Only cells with no finding of their own: an inverted or flat cell fails TAU too,
@@ -594,11 +594,15 @@ fn segments_cross(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> bool {
 
 /// Measure checks of one cell: at most one finding (`Inverted` or `Degenerate`), or a
 /// `BadCell` finding for a structurally broken one.
-fn check_cell(mesh: &Mesh, i: usize, point_ok: &[bool]) -> Option<Finding> {
+/// `structure_ok`: what `structure_problem` said of the cell (the caller has asked it).
+fn check_cell(mesh: &Mesh, i: usize, structure_ok: bool, point_ok: &[bool]) -> Option<Finding> {
     let kind = mesh.cells.kind(i);
     let nodes = mesh.cells.nodes(i);
     let all = || nodes.iter().map(|&n| n as usize).collect::<Vec<_>>();
-    if let Some(why) = structure_problem(mesh, i) {
+    if let Some(why) = (!structure_ok)
+        .then(|| structure_problem(mesh, i))
+        .flatten()
+    {
         return Some(Finding::new(
             FindingKind::BadCell,
             vec![i],
@@ -807,12 +811,43 @@ fn lead3(k: &[u32; 4]) -> u32 {
 /// smallest id, the next id is smaller than the previous one; opposite traversals of a
 /// face always differ in `fwd`.
 pub(crate) fn key3(v: &[u32]) -> ([u32; 4], bool) {
-    let mut k = [u32::MAX; 4];
-    k[..v.len()].copy_from_slice(v);
-    k[..v.len()].sort_unstable();
     let n = v.len();
-    let m = (0..n).min_by_key(|&i| v[i]).unwrap_or(0);
-    (k, v[(m + 1) % n] < v[(m + n - 1) % n])
+    if !(3..=4).contains(&n) {
+        let mut k = [u32::MAX; 4];
+        k[..n].copy_from_slice(v);
+        k[..n].sort_unstable();
+        let m = (0..n).min_by_key(|&i| v[i]).unwrap_or(0);
+        return (k, v[(m + 1) % n] < v[(m + n - 1) % n]);
+    }
+    // Every face of every cell comes here: a sorting network and the first smallest id's
+    // neighbours without a division (the general path's results, a few times faster).
+    let mut k = [u32::MAX; 4];
+    k[..n].copy_from_slice(v);
+    let mut order = |a: usize, b: usize| {
+        if k[a] > k[b] {
+            k.swap(a, b);
+        }
+    };
+    if n == 3 {
+        order(0, 1);
+        order(1, 2);
+        order(0, 1);
+    } else {
+        order(0, 1);
+        order(2, 3);
+        order(0, 2);
+        order(1, 3);
+        order(1, 2);
+    }
+    let mut m = 0;
+    for i in 1..n {
+        if v[i] < v[m] {
+            m = i;
+        }
+    }
+    let next = if m + 1 == n { 0 } else { m + 1 };
+    let prev = if m == 0 { n - 1 } else { m - 1 };
+    (k, v[next] < v[prev])
 }
 
 /// Cyclic sequence of a face, rotated to its smallest id and read in the direction of the
@@ -907,6 +942,23 @@ fn topology<K: Copy + Ord + Send + Sync>(
             let cells = b * CELLS_PER_BLOCK..((b + 1) * CELLS_PER_BLOCK).min(n);
             let mut out = Vec::with_capacity(cells.len() * 4);
             for i in cells.filter(|&i| cell_ok[i]) {
+                if mesh.dim == 3 {
+                    // facet_nodes per face, with the cell's nodes and faces looked up once.
+                    let nodes = mesh.cells.nodes(i);
+                    for (l, f) in mesh.cells.kind(i).faces().iter().enumerate() {
+                        let mut v = [u32::MAX; 4];
+                        for (x, &k) in v.iter_mut().zip(f.iter()) {
+                            *x = nodes[k];
+                        }
+                        let (key, fwd) = keyfn(&v[..f.len()]);
+                        out.push(Rec {
+                            key,
+                            cell: i as u32,
+                            lf: (l as u32) << 1 | fwd as u32,
+                        });
+                    }
+                    continue;
+                }
                 out.extend((0..facet_count(mesh, i)).map(|l| {
                     let (v, len) = facet_nodes(mesh, i, l);
                     let (key, fwd) = keyfn(&v[..len]);
@@ -1726,6 +1778,29 @@ fn crossing_boundary(mesh: &Mesh, loops: &[BoundaryLoop], tol: f64, findings: &m
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The face key's sorting network and rotation agree with the general sort and
+    /// min_by_key on every triangle and quad over ids 0..4 (repeats included).
+    #[test]
+    fn face_key_fast_path_equals_the_general_one() {
+        let general = |v: &[u32]| {
+            let n = v.len();
+            let mut k = [u32::MAX; 4];
+            k[..n].copy_from_slice(v);
+            k[..n].sort_unstable();
+            let m = (0..n).min_by_key(|&i| v[i]).unwrap_or(0);
+            (k, v[(m + 1) % n] < v[(m + n - 1) % n])
+        };
+        let mut checked = 0;
+        for code in 0..4u32.pow(4) {
+            let v: Vec<u32> = (0..4).map(|d| code / 4u32.pow(d) % 4).collect();
+            for n in 3..=4 {
+                assert_eq!(key3(&v[..n]), general(&v[..n]), "{:?}", &v[..n]);
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 512);
+    }
 
     /// The loops-only pass gives `validate`'s loops, regions and structural findings, on real
     /// meshes (gmsh fixtures, a merged 30P30N output) and on one with an edge in three cells.

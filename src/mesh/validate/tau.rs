@@ -58,7 +58,13 @@ fn worst_sub_tet(
     }
     let c = nodes.iter().map(|&n| points[n as usize]).sum::<DVec3>() / nodes.len() as f64;
     // Relative to C: the volumes are small differences of large coordinates otherwise.
-    let p = |k: usize| points[nodes[k] as usize] - c;
+    // Computed once per vertex (each is on three or four face edges); solid kinds have at
+    // most 8.
+    let mut rel = [DVec3::ZERO; 8];
+    for (r, &n) in rel.iter_mut().zip(nodes) {
+        *r = points[n as usize] - c;
+    }
+    let p = |k: usize| rel[k];
     if shortcut && kind == CellKind::Tetra {
         // An affine image of the regular tetrahedron, whose 24 sub-tetrahedra are equal: each
         // is 1/24 of the cell, so the check is the sign of the volume (reported on face 0).
