@@ -334,14 +334,14 @@ def merged_sizes(geo_dir):
 def single(geo_dir):
     """single.msh in geo_dir from the components' .msh there (see the module doc)."""
     level = json.load(open(os.path.join(geo_dir, "level.json")))["level"]
-    mg, els, box = params(level)
+    mg, _, box = params(level)
     motion = slat_motion()
     layers = {name: boundary_layer(os.path.join(geo_dir, "30p30n_%s.msh" % name),
                                    motion if name == "slat" else None) for name in ELEMENTS}
     out = ["// 30P30N single domain outside the components' boundary layers (validate_30p30n.py)",
            "SetFactory(\"Built-in\");", "Mesh.MeshSizeFromCurvature = 0;", "Mesh.Algorithm = 6;"]
     pt = cu = 1
-    loops, curves = [], {}
+    loops = []
     for name in ELEMENTS:
         pts, _, _, ring = layers[name]
         n = len(ring)
@@ -352,8 +352,6 @@ def single(geo_dir):
         for i in range(n):
             out.append("Line(%d) = {%d, %d};" % (cu + i, pt + i, pt + (i + 1) % n))
         out.append("Transfinite Curve{%d:%d} = 2;" % (cu, cu + n - 1))
-        edges = sorted(math.dist(xy[i], xy[(i + 1) % n]) for i in range(n))
-        curves[name] = (cu, cu + n - 1, edges[n // 2])
         loops.append(len(loops) + 2)
         out.append("Curve Loop(%d) = {%d:%d};" % (loops[-1], cu, cu + n - 1))
         pt += n

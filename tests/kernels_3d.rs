@@ -343,7 +343,10 @@ mod cgal {
             let targets_again = targets(&p, &n, 0.1, DVec3::splat(-2.0), DVec3::splat(2.0));
             drop(junk);
             assert!(again == first, "run {k}: another Delaunay output");
-            assert!(targets_again == targets_first, "run {k}: other medial targets");
+            assert!(
+                targets_again == targets_first,
+                "run {k}: other medial targets"
+            );
         }
         assert!(first.edges.windows(2).all(|w| w[0] < w[1]), "edges sorted");
         check_voronoi(&p, &first, 1e-9);
