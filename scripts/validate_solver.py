@@ -571,6 +571,10 @@ def report(run_root, out_dir):
                 rec["history"] = [(r["Time"] if "Time" in r else i, r["Cl"], r["Cd"])
                                   for i, r in enumerate(forces)]
                 rec["cp"] = wall_cp(d)
+                m = re.search(r"Aref\s+(\S+);", open(os.path.join(d, "system", "controlDict")).read())
+                bodies = body_forces(rec["cp"], float(m.group(1))) if m else None
+                if bodies and len(bodies) > 1:
+                    rec["bodies_pressure_cl_cd"] = [[round(v, 6) for v in b[1:]] for b in bodies]
         records.append(rec)
     os.makedirs(out_dir, exist_ok=True)
     slim = [{k: v for k, v in r.items() if k not in ("history", "cp")} for r in records]
@@ -668,10 +672,48 @@ def wall_cp(case_dir):
             f = faces[start + k]
             x = sum(pts[v][0] for v in f) / len(f)
             y = sum(pts[v][1] for v in f) / len(f)
-            out.append((x, y, values[k] / (0.5 * U_INF ** 2)))
+            # The face's area vector (out of the fluid, into the body), x and y.
+            sx = sy = 0.0
+            for a, b in zip(f, f[1:] + f[:1]):
+                (ax, ay, az), (bx, by, bz) = pts[a], pts[b]
+                sx += 0.5 * (ay * bz - az * by)
+                sy += 0.5 * (az * bx - ax * bz)
+            out.append((x, y, values[k] / (0.5 * U_INF ** 2), sx, sy, tuple(f)))
         return out
     except (OSError, ValueError, AttributeError, IndexError):
         return None
+
+
+def body_forces(cp, aref):
+    """Pressure CL and CD of each body (reference area `aref`): the wall faces grouped by
+    shared points, bodies in order of their leading x; None without wall pressures."""
+    if not cp:
+        return None
+    parent = list(range(len(cp)))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+    first = {}
+    for i, face in enumerate(cp):
+        for v in face[5]:
+            j = first.setdefault(v, i)
+            parent[find(i)] = find(j)
+    bodies = {}
+    for i, face in enumerate(cp):
+        bodies.setdefault(find(i), []).append(face)
+    a = math.radians(ALPHA_DEG)
+    lift, drag = (-math.sin(a), math.cos(a)), (math.cos(a), math.sin(a))
+    out = []
+    for faces in sorted(bodies.values(), key=lambda fs: min(f[0] for f in fs)):
+        span_area = aref
+        fx = sum(f[2] * f[3] for f in faces)
+        fy = sum(f[2] * f[4] for f in faces)
+        out.append((min(f[0] for f in faces), (fx * lift[0] + fy * lift[1]) / span_area,
+                    (fx * drag[0] + fy * drag[1]) / span_area))
+    return out
 
 
 def make_plots(records, out_dir):
@@ -849,6 +891,24 @@ def write_md(records, out_dir, plots):
                 "%+.2f" % (100 * (r["cl"] / ref[0]["cl"] - 1)) if lifts else "-",
                 100 * (r["cd"] / ref[0]["cd"] - 1)))
     out.append("")
+    multi = [r for r in records if r.get("bodies_pressure_cl_cd") and not probe(r)]
+    if multi:
+        out += ["## Pressure lift and drag per body (bodies in order of their leading edge; "
+                "CL, CD from the wall pressure alone, last iteration)", "",
+                "| case | level | kind | per body: CLp / CDp | CLp against single, % |",
+                "|---|---|---|---|---|"]
+        for r in multi:
+            ref = [q for q in multi if q["case"] == r["case"] and q["level"] == r["level"]
+                   and q["kind"] == "single"]
+            b = r["bodies_pressure_cl_cd"]
+            diff = "-"
+            if ref and r["kind"] != "single" and len(ref[0]["bodies_pressure_cl_cd"]) == len(b):
+                diff = ", ".join("%+.2f" % (100 * (x[0] / y[0] - 1))
+                                 for x, y in zip(b, ref[0]["bodies_pressure_cl_cd"]))
+            out.append("| %s | %d | %s | %s | %s |" % (
+                r["case"], r["level"], r["kind"],
+                ", ".join("%.4f / %.4f" % (x[0], x[1]) for x in b), diff))
+        out.append("")
     if len({r["level"] for r in records}) < 3:
         out += ["Fewer than three levels ran: no extrapolation.", ""]
     if plots is None:
