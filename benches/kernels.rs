@@ -191,14 +191,7 @@ fn cases() -> Vec<Case> {
                         .closest_primitive()
                         .and_then(|k| k.segments_2d(&pts, &segs))
                         .map_err(|e| e.to_string())?;
-                    let mut out = vec![
-                        Closest {
-                            point: DVec3::ZERO,
-                            primitive: 0,
-                            distance: 0.0,
-                        };
-                        queries.len()
-                    ];
+                    let mut out = vec![Closest::default(); queries.len()];
                     idx.closest(&queries, &mut out).map_err(|e| e.to_string())?;
                     // Sum of distances to 6 digits: equal across backends when both are right.
                     let sum: f64 = black_box(&out).iter().map(|c| c.distance).sum();

@@ -201,6 +201,12 @@ def setspan(case_dir, t, overset_patch=None):
         open(path, "w").write(text)
 
 
+def poly_cells(case_dir):
+    """The cell count of a case's polyMesh, from its owner file's header note."""
+    owner = open(os.path.join(case_dir, "constant", "polyMesh", "owner")).read(4000)
+    return int(re.search(r"nCells:\s*(\d+)", owner).group(1))
+
+
 # Chimera's slabs: one span for every component (overmend's slabs are one median edge thick).
 SPAN = 0.1
 
@@ -226,8 +232,7 @@ def chimera(case, geo_dir, case_dir):
         part = case_dir if k == 0 else os.path.join(case_dir, "zone%d" % k)
         subprocess.run([exe, "convert", msh, part + "/"], check=True, stdout=subprocess.DEVNULL)
         setspan(part, SPAN, "overset" if overset else None)
-        owner = open(os.path.join(part, "constant", "polyMesh", "owner")).read(4000)
-        cells.append(int(re.search(r"nCells:\s*(\d+)", owner).group(1)))
+        cells.append(poly_cells(part))
         if overset:
             text = open(os.path.join(part, "constant", "polyMesh", "points")).read()
             for m in re.finditer(r"\((\S+) (\S+) \S+\)", text):
@@ -239,8 +244,7 @@ def chimera(case, geo_dir, case_dir):
                                 "-overwrite", case_dir, part], check=True, stdout=log,
                                stderr=subprocess.STDOUT)
             shutil.rmtree(part)
-    owner = open(os.path.join(case_dir, "constant", "polyMesh", "owner")).read(4000)
-    merged = int(re.search(r"nCells:\s*(\d+)", owner).group(1))
+    merged = poly_cells(case_dir)
     if merged != sum(cells):
         raise SystemExit("validate_solver.py: mergeMeshes gave %d cells, the zones %s"
                          % (merged, cells))

@@ -20,6 +20,7 @@ pub mod io;
 pub mod kernels;
 pub mod merge;
 pub mod mesh;
+pub(crate) mod par;
 pub mod picture;
 pub mod quality;
 pub mod resources;

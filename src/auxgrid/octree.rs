@@ -16,7 +16,6 @@
 use std::collections::HashMap;
 
 use glam::DVec3;
-use rayon::prelude::*;
 
 use crate::mesh::{CellKind, Field, Mesh};
 
@@ -491,36 +490,33 @@ impl Octree {
         const LEAVES_PER_BLOCK: usize = 4096;
         let nl = self.leaves.len();
         let this = &*self;
-        let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..nl.div_ceil(LEAVES_PER_BLOCK))
-            .into_par_iter()
-            .map(|b| {
-                let (mut masks, mut ids) = (Vec::new(), Vec::new());
-                for l in b * LEAVES_PER_BLOCK..((b + 1) * LEAVES_PER_BLOCK).min(nl) {
-                    let c = this.cells[this.leaves[l] as usize];
-                    let mut mask = 0u32;
-                    // Midpoints of a MAX_LEVEL leaf are never corners (no leaf is finer).
-                    if c.level < MAX_LEVEL {
-                        let keys = this.leaf_corner_keys(l);
-                        for (e, [a, b]) in HEX_EDGES.iter().enumerate() {
-                            let m = mid(keys[*a], keys[*b]);
-                            if let Some(&id) = node_of_key.get(&pack(m)) {
-                                mask |= 1 << e;
-                                ids.push(id);
-                            }
-                        }
-                        for (f, q) in HEX_FACES.iter().enumerate() {
-                            let m = mid(keys[q[0]], keys[q[2]]);
-                            if let Some(&id) = node_of_key.get(&pack(m)) {
-                                mask |= 1 << (12 + f);
-                                ids.push(id);
-                            }
+        let blocks = crate::par::in_blocks(nl, LEAVES_PER_BLOCK, |leaves| {
+            let (mut masks, mut ids) = (Vec::new(), Vec::new());
+            for l in leaves {
+                let c = this.cells[this.leaves[l] as usize];
+                let mut mask = 0u32;
+                // Midpoints of a MAX_LEVEL leaf are never corners (no leaf is finer).
+                if c.level < MAX_LEVEL {
+                    let keys = this.leaf_corner_keys(l);
+                    for (e, [a, b]) in HEX_EDGES.iter().enumerate() {
+                        let m = mid(keys[*a], keys[*b]);
+                        if let Some(&id) = node_of_key.get(&pack(m)) {
+                            mask |= 1 << e;
+                            ids.push(id);
                         }
                     }
-                    masks.push(mask);
+                    for (f, q) in HEX_FACES.iter().enumerate() {
+                        let m = mid(keys[q[0]], keys[q[2]]);
+                        if let Some(&id) = node_of_key.get(&pack(m)) {
+                            mask |= 1 << (12 + f);
+                            ids.push(id);
+                        }
+                    }
                 }
-                (masks, ids)
-            })
-            .collect();
+                masks.push(mask);
+            }
+            (masks, ids)
+        });
         self.hang_mask = Vec::with_capacity(nl);
         self.hang_start = Vec::with_capacity(nl + 1);
         self.hang_ids.clear();

@@ -464,26 +464,23 @@ impl<'a> Topo3<'a> {
     fn hull_slots(&self, keep: &[bool]) -> Vec<u32> {
         const CELLS_PER_BLOCK: usize = 16_384;
         let n = self.mesh.cells.len();
-        let blocks: Vec<Vec<u32>> = (0..n.div_ceil(CELLS_PER_BLOCK))
-            .into_par_iter()
-            .map(|b| {
-                let mut out = Vec::new();
-                for c in b * CELLS_PER_BLOCK..((b + 1) * CELLS_PER_BLOCK).min(n) {
-                    for s in self.slots(c) {
-                        let o = self.across[s];
-                        let hull = if o & VIRT != 0 {
-                            keep[c] != self.shell_in[(o & !VIRT) as usize]
-                        } else {
-                            keep[c] && !keep[o as usize]
-                        };
-                        if hull {
-                            out.push(s as u32);
-                        }
+        let blocks = crate::par::in_blocks(n, CELLS_PER_BLOCK, |cells| {
+            let mut out = Vec::new();
+            for c in cells {
+                for s in self.slots(c) {
+                    let o = self.across[s];
+                    let hull = if o & VIRT != 0 {
+                        keep[c] != self.shell_in[(o & !VIRT) as usize]
+                    } else {
+                        keep[c] && !keep[o as usize]
+                    };
+                    if hull {
+                        out.push(s as u32);
                     }
                 }
-                out
-            })
-            .collect();
+            }
+            out
+        });
         blocks.concat()
     }
 

@@ -130,8 +130,9 @@ pub struct VoronoiFacet3 {
     /// Circumcentres of the finite cells around the edge, in cyclic order from the cell
     /// listed first in `tetrahedra` towards the earlier of its two neighbours. For an
     /// unbounded facet only the finite circumcentres, in order from the cell after one hull
-    /// facet at the edge to the cell before the other, from the end listed first. Consecutive centres may coincide (cospherical
-    /// cells); with coplanar or collinear input (no cells) the polygon is empty.
+    /// facet at the edge to the cell before the other, from the end listed first.
+    /// Consecutive centres may coincide (cospherical cells); with coplanar or collinear input
+    /// (no cells) the polygon is empty.
     pub polygon: Vec<DVec3>,
     /// False when an infinite cell is incident to the edge (a convex-hull edge): the facet
     /// then reaches infinity.
@@ -167,7 +168,7 @@ pub trait Delaunay3: Send + Sync {
 // Closest-primitive search
 
 /// Closest point of an indexed primitive set to one query.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Closest {
     pub point: DVec3,
     /// Index of the primitive (segment or triangle) in the build input.

@@ -768,19 +768,17 @@ fn check_cell(mesh: &Mesh, i: usize, structure_ok: bool, point_ok: &[bool]) -> O
 /// Vertices of facet `local` of a cell: edge `local` (2D) or face `local` (3D), in the
 /// cell's orientation (outward faces).
 pub(crate) fn facet_nodes(mesh: &Mesh, cell: usize, local: usize) -> ([u32; 4], usize) {
+    let faces = (mesh.dim == 3).then(|| mesh.cells.kind(cell).faces());
+    facet_of(mesh.cells.nodes(cell), faces, local)
+}
+
+/// Every facet of `cell` in local order, as [`facet_nodes`] gives them, with the cell's
+/// nodes and kind looked up once (every face of every cell passes here in `topology`).
+fn cell_facets(mesh: &Mesh, cell: usize) -> impl Iterator<Item = ([u32; 4], usize)> + '_ {
     let nodes = mesh.cells.nodes(cell);
-    let mut v = [u32::MAX; 4];
-    if mesh.dim == 2 {
-        v[0] = nodes[local];
-        v[1] = nodes[(local + 1) % nodes.len()];
-        (v, 2)
-    } else {
-        let f = mesh.cells.kind(cell).faces()[local];
-        for (k, &l) in f.iter().enumerate() {
-            v[k] = nodes[l];
-        }
-        (v, f.len())
-    }
+    let faces = (mesh.dim == 3).then(|| mesh.cells.kind(cell).faces());
+    let count = faces.map_or(nodes.len(), |f| f.len());
+    (0..count).map(move |local| facet_of(nodes, faces, local))
 }
 
 fn facet_count(mesh: &Mesh, cell: usize) -> usize {
@@ -788,6 +786,25 @@ fn facet_count(mesh: &Mesh, cell: usize) -> usize {
         mesh.cells.nodes(cell).len()
     } else {
         mesh.cells.kind(cell).faces().len()
+    }
+}
+
+/// Facet `local` of a cell with `nodes`: an edge in 2D (`faces` None), else its face.
+fn facet_of(nodes: &[u32], faces: Option<&[&[usize]]>, local: usize) -> ([u32; 4], usize) {
+    let mut v = [u32::MAX; 4];
+    match faces {
+        None => {
+            v[0] = nodes[local];
+            v[1] = nodes[(local + 1) % nodes.len()];
+            (v, 2)
+        }
+        Some(faces) => {
+            let f = faces[local];
+            for (k, &l) in f.iter().enumerate() {
+                v[k] = nodes[l];
+            }
+            (v, f.len())
+        }
     }
 }
 
@@ -812,17 +829,15 @@ fn lead3(k: &[u32; 4]) -> u32 {
 /// face always differ in `fwd`.
 pub(crate) fn key3(v: &[u32]) -> ([u32; 4], bool) {
     let n = v.len();
+    let mut k = [u32::MAX; 4];
+    k[..n].copy_from_slice(v);
     if !(3..=4).contains(&n) {
-        let mut k = [u32::MAX; 4];
-        k[..n].copy_from_slice(v);
         k[..n].sort_unstable();
         let m = (0..n).min_by_key(|&i| v[i]).unwrap_or(0);
         return (k, v[(m + 1) % n] < v[(m + n - 1) % n]);
     }
     // Every face of every cell comes here: a sorting network and the first smallest id's
     // neighbours without a division (the general path's results, a few times faster).
-    let mut k = [u32::MAX; 4];
-    k[..n].copy_from_slice(v);
     let mut order = |a: usize, b: usize| {
         if k[a] > k[b] {
             k.swap(a, b);
@@ -936,42 +951,20 @@ fn topology<K: Copy + Ord + Send + Sync>(
     let fname = facet_name(mesh.dim);
     // Built in fixed blocks of cells (an unindexed flat_map collects through a list of
     // pieces, slower than the sort that follows).
-    let blocks: Vec<Vec<Rec<K>>> = (0..n.div_ceil(CELLS_PER_BLOCK))
-        .into_par_iter()
-        .map(|b| {
-            let cells = b * CELLS_PER_BLOCK..((b + 1) * CELLS_PER_BLOCK).min(n);
-            let mut out = Vec::with_capacity(cells.len() * 4);
-            for i in cells.filter(|&i| cell_ok[i]) {
-                if mesh.dim == 3 {
-                    // facet_nodes per face, with the cell's nodes and faces looked up once.
-                    let nodes = mesh.cells.nodes(i);
-                    for (l, f) in mesh.cells.kind(i).faces().iter().enumerate() {
-                        let mut v = [u32::MAX; 4];
-                        for (x, &k) in v.iter_mut().zip(f.iter()) {
-                            *x = nodes[k];
-                        }
-                        let (key, fwd) = keyfn(&v[..f.len()]);
-                        out.push(Rec {
-                            key,
-                            cell: i as u32,
-                            lf: (l as u32) << 1 | fwd as u32,
-                        });
-                    }
-                    continue;
+    let blocks: Vec<Vec<Rec<K>>> = crate::par::in_blocks(n, CELLS_PER_BLOCK, |cells| {
+        let mut out = Vec::with_capacity(cells.len() * 4);
+        for i in cells.filter(|&i| cell_ok[i]) {
+            out.extend(cell_facets(mesh, i).enumerate().map(|(l, (v, len))| {
+                let (key, fwd) = keyfn(&v[..len]);
+                Rec {
+                    key,
+                    cell: i as u32,
+                    lf: (l as u32) << 1 | fwd as u32,
                 }
-                out.extend((0..facet_count(mesh, i)).map(|l| {
-                    let (v, len) = facet_nodes(mesh, i, l);
-                    let (key, fwd) = keyfn(&v[..len]);
-                    Rec {
-                        key,
-                        cell: i as u32,
-                        lf: (l as u32) << 1 | fwd as u32,
-                    }
-                }));
-            }
-            out
-        })
-        .collect();
+            }));
+        }
+        out
+    });
     let recs = sort_by_lead(&blocks, mesh.points.len(), |r| lead(&r.key));
     drop(blocks);
 

@@ -266,14 +266,7 @@ pub(super) fn plain_closest_triangles(
     queries: &[DVec3],
 ) -> KernelResult<Vec<Closest>> {
     let tree = triangle_tree(points, triangles)?;
-    let mut out = vec![
-        Closest {
-            point: DVec3::ZERO,
-            primitive: 0,
-            distance: 0.0,
-        };
-        queries.len()
-    ];
+    let mut out = vec![Closest::default(); queries.len()];
     query_flat(queries, &mut out, |q, p, i, d| {
         tree.closest_plain(q, p, i, d)
     })?;
